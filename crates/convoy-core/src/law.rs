@@ -1,0 +1,379 @@
+//! The three guidance laws for ω, each with its constant-distance law for v,
+//! plus the feedback terms that the paper leaves out (notes, item 3).
+//!
+//! | law | ω (paper) | v (paper) | heading reference θ_ref |
+//! | --- | --- | --- | --- |
+//! | velocity pursuit | σ' (22) | v_i cos δ_i (37) | σ (21) |
+//! | deviated pursuit | σ' (22) | v_i cos δ_i / cos α (51) | σ + α (26) |
+//! | proportional navigation | K σ' (29) | v_i cos δ_i / cos ψ (61) | σ + ψ, ψ = M(σ − σ₀) |
+//!
+//! With feedback, each law commands
+//!
+//! ```text
+//! v = v_law + k_r (r − d)
+//! ω = K σ' + k_θ · wrap(θ_ref − θ)        (K = 1 for the pursuits)
+//! ```
+//!
+//! where σ' comes from (16) with the commanded v. The paper's law is the case
+//! k_θ = k_r = 0. Why the gains keep the paper's properties:
+//!
+//! * The heading error e = θ_ref − θ obeys e' = θ_ref' − ω = −k_θ e, because
+//!   θ_ref' is exactly the feed-forward term. So e → 0 exponentially and the
+//!   manifold θ = θ_ref that the paper assumes (30) becomes attracting instead
+//!   of merely invariant.
+//! * On that manifold δ_{i+1} = ψ, and (15) gives r' = −k_r cos ψ (r − d), so
+//!   r → d exponentially (cos ψ > 0 since |ψ| ≤ 10°).
+//! * Where e = 0 and r = d both terms vanish, so the closed-loop motion is
+//!   the paper's: the bounds of Props 1, 4, 7 and the tracking of Props 2, 3,
+//!   5, 6, 8, 9 hold unchanged. The property tests check this numerically.
+//!
+//! The default gains, k_θ = k_r = 1 s⁻¹, give one-second time constants:
+//! slower than the law's own heading dynamics (v_i/d, 2 s⁻¹ at 1 m/s and
+//! d = 0.5 m), so the feedback only removes drift (latency, discretisation,
+//! noise, a lost message) and does not fight the law.
+//!
+//! **Proportional navigation, frame-invariant.** (32) writes θ = K σ with
+//! absolute angles, which depends on where the world's x axis points and
+//! blows up (61) for a convoy that keeps turning. This crate measures the
+//! deviation from the line of sight at the moment the law starts, σ₀:
+//! θ_ref = σ + ψ with ψ = M(σ − σ₀), σ unwrapped so it stays continuous. At
+//! the start θ = σ, as (30) requires, and ψ' = M σ' keeps ω = K σ' exact.
+//! Before cos ψ gets small the law stops with
+//! [`CoreError::PnDeviationExceeded`], by default at |ψ| = 10°, the
+//! paper's own tolerance α_T for a deviated pursuit.
+
+use crate::angle::{wrap_to_pi, Unwrapper};
+use crate::error::{check_range, CoreError, Result};
+use crate::kinematics::Relative;
+use crate::unicycle::{Command, Pose};
+use serde::Serialize;
+
+/// α_T, the largest deviation angle of a deviated pursuit: 10°.
+pub const ALPHA_MAX_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+/// The largest navigation constant K for a convoy: 1.1 (η_max = 0.1).
+pub const K_MAX: f64 = 1.1;
+/// Below this range the line of sight is undefined.
+pub const MIN_RANGE_M: f64 = 1e-6;
+
+/// Which guidance law a follower uses.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "law", rename_all = "snake_case")]
+pub enum Law {
+    /// θ_{i+1} = σ (21).
+    VelocityPursuit,
+    /// θ_{i+1} = σ + α (26), α ∈ [−10°, 10°].
+    DeviatedPursuit {
+        /// The constant deviation α, radians.
+        alpha_rad: f64,
+    },
+    /// ω_{i+1} = K σ' (29), 1 < K ≤ 1.1.
+    ProportionalNavigation {
+        /// The navigation constant K.
+        k: f64,
+    },
+}
+
+impl Law {
+    /// The law's name as written in launch files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Law::VelocityPursuit => "velocity_pursuit",
+            Law::DeviatedPursuit { .. } => "deviated_pursuit",
+            Law::ProportionalNavigation { .. } => "proportional_navigation",
+        }
+    }
+
+    /// Checks α and K against the paper's ranges.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            Law::VelocityPursuit => Ok(()),
+            Law::DeviatedPursuit { alpha_rad } => {
+                check_range("alpha_rad", alpha_rad, -ALPHA_MAX_RAD, ALPHA_MAX_RAD, false, "[-0.17453, 0.17453] rad (±10°)")
+                    .map(|_| ())
+            }
+            Law::ProportionalNavigation { k } => {
+                check_range("k", k, 1.0, K_MAX, true, "(1, 1.1]").map(|_| ())
+            }
+        }
+    }
+
+    /// The factor K on σ' in ω: 1 for the pursuits.
+    #[inline]
+    fn los_rate_factor(&self) -> f64 {
+        match *self {
+            Law::ProportionalNavigation { k } => k,
+            _ => 1.0,
+        }
+    }
+}
+
+/// Feedback gains on heading and spacing (notes, item 3). Zero gains give
+/// the paper's pure feed-forward law.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Gains {
+    /// k_θ, on the heading error wrap(θ_ref − θ), 1/s. Default 1.
+    pub k_theta_per_s: f64,
+    /// k_r, on the spacing error r − d, 1/s. Default 1.
+    pub k_r_per_s: f64,
+}
+
+impl Gains {
+    /// The paper's law: no feedback.
+    pub const PAPER: Gains = Gains { k_theta_per_s: 0.0, k_r_per_s: 0.0 };
+    /// The documented defaults.
+    pub const DEFAULT: Gains = Gains { k_theta_per_s: 1.0, k_r_per_s: 1.0 };
+
+    /// Checks that both gains are finite and within [0, 50] 1/s.
+    pub fn validate(&self) -> Result<()> {
+        check_range("k_theta_per_s", self.k_theta_per_s, 0.0, 50.0, false, "[0, 50] 1/s")?;
+        check_range("k_r_per_s", self.k_r_per_s, 0.0, 50.0, false, "[0, 50] 1/s")?;
+        Ok(())
+    }
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Everything that parameterises one follower's law, validated.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LawParams {
+    /// The law.
+    pub law: Law,
+    /// d, the distance to keep to the leader, metres.
+    pub spacing_m: f64,
+    /// The feedback gains.
+    pub gains: Gains,
+    /// For proportional navigation, the largest |M(σ − σ₀)| before the law
+    /// refuses to go on, radians. Default 10°.
+    pub pn_max_deviation_rad: f64,
+}
+
+impl LawParams {
+    /// The default limit on proportional navigation's deviation: 10°.
+    pub const DEFAULT_PN_MAX_DEVIATION_RAD: f64 = ALPHA_MAX_RAD;
+
+    /// Validated parameters with the default PN limit.
+    pub fn new(law: Law, spacing_m: f64, gains: Gains) -> Result<Self> {
+        let p = Self { law, spacing_m, gains, pn_max_deviation_rad: Self::DEFAULT_PN_MAX_DEVIATION_RAD };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        self.law.validate()?;
+        check_range("spacing_m", self.spacing_m, 0.0, 1.0e3, true, "(0, 1000] m")?;
+        self.gains.validate()?;
+        check_range(
+            "pn_max_deviation_rad",
+            self.pn_max_deviation_rad,
+            0.0,
+            std::f64::consts::FRAC_PI_4,
+            true,
+            "(0, 0.7854] rad (up to 45°)",
+        )?;
+        Ok(())
+    }
+}
+
+/// What a follower knows of its leader: its pose and its velocities
+/// (assumption 4 of the paper), possibly measured with noise or estimated.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LeaderObservation {
+    /// The leader's pose in the world frame.
+    pub pose: Pose,
+    /// The leader's linear velocity, m/s.
+    pub v_mps: f64,
+    /// The leader's angular velocity, rad/s.
+    pub omega_radps: f64,
+}
+
+/// The law's output and what it saw, for logging and metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LawOutput {
+    /// The command to send.
+    pub command: Command,
+    /// The pair's geometry as the law saw it.
+    pub relative: Relative,
+    /// The deviation from the line of sight the law aims for: 0, α or ψ.
+    pub deviation_rad: f64,
+    /// wrap(θ_ref − θ), radians.
+    pub heading_error_rad: f64,
+    /// r − d, metres.
+    pub spacing_error_m: f64,
+}
+
+/// One follower's law with its state (proportional navigation's continuous
+/// line-of-sight angle and σ₀).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Guidance {
+    params: LawParams,
+    los_unwrapper: Unwrapper,
+    los_start_rad: Option<f64>,
+}
+
+impl Guidance {
+    /// A law that has not run yet.
+    pub fn new(params: LawParams) -> Self {
+        Self { params, los_unwrapper: Unwrapper::new(), los_start_rad: None }
+    }
+
+    /// The current parameters.
+    pub fn params(&self) -> &LawParams {
+        &self.params
+    }
+
+    /// Replaces the parameters; takes effect on the next call. Switching into
+    /// proportional navigation starts a new σ₀.
+    pub fn set_params(&mut self, params: LawParams) {
+        let was_pn = matches!(self.params.law, Law::ProportionalNavigation { .. });
+        let is_pn = matches!(params.law, Law::ProportionalNavigation { .. });
+        self.params = params;
+        if is_pn && !was_pn {
+            self.reset();
+        }
+    }
+
+    /// Forgets σ₀ and the unwrapped angle, as at start-up.
+    pub fn reset(&mut self) {
+        self.los_unwrapper = Unwrapper::new();
+        self.los_start_rad = None;
+    }
+
+    /// The command for a follower at `own` behind a leader seen as `leader`.
+    ///
+    /// `measured_los_rad`, when given, replaces the line-of-sight angle that
+    /// the poses imply (a noisy bearing sensor); the range still comes from
+    /// the poses.
+    #[inline]
+    pub fn command(
+        &mut self,
+        own: &Pose,
+        leader: &LeaderObservation,
+        measured_los_rad: Option<f64>,
+    ) -> Result<LawOutput> {
+        let p = self.params;
+        let mut rel = Relative::between(own, &leader.pose);
+        if let Some(los) = measured_los_rad {
+            if !los.is_finite() {
+                return Err(CoreError::NonFinite { what: "measured line-of-sight angle" });
+            }
+            rel = rel.with_los(own, leader.pose.theta_rad, los);
+        }
+        if !(rel.range_m >= MIN_RANGE_M) {
+            return Err(CoreError::RangeTooSmall { range_m: rel.range_m, min_m: MIN_RANGE_M });
+        }
+        let deviation_rad = match p.law {
+            Law::VelocityPursuit => 0.0,
+            Law::DeviatedPursuit { alpha_rad } => alpha_rad,
+            Law::ProportionalNavigation { k } => {
+                let los = self.los_unwrapper.update(rel.los_rad);
+                let start = *self.los_start_rad.get_or_insert(los);
+                let turned_rad = los - start;
+                let deviation_rad = (k - 1.0) * turned_rad;
+                if deviation_rad.abs() > p.pn_max_deviation_rad {
+                    return Err(CoreError::PnDeviationExceeded {
+                        deviation_rad,
+                        limit_rad: p.pn_max_deviation_rad,
+                        turned_rad,
+                    });
+                }
+                deviation_rad
+            }
+        };
+        let spacing_error_m = rel.range_m - p.spacing_m;
+        let v_law = leader.v_mps * rel.delta_leader_rad.cos() / deviation_rad.cos();
+        let v_mps = v_law + p.gains.k_r_per_s * spacing_error_m;
+        let los_rate = rel.los_rate_radps(leader.v_mps, v_mps);
+        // θ_ref − θ = (σ + deviation) − θ = deviation − δ_{i+1}.
+        let heading_error_rad = wrap_to_pi(deviation_rad - rel.delta_follower_rad);
+        let omega_radps = p.law.los_rate_factor() * los_rate + p.gains.k_theta_per_s * heading_error_rad;
+        Ok(LawOutput {
+            command: Command::new(v_mps, omega_radps),
+            relative: rel,
+            deviation_rad,
+            heading_error_rad,
+            spacing_error_m,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(x: f64, y: f64, th: f64, v: f64) -> LeaderObservation {
+        LeaderObservation { pose: Pose::new(x, y, th), v_mps: v, omega_radps: 0.0 }
+    }
+
+    #[test]
+    fn pursuit_behind_a_straight_leader_copies_it() {
+        let params = LawParams::new(Law::VelocityPursuit, 0.5, Gains::PAPER).expect("valid");
+        let mut g = Guidance::new(params);
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 1.0), None).expect("ok");
+        assert!((out.command.v_mps - 1.0).abs() < 1e-12);
+        assert!(out.command.omega_radps.abs() < 1e-12);
+    }
+
+    #[test]
+    fn ranges_are_enforced() {
+        assert!(Law::DeviatedPursuit { alpha_rad: 0.2 }.validate().is_err());
+        assert!(Law::DeviatedPursuit { alpha_rad: -0.17 }.validate().is_ok());
+        assert!(Law::ProportionalNavigation { k: 1.0 }.validate().is_err());
+        assert!(Law::ProportionalNavigation { k: 1.1 }.validate().is_ok());
+        assert!(Law::ProportionalNavigation { k: f64::NAN }.validate().is_err());
+        assert!(LawParams::new(Law::VelocityPursuit, 0.0, Gains::PAPER).is_err());
+        let err = LawParams::new(Law::VelocityPursuit, 0.5, Gains { k_theta_per_s: -1.0, k_r_per_s: 0.0 });
+        assert!(matches!(err, Err(CoreError::OutOfRange { name: "k_theta_per_s", .. })));
+    }
+
+    #[test]
+    fn pn_refuses_before_the_cosine_gets_small() {
+        let params = LawParams::new(Law::ProportionalNavigation { k: 1.1 }, 1.0, Gains::PAPER).expect("valid");
+        let mut g = Guidance::new(params);
+        let own = Pose::new(0.0, 0.0, 0.0);
+        // Walk the leader around the follower: σ turns, ψ = 0.1 (σ − σ₀) grows.
+        let mut err = None;
+        for step in 0..200 {
+            let a = 0.05 * f64::from(step);
+            match g.command(&own, &obs(a.cos(), a.sin(), a + 1.5, 1.0), None) {
+                Ok(out) => assert!(out.deviation_rad.abs() <= ALPHA_MAX_RAD),
+                Err(e) => {
+                    err = Some((a, e));
+                    break;
+                }
+            }
+        }
+        let (a, e) = err.expect("the law must refuse");
+        assert!(matches!(e, CoreError::PnDeviationExceeded { .. }));
+        // 10° / M = 1.745 rad of line-of-sight turn.
+        assert!((a - 1.745).abs() < 0.06, "{a}");
+        assert!(e.to_string().contains("proportional navigation"));
+    }
+
+    #[test]
+    fn pn_is_continuous_across_the_branch_cut() {
+        let params = LawParams::new(Law::ProportionalNavigation { k: 1.01 }, 1.0, Gains::PAPER).expect("valid");
+        let mut g = Guidance::new(params);
+        let own = Pose::new(0.0, 0.0, 0.0);
+        // Line of sight starts just below π and crosses to −π.
+        let before = g.command(&own, &obs(-1.0, 0.01, 3.1, 1.0), None).expect("ok");
+        let after = g.command(&own, &obs(-1.0, -0.01, 3.1, 1.0), None).expect("ok");
+        assert!(before.deviation_rad.abs() < 1e-12);
+        assert!((after.deviation_rad - 0.01 * 0.02).abs() < 1e-5, "{}", after.deviation_rad);
+    }
+
+    #[test]
+    fn feedback_pulls_heading_and_spacing() {
+        let params = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        let mut g = Guidance::new(params);
+        // Leader 1 m ahead, stopped; follower pointing 0.3 rad off the line of sight.
+        let out = g.command(&Pose::new(0.0, 0.0, 0.3), &obs(1.0, 0.0, 0.0, 0.0), None).expect("ok");
+        assert!((out.spacing_error_m - 0.5).abs() < 1e-12);
+        assert!(out.command.v_mps > 0.0);
+        assert!(out.command.omega_radps < 0.0);
+    }
+}

@@ -1,0 +1,296 @@
+//! Per-follower metrics of a convoy run: spacing error, heading error, path
+//! error and, on circles, the steady-state radius next to its closed form.
+//!
+//! The accumulator takes one sample of every robot per step, so it serves the
+//! offline simulator and, later, a recorded run alike.
+
+use crate::angle::wrap_to_pi;
+use crate::unicycle::{Command, Pose};
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+/// One robot at one instant: where it is and what it applied.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct RobotSample {
+    /// Its pose.
+    pub pose: Pose,
+    /// The command applied from this instant on (after limits).
+    pub command: Command,
+    /// Whether the limits clamped the requested command.
+    pub saturated: bool,
+}
+
+/// What the metrics need to know of the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MetricsConfig {
+    /// d, metres.
+    pub spacing_m: f64,
+    /// Samples before this time are the transient and are not counted, seconds.
+    pub transient_secs: f64,
+    /// On a circle, the leader's radius |v/ω| and turn direction (sign of ω).
+    pub leader_circle: Option<(f64, f64)>,
+    /// Each follower's deviation from the line of sight if it is a pursuit
+    /// (0 or α), `None` for proportional navigation: the closed-form radius
+    /// exists only for pursuits.
+    pub pursuit_deviations_rad: Vec<Option<f64>>,
+    /// The law names, one per follower, for the report.
+    pub law_names: Vec<&'static str>,
+    /// Where the robots started (the path is taken to include the line behind).
+    pub initial: Vec<Pose>,
+}
+
+/// The metrics of one follower.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FollowerMetrics {
+    /// The follower's index i (its leader is i − 1).
+    pub robot: usize,
+    /// Its law.
+    pub law: &'static str,
+    /// RMS of r − d after the transient, metres.
+    pub spacing_error_rms_m: f64,
+    /// Largest |r − d| after the transient, metres.
+    pub spacing_error_max_m: f64,
+    /// RMS of wrap(θ_i − θ_{i−1}) after the transient, radians.
+    pub heading_error_rms_rad: f64,
+    /// Largest |wrap(θ_i − θ_{i−1})| after the transient, radians.
+    pub heading_error_max_rad: f64,
+    /// RMS distance from the follower to its leader's travelled path, metres.
+    pub path_error_rms_m: f64,
+    /// Largest such distance, metres.
+    pub path_error_max_m: f64,
+    /// On circles, the radius of the circle fitted to the follower's path
+    /// after the transient, metres.
+    pub steady_state_radius_m: Option<f64>,
+    /// On circles under pursuit, the closed-form radius (notes, items 1-2), metres.
+    pub closed_form_radius_m: Option<f64>,
+    /// Commands the limits clamped, over the whole run.
+    pub saturated_commands: u64,
+    /// Samples counted after the transient.
+    pub samples: u64,
+}
+
+/// The closed-form steady radius of a pursuer whose leader circles at
+/// `leader_radius_m`: c₁ = −s d sin α + √(d² sin²α + c₀² − d²), with s the
+/// turn direction. α = 0 gives √(c₀² − d²) (notes, item 1); α = −s·asin(d/2c₀)
+/// gives c₀ (notes, item 2). `None` when the circle is too small for d.
+pub fn pursuit_circle_radius_m(leader_radius_m: f64, turn_sign: f64, alpha_rad: f64, spacing_m: f64) -> Option<f64> {
+    let d = spacing_m;
+    let b = turn_sign * d * alpha_rad.sin();
+    let disc = b * b + leader_radius_m * leader_radius_m - d * d;
+    (disc >= 0.0).then(|| -b + disc.sqrt())
+}
+
+#[derive(Debug, Clone, Default)]
+struct Sums {
+    sq: f64,
+    max: f64,
+    n: u64,
+}
+
+impl Sums {
+    fn push(&mut self, e: f64) {
+        self.sq += e * e;
+        self.max = self.max.max(e.abs());
+        self.n += 1;
+    }
+    fn rms(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            (self.sq / self.n as f64).sqrt()
+        }
+    }
+}
+
+/// A least-squares (Kåsa) circle fit, in coordinates relative to the first point.
+#[derive(Debug, Clone, Default)]
+struct CircleFit {
+    origin: Option<(f64, f64)>,
+    ata: Matrix3<f64>,
+    atb: Vector3<f64>,
+}
+
+impl CircleFit {
+    fn push(&mut self, x: f64, y: f64) {
+        let (ox, oy) = *self.origin.get_or_insert((x, y));
+        let (x, y) = (x - ox, y - oy);
+        let row = Vector3::new(x, y, 1.0);
+        self.ata += row * row.transpose();
+        self.atb += row * -(x * x + y * y);
+    }
+    fn radius(&self) -> Option<f64> {
+        let sol = self.ata.lu().solve(&self.atb)?;
+        let (dc, ec, fc) = (sol[0], sol[1], sol[2]);
+        let r2 = 0.25 * (dc * dc + ec * ec) - fc;
+        (r2 > 0.0 && r2.is_finite()).then(|| r2.sqrt())
+    }
+}
+
+/// A robot's travelled path, thinned to points at least `min_step_m` apart.
+#[derive(Debug, Clone)]
+struct PathHistory {
+    points: Vec<(f64, f64)>,
+    min_step_m: f64,
+}
+
+impl PathHistory {
+    fn push(&mut self, x: f64, y: f64) {
+        match self.points.last() {
+            Some(&(lx, ly)) if (x - lx).hypot(y - ly) < self.min_step_m => {}
+            _ => self.points.push((x, y)),
+        }
+    }
+
+    /// Distance from (x, y) to the path's most recent `window_m` metres.
+    fn distance(&self, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
+        let mut best = (x - head.0).hypot(y - head.1);
+        let mut prev = head;
+        let mut walked = 0.0;
+        for &p in self.points.iter().rev() {
+            best = best.min(point_segment_distance((x, y), p, prev));
+            walked += (prev.0 - p.0).hypot(prev.1 - p.1);
+            if walked > window_m {
+                break;
+            }
+            prev = p;
+        }
+        best
+    }
+}
+
+fn point_segment_distance(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (abx, aby) = (b.0 - a.0, b.1 - a.1);
+    let len2 = abx * abx + aby * aby;
+    let t = if len2 > 0.0 { (((q.0 - a.0) * abx + (q.1 - a.1) * aby) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    (q.0 - a.0 - t * abx).hypot(q.1 - a.1 - t * aby)
+}
+
+#[derive(Debug, Clone, Default)]
+struct FollowerAccum {
+    spacing: Sums,
+    heading: Sums,
+    path: Sums,
+    circle: CircleFit,
+    saturated: u64,
+}
+
+/// Collects the metrics of a run, one step at a time.
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    config: MetricsConfig,
+    paths: Vec<PathHistory>,
+    followers: Vec<FollowerAccum>,
+}
+
+impl MetricsAccumulator {
+    /// How far back along the leader's path the path error looks, in spacings.
+    const WINDOW_SPACINGS: f64 = 20.0;
+
+    /// An accumulator for a convoy of `config.initial.len()` robots.
+    pub fn new(config: MetricsConfig) -> Self {
+        let n = config.initial.len();
+        let min_step_m = config.spacing_m / 100.0;
+        let behind = config.spacing_m * n as f64;
+        let paths = config
+            .initial
+            .iter()
+            .map(|p| {
+                let (s, c) = p.theta_rad.sin_cos();
+                PathHistory { points: vec![(p.x_m - behind * c, p.y_m - behind * s)], min_step_m }
+            })
+            .collect();
+        Self { paths, followers: vec![FollowerAccum::default(); n.saturating_sub(1)], config }
+    }
+
+    /// Takes every robot's sample at `t_secs`, leader first.
+    pub fn push(&mut self, t_secs: f64, samples: &[RobotSample]) {
+        let counted = t_secs >= self.config.transient_secs;
+        let window_m = Self::WINDOW_SPACINGS * self.config.spacing_m;
+        for (i, acc) in self.followers.iter_mut().enumerate() {
+            let (leader, me) = (&samples[i], &samples[i + 1]);
+            if me.saturated {
+                acc.saturated += 1;
+            }
+            if !counted {
+                continue;
+            }
+            let (l, f) = (leader.pose, me.pose);
+            acc.spacing.push(f.distance_to(&l) - self.config.spacing_m);
+            acc.heading.push(wrap_to_pi(f.theta_rad - l.theta_rad));
+            acc.path.push(self.paths[i].distance(f.x_m, f.y_m, window_m, (l.x_m, l.y_m)));
+            if self.config.leader_circle.is_some() {
+                acc.circle.push(f.x_m, f.y_m);
+            }
+        }
+        for (path, s) in self.paths.iter_mut().zip(samples) {
+            path.push(s.pose.x_m, s.pose.y_m);
+        }
+    }
+
+    /// The metrics of every follower, in order.
+    pub fn finish(&self) -> Vec<FollowerMetrics> {
+        let cfg = &self.config;
+        let mut closed = cfg.leader_circle.map(|(r, _)| r);
+        self.followers
+            .iter()
+            .enumerate()
+            .map(|(i, acc)| {
+                closed = match (closed, cfg.leader_circle, cfg.pursuit_deviations_rad.get(i).copied().flatten()) {
+                    (Some(c), Some((_, sign)), Some(alpha)) => pursuit_circle_radius_m(c, sign, alpha, cfg.spacing_m),
+                    _ => None,
+                };
+                FollowerMetrics {
+                    robot: i + 1,
+                    law: cfg.law_names.get(i).copied().unwrap_or("unknown"),
+                    spacing_error_rms_m: acc.spacing.rms(),
+                    spacing_error_max_m: acc.spacing.max,
+                    heading_error_rms_rad: acc.heading.rms(),
+                    heading_error_max_rad: acc.heading.max,
+                    path_error_rms_m: acc.path.rms(),
+                    path_error_max_m: acc.path.max,
+                    steady_state_radius_m: cfg.leader_circle.and_then(|_| acc.circle.radius()),
+                    closed_form_radius_m: closed,
+                    saturated_commands: acc.saturated,
+                    samples: acc.spacing.n,
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_forms_of_the_notes() {
+        let vp = pursuit_circle_radius_m(1.0, 1.0, 0.0, 0.1).expect("fits");
+        assert!((vp - 0.99499).abs() < 1e-5);
+        let alpha = -(0.1_f64 / 2.0).asin();
+        let dp = pursuit_circle_radius_m(1.0, 1.0, alpha, 0.1).expect("fits");
+        assert!((dp - 1.0).abs() < 1e-12);
+        // Clockwise turn flips the sign of the correcting α.
+        let dp = pursuit_circle_radius_m(1.0, -1.0, -alpha, 0.1).expect("fits");
+        assert!((dp - 1.0).abs() < 1e-12);
+        assert!(pursuit_circle_radius_m(0.1, 1.0, 0.0, 0.5).is_none());
+    }
+
+    #[test]
+    fn circle_fit_recovers_radius() {
+        let mut f = CircleFit::default();
+        for k in 0..100 {
+            let a = 0.05 * f64::from(k);
+            f.push(3.0 + 2.0 * a.cos(), -1.0 + 2.0 * a.sin());
+        }
+        assert!((f.radius().expect("fit") - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn path_distance_to_a_polyline() {
+        let mut p = PathHistory { points: vec![], min_step_m: 0.01 };
+        for k in 0..=10 {
+            p.push(f64::from(k) * 0.1, 0.0);
+        }
+        assert!((p.distance(0.55, 0.3, 10.0, (1.0, 0.0)) - 0.3).abs() < 1e-12);
+    }
+}
