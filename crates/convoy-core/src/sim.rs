@@ -135,6 +135,11 @@ impl Simulation {
         &self.poses
     }
 
+    /// Moves robots by hand (a test's initial errors, a plant's reset).
+    pub fn poses_mut(&mut self) -> &mut [Pose] {
+        &mut self.poses
+    }
+
     /// The samples of the last [`Simulation::advance`]: the state it started
     /// from and the commands it applied, leader first.
     pub fn samples(&self) -> &[RobotSample] {

@@ -1,0 +1,297 @@
+//! Stage two: from the raw launch file to the core's validated parameters.
+//! Every check names the key it refuses and the allowed range.
+
+use crate::raw::{
+    RawConfig, RawFilter, RawGains, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNoise, RawTrajectory,
+};
+use crate::{ConfigError, LaunchConfig, Result};
+use convoy_core::{
+    CoreError, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, Pose, Segment,
+    Trajectory,
+};
+use std::path::Path;
+
+/// The most robots a launch file may ask for.
+pub const MAX_ROBOTS: i64 = 100_000;
+
+struct Checker<'a> {
+    file: &'a Path,
+}
+
+impl Checker<'_> {
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid { file: self.file.into(), key: key.into(), message: message.into() }
+    }
+
+    /// Maps a core error onto the key it came from.
+    fn core(&self, prefix: &str, e: CoreError) -> ConfigError {
+        match e {
+            CoreError::OutOfRange { name, value, allowed } => {
+                self.err(format!("{prefix}{name}"), format!("{value} is out of range; allowed {allowed}"))
+            }
+            other => self.err(prefix.trim_end_matches('.'), other.to_string()),
+        }
+    }
+
+    fn finite(&self, key: &str, v: f64) -> Result<f64> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("{v} is not a finite number")))
+        }
+    }
+
+    fn range(&self, key: &str, v: f64, lo: f64, hi: f64, open_low: bool, allowed: &str) -> Result<f64> {
+        let v = self.finite(key, v)?;
+        let low_ok = if open_low { v > lo } else { v >= lo };
+        if low_ok && v <= hi {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("{v} is out of range; allowed {allowed}")))
+        }
+    }
+
+    fn required<T: Copy>(&self, key: &str, v: Option<T>, why: &str) -> Result<T> {
+        v.ok_or_else(|| self.err(key, format!("missing: required {why}")))
+    }
+}
+
+/// Validates a parsed launch file.
+pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
+    let c = Checker { file };
+    if raw.name.trim().is_empty() {
+        return Err(c.err("name", "must not be empty"));
+    }
+    let duration_secs = c.range("duration_secs", raw.duration_secs, 0.0, 1.0e6, true, "(0, 1e6] s")?;
+    let rate_hz = c.range("rate_hz", raw.rate_hz, 0.0, 10_000.0, true, "(0, 10000] Hz")?;
+    if !(2..=MAX_ROBOTS).contains(&raw.robots) {
+        return Err(c.err("robots", format!("{} is out of range; allowed 2 to {MAX_ROBOTS} (R0 is the leader)", raw.robots)));
+    }
+    let spacing_m = c.range("spacing_m", raw.spacing_m, 0.0, 1000.0, true, "(0, 1000] m")?;
+    let transient_secs = match raw.transient_secs {
+        Some(t) => c.range("transient_secs", t, 0.0, duration_secs, false, "[0, duration_secs] s")?,
+        None => duration_secs / 3.0,
+    };
+    let initial = Pose::new(
+        c.range("initial.x_m", raw.initial.x_m, -1.0e6, 1.0e6, false, "[-1e6, 1e6] m")?,
+        c.range("initial.y_m", raw.initial.y_m, -1.0e6, 1.0e6, false, "[-1e6, 1e6] m")?,
+        c.range("initial.theta_rad", raw.initial.theta_rad, -1.0e3, 1.0e3, false, "[-1000, 1000] rad")?,
+    );
+    let leader = leader(&c, &raw.leader)?;
+    let leader_limits = limits(&c, "leader.limits.", &raw.leader.limits.unwrap_or_default())?;
+
+    let f = &raw.followers;
+    let follower_count = (raw.robots - 1) as usize;
+    let mut seen = vec![false; follower_count + 1];
+    for (n, o) in f.overrides.iter().enumerate() {
+        let key = format!("followers.overrides[{n}].robot");
+        if o.robot < 1 || o.robot >= raw.robots {
+            return Err(c.err(key, format!("{} is out of range; allowed 1 to {} (a follower)", o.robot, raw.robots - 1)));
+        }
+        if std::mem::replace(&mut seen[o.robot as usize], true) {
+            return Err(c.err(key, format!("robot {} is overridden twice", o.robot)));
+        }
+    }
+    let mut followers = Vec::with_capacity(follower_count);
+    for robot in 1..=follower_count {
+        let found = f.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
+        let (prefix, law, alpha, k, pn_max, gains, noise, filter, lim) = match found {
+            None => (
+                "followers.".to_string(),
+                f.law,
+                f.alpha_rad,
+                f.k,
+                f.pn_max_deviation_rad,
+                f.gains.unwrap_or_default(),
+                f.noise.unwrap_or_default(),
+                f.filter.unwrap_or_default(),
+                f.limits.unwrap_or_default(),
+            ),
+            Some((n, o)) => (
+                format!("followers.overrides[{n}]."),
+                o.law.unwrap_or(f.law),
+                o.alpha_rad.or(f.alpha_rad),
+                o.k.or(f.k),
+                o.pn_max_deviation_rad.or(f.pn_max_deviation_rad),
+                f.gains.unwrap_or_default().merged(&o.gains.unwrap_or_default()),
+                f.noise.unwrap_or_default().merged(&o.noise.unwrap_or_default()),
+                f.filter.unwrap_or_default().merged(&o.filter.unwrap_or_default()),
+                f.limits.unwrap_or_default().merged(&o.limits.unwrap_or_default()),
+            ),
+        };
+        let law = match law {
+            RawLaw::VelocityPursuit => Law::VelocityPursuit,
+            RawLaw::DeviatedPursuit => Law::DeviatedPursuit {
+                alpha_rad: c.required(&format!("{prefix}alpha_rad"), alpha, "for deviated_pursuit, in [-0.17453, 0.17453] rad")?,
+            },
+            RawLaw::ProportionalNavigation => Law::ProportionalNavigation {
+                k: c.required(&format!("{prefix}k"), k, "for proportional_navigation, in (1, 1.1]")?,
+            },
+        };
+        let mut law_params = LawParams {
+            law,
+            spacing_m,
+            gains: gains_of(&gains),
+            pn_max_deviation_rad: LawParams::DEFAULT_PN_MAX_DEVIATION_RAD,
+        };
+        if let Some(m) = pn_max {
+            law_params.pn_max_deviation_rad = m;
+        }
+        law_params.validate().map_err(|e| c.core(&gain_prefix(&prefix, &e), e))?;
+        let noise = noise_of(&c, &format!("{prefix}noise."), &noise)?;
+        let filter = filter_of(&c, &format!("{prefix}filter."), &filter, &noise)?;
+        let limits = limits(&c, &format!("{prefix}limits."), &lim)?;
+        followers.push(FollowerParams { law: law_params, noise, filter, limits });
+    }
+
+    Ok(LaunchConfig {
+        file: file.into(),
+        name: raw.name.clone(),
+        description: raw.description.clone(),
+        duration_secs,
+        rate_hz,
+        transient_secs,
+        spacing_m,
+        seed: raw.seed.unwrap_or(0),
+        initial,
+        leader,
+        leader_limits,
+        followers,
+    })
+}
+
+/// Gains live one level down in the file.
+fn gain_prefix(prefix: &str, e: &CoreError) -> String {
+    match e {
+        CoreError::OutOfRange { name, .. } if name.starts_with("k_") => format!("{prefix}gains."),
+        CoreError::OutOfRange { name: "spacing_m", .. } => String::new(),
+        _ => prefix.to_string(),
+    }
+}
+
+fn gains_of(g: &RawGains) -> Gains {
+    Gains {
+        k_theta_per_s: g.k_theta_per_s.unwrap_or(Gains::DEFAULT.k_theta_per_s),
+        k_r_per_s: g.k_r_per_s.unwrap_or(Gains::DEFAULT.k_r_per_s),
+    }
+}
+
+fn leader(c: &Checker, l: &RawLeader) -> Result<Option<Trajectory>> {
+    let name = match l.trajectory {
+        RawTrajectory::Circle => "circle",
+        RawTrajectory::Sinusoid => "sinusoid",
+        RawTrajectory::Spiral => "spiral",
+        RawTrajectory::Segments => "segments",
+        RawTrajectory::External => "external",
+    };
+    let allowed: &[&str] = match l.trajectory {
+        RawTrajectory::Circle => &["v_mps", "omega_radps"],
+        RawTrajectory::Sinusoid => &["v_mps", "amplitude_rad", "period_secs"],
+        RawTrajectory::Spiral => &["v_mps", "curvature_per_m", "curvature_rate_per_s"],
+        RawTrajectory::Segments => &["v_mps", "segments"],
+        RawTrajectory::External => &[],
+    };
+    let given = [
+        ("v_mps", l.v_mps.is_some()),
+        ("omega_radps", l.omega_radps.is_some()),
+        ("amplitude_rad", l.amplitude_rad.is_some()),
+        ("period_secs", l.period_secs.is_some()),
+        ("curvature_per_m", l.curvature_per_m.is_some()),
+        ("curvature_rate_per_s", l.curvature_rate_per_s.is_some()),
+        ("segments", l.segments.is_some()),
+    ];
+    for (key, present) in given {
+        if present && !allowed.contains(&key) {
+            return Err(c.err(format!("leader.{key}"), format!("does not apply to trajectory `{name}` (its keys: {})", allowed.join(", "))));
+        }
+    }
+    let need = |key: &str, v: Option<f64>| c.required(&format!("leader.{key}"), v, &format!("for trajectory `{name}`"));
+    let tr = match l.trajectory {
+        RawTrajectory::External => return Ok(None),
+        RawTrajectory::Circle => Trajectory::Circle { v_mps: need("v_mps", l.v_mps)?, omega_radps: need("omega_radps", l.omega_radps)? },
+        RawTrajectory::Sinusoid => Trajectory::Sinusoid {
+            v_mps: need("v_mps", l.v_mps)?,
+            amplitude_rad: need("amplitude_rad", l.amplitude_rad)?,
+            period_secs: need("period_secs", l.period_secs)?,
+        },
+        RawTrajectory::Spiral => Trajectory::Spiral {
+            v_mps: need("v_mps", l.v_mps)?,
+            curvature_per_m: need("curvature_per_m", l.curvature_per_m)?,
+            curvature_rate_per_s: need("curvature_rate_per_s", l.curvature_rate_per_s)?,
+        },
+        RawTrajectory::Segments => {
+            let raw = l.segments.as_ref().ok_or_else(|| c.err("leader.segments", "missing: required for trajectory `segments`"))?;
+            let mut segments = Vec::with_capacity(raw.len());
+            for (n, s) in raw.iter().enumerate() {
+                let key = format!("leader.segments[{n}]");
+                let seg = match (s.line_m, s.arc_radius_m, s.arc_angle_rad) {
+                    (Some(length_m), None, None) => Segment::Line { length_m },
+                    (None, Some(radius_m), Some(angle_rad)) => Segment::Arc { radius_m, angle_rad },
+                    _ => return Err(c.err(key, "a segment is either {line_m} or {arc_radius_m, arc_angle_rad}")),
+                };
+                let one = Trajectory::Segments { v_mps: 1.0, segments: vec![seg] };
+                one.validate().map_err(|e| c.core(&format!("{key}."), e))?;
+                segments.push(seg);
+            }
+            Trajectory::Segments { v_mps: need("v_mps", l.v_mps)?, segments }
+        }
+    };
+    tr.validate().map_err(|e| c.core("leader.", e))?;
+    Ok(Some(tr))
+}
+
+fn noise_of(c: &Checker, prefix: &str, n: &RawNoise) -> Result<NoiseParams> {
+    let kind = n.los.unwrap_or(RawLosNoise::None);
+    let key = |k: &str| format!("{prefix}{k}");
+    let los = match kind {
+        RawLosNoise::None => {
+            for (k, v) in [("los_std_rad", n.los_std_rad), ("los_factor", n.los_factor)] {
+                if v.is_some() {
+                    return Err(c.err(key(k), "given but `los` is none; set `los: random` or `los: proportional`"));
+                }
+            }
+            LosNoise::None
+        }
+        RawLosNoise::Random => LosNoise::Random {
+            std_rad: c.range(&key("los_std_rad"), c.required(&key("los_std_rad"), n.los_std_rad, "for `los: random`")?, 0.0, 1.0, false, "[0, 1] rad")?,
+        },
+        RawLosNoise::Proportional => LosNoise::Proportional {
+            factor: c.range(&key("los_factor"), c.required(&key("los_factor"), n.los_factor, "for `los: proportional`")?, -1.0, 1.0, false, "[-1, 1]")?,
+        },
+    };
+    Ok(NoiseParams {
+        los,
+        speed_std_mps: c.range(&key("speed_std_mps"), n.speed_std_mps.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] m/s")?,
+        heading_std_rad: c.range(&key("heading_std_rad"), n.heading_std_rad.unwrap_or(0.0), 0.0, 1.0, false, "[0, 1] rad")?,
+    })
+}
+
+fn filter_of(c: &Checker, prefix: &str, f: &RawFilter, noise: &NoiseParams) -> Result<Option<FilterParams>> {
+    if !f.enabled.unwrap_or(false) {
+        return Ok(None);
+    }
+    let mut p = FilterParams::for_noise(noise);
+    if let Some(q) = f.process_noise_m2ps3 {
+        p.process_noise_m2ps3 = q;
+    }
+    if let Some(r) = f.range_std_m {
+        p.range_std_m = r;
+    }
+    p.validate().map_err(|e| c.core(prefix, e))?;
+    Ok(Some(p))
+}
+
+fn limits(c: &Checker, prefix: &str, l: &RawLimits) -> Result<Limits> {
+    let one = |k: &str, v: Option<f64>, hi: f64, allowed: &str| -> Result<f64> {
+        match v {
+            None => Ok(f64::INFINITY),
+            Some(v) => c.range(&format!("{prefix}{k}"), v, 0.0, hi, true, allowed),
+        }
+    };
+    Ok(Limits {
+        v_max_mps: one("v_max_mps", l.v_max_mps, 100.0, "(0, 100] m/s")?,
+        omega_max_radps: one("omega_max_radps", l.omega_max_radps, 100.0, "(0, 100] rad/s")?,
+        accel_max_mps2: one("accel_max_mps2", l.accel_max_mps2, 1000.0, "(0, 1000] m/s²")?,
+        angular_accel_max_radps2: one("angular_accel_max_radps2", l.angular_accel_max_radps2, 1000.0, "(0, 1000] rad/s²")?,
+    })
+}

@@ -1,0 +1,202 @@
+//! `convoy sim` and `convoy check`.
+
+use anyhow::{Context, Result};
+use convoy_config::LaunchConfig;
+use convoy_core::{FollowerMetrics, MetricsAccumulator, Simulation};
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `convoy sim`.
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// The launch file.
+    pub config: PathBuf,
+    /// Where to write trajectory.csv and metrics.json.
+    #[arg(long, short, default_value = "out/sim")]
+    pub out: PathBuf,
+    /// Overrides the file's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Overrides the file's duration, seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// What metrics.json holds.
+#[derive(Debug, Serialize)]
+struct MetricsFile<'a> {
+    name: &'a str,
+    config: String,
+    robots: usize,
+    duration_secs: f64,
+    rate_hz: f64,
+    transient_secs: f64,
+    spacing_m: f64,
+    seed: u64,
+    leader: &'static str,
+    followers: &'a [FollowerMetrics],
+}
+
+pub fn run(args: &SimArgs) -> Result<()> {
+    let mut cfg = LaunchConfig::load(&args.config)?;
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration: {d} is out of range; allowed a positive number of seconds");
+        cfg.duration_secs = d;
+        cfg.transient_secs = cfg.transient_secs.min(d);
+    }
+    let spec = cfg.convoy_spec()?;
+    let mut sim = Simulation::new(spec, cfg.rate_hz).with_context(|| format!("{}", cfg.file.display()))?;
+    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(cfg.transient_secs));
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let csv_path = args.out.join("trajectory.csv");
+    let mut csv = BufWriter::new(File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?);
+    writeln!(csv, "t,robot,x,y,theta,v,omega")?;
+
+    let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
+    let mut progress = Progress::new(steps, cfg.robots(), args.quiet);
+    for k in 0..=steps {
+        sim.advance()?;
+        let t = k as f64 / cfg.rate_hz;
+        for (i, s) in sim.samples().iter().enumerate() {
+            writeln!(
+                csv,
+                "{t:.6},{i},{},{},{},{},{}",
+                s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
+            )?;
+        }
+        metrics.push(t, sim.samples());
+        progress.tick(k);
+    }
+    csv.flush()?;
+    progress.done();
+
+    let followers = metrics.finish();
+    let file = MetricsFile {
+        name: &cfg.name,
+        config: cfg.file.display().to_string(),
+        robots: cfg.robots(),
+        duration_secs: cfg.duration_secs,
+        rate_hz: cfg.rate_hz,
+        transient_secs: cfg.transient_secs,
+        spacing_m: cfg.spacing_m,
+        seed: cfg.seed,
+        leader: sim.spec().leader.name(),
+        followers: &followers,
+    };
+    let json_path = args.out.join("metrics.json");
+    let mut json = serde_json::to_string_pretty(&file)?;
+    json.push('\n');
+    std::fs::write(&json_path, json).with_context(|| format!("writing {}", json_path.display()))?;
+    if !args.quiet {
+        print_summary(&cfg, &followers, &args.out);
+    }
+    Ok(())
+}
+
+pub fn check(configs: &[PathBuf]) -> Result<()> {
+    let mut failed = 0;
+    for path in configs {
+        match LaunchConfig::load(path) {
+            Ok(cfg) => println!(
+                "ok  {}: {} robots, leader {}, {} s at {} Hz",
+                path.display(),
+                cfg.robots(),
+                cfg.leader.as_ref().map_or("external", |t| t.name()),
+                cfg.duration_secs,
+                cfg.rate_hz
+            ),
+            Err(e) => {
+                eprintln!("error: {e}");
+                failed += 1;
+            }
+        }
+    }
+    anyhow::ensure!(failed == 0, "{failed} of {} launch files are invalid", configs.len());
+    Ok(())
+}
+
+fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) {
+    println!(
+        "convoy sim: {} | {} robots, d = {} m, {} s at {} Hz, seed {} | metrics after {} s",
+        cfg.name,
+        cfg.robots(),
+        cfg.spacing_m,
+        cfg.duration_secs,
+        cfg.rate_hz,
+        cfg.seed,
+        cfg.transient_secs
+    );
+    println!(
+        "{:<5} {:<24} {:>12} {:>12} {:>12} {:>10} {:>10} {:>9} {:>11} {:>9}",
+        "robot", "law", "spacing rms", "spacing max", "heading rms", "path rms", "path max", "radius", "closed form", "saturated"
+    );
+    let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
+    for m in followers {
+        println!(
+            "R{:<4} {:<24} {:>10.5} m {:>10.5} m {:>8.5} rad {:>8.5} m {:>8.5} m {:>9} {:>11} {:>9}",
+            m.robot,
+            m.law,
+            m.spacing_error_rms_m,
+            m.spacing_error_max_m,
+            m.heading_error_rms_rad,
+            m.path_error_rms_m,
+            m.path_error_max_m,
+            opt(m.steady_state_radius_m),
+            opt(m.closed_form_radius_m),
+            m.saturated_commands
+        );
+    }
+    println!("wrote {0}/trajectory.csv and {0}/metrics.json", out.display());
+}
+
+/// Progress on stderr for long runs: a live line on a terminal, a line per
+/// 10% otherwise.
+struct Progress {
+    steps: u64,
+    enabled: bool,
+    tty: bool,
+    next_tenth: u64,
+}
+
+impl Progress {
+    /// Runs below this many robot-steps finish too fast to need progress.
+    const LONG_RUN_ROBOT_STEPS: u64 = 2_000_000;
+
+    fn new(steps: u64, robots: usize, quiet: bool) -> Self {
+        Self {
+            steps: steps.max(1),
+            enabled: !quiet && steps.saturating_mul(robots as u64) >= Self::LONG_RUN_ROBOT_STEPS,
+            tty: std::io::stderr().is_terminal(),
+            next_tenth: 1,
+        }
+    }
+
+    fn tick(&mut self, k: u64) {
+        if !self.enabled {
+            return;
+        }
+        let tenth = k * 10 / self.steps;
+        if tenth >= self.next_tenth {
+            self.next_tenth = tenth + 1;
+            if self.tty {
+                eprint!("\rsimulating: {:>3}%", tenth * 10);
+            } else {
+                eprintln!("simulating: {:>3}%", tenth * 10);
+            }
+        }
+    }
+
+    fn done(&self) {
+        if self.enabled && self.tty {
+            eprintln!();
+        }
+    }
+}
