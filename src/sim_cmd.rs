@@ -48,7 +48,10 @@ pub fn run(args: &SimArgs) -> Result<()> {
         cfg.seed = seed;
     }
     if let Some(d) = args.duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration: {d} is out of range; allowed a positive number of seconds");
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration: {d} is out of range; allowed a positive number of seconds"
+        );
         cfg.duration_secs = d;
         cfg.transient_secs = cfg.transient_secs.min(d);
     }
@@ -136,7 +139,16 @@ fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) 
     );
     println!(
         "{:<5} {:<24} {:>12} {:>12} {:>12} {:>10} {:>10} {:>9} {:>11} {:>9}",
-        "robot", "law", "spacing rms", "spacing max", "heading rms", "path rms", "path max", "radius", "closed form", "saturated"
+        "robot",
+        "law",
+        "spacing rms",
+        "spacing max",
+        "heading rms",
+        "path rms",
+        "path max",
+        "radius",
+        "closed form",
+        "saturated"
     );
     let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
     for m in followers {

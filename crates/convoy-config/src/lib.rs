@@ -100,8 +100,8 @@ impl LaunchConfig {
 
     /// Parses and validates launch-file text; `file` names it in errors.
     pub fn from_yaml_str(text: &str, file: &Path) -> Result<Self> {
-        let raw: raw::RawConfig = serde_yaml::from_str(text)
-            .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+        let raw: raw::RawConfig =
+            serde_yaml::from_str(text).map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
         validate::validate(&raw, file)
     }
 

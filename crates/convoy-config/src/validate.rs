@@ -1,9 +1,7 @@
 //! Stage two: from the raw launch file to the core's validated parameters.
 //! Every check names the key it refuses and the allowed range.
 
-use crate::raw::{
-    RawConfig, RawFilter, RawGains, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNoise, RawTrajectory,
-};
+use crate::raw::{RawConfig, RawFilter, RawGains, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNoise, RawTrajectory};
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
     CoreError, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, Pose, Segment,
@@ -26,6 +24,9 @@ impl Checker<'_> {
     /// Maps a core error onto the key it came from.
     fn core(&self, prefix: &str, e: CoreError) -> ConfigError {
         match e {
+            CoreError::OutOfRange { name, value, allowed } if !value.is_finite() => {
+                self.err(format!("{prefix}{name}"), format!("{value} is not a finite number; allowed {allowed}"))
+            }
             CoreError::OutOfRange { name, value, allowed } => {
                 self.err(format!("{prefix}{name}"), format!("{value} is out of range; allowed {allowed}"))
             }
@@ -65,7 +66,9 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
     let duration_secs = c.range("duration_secs", raw.duration_secs, 0.0, 1.0e6, true, "(0, 1e6] s")?;
     let rate_hz = c.range("rate_hz", raw.rate_hz, 0.0, 10_000.0, true, "(0, 10000] Hz")?;
     if !(2..=MAX_ROBOTS).contains(&raw.robots) {
-        return Err(c.err("robots", format!("{} is out of range; allowed 2 to {MAX_ROBOTS} (R0 is the leader)", raw.robots)));
+        return Err(
+            c.err("robots", format!("{} is out of range; allowed 2 to {MAX_ROBOTS} (R0 is the leader)", raw.robots))
+        );
     }
     let spacing_m = c.range("spacing_m", raw.spacing_m, 0.0, 1000.0, true, "(0, 1000] m")?;
     let transient_secs = match raw.transient_secs {
@@ -86,7 +89,9 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
     for (n, o) in f.overrides.iter().enumerate() {
         let key = format!("followers.overrides[{n}].robot");
         if o.robot < 1 || o.robot >= raw.robots {
-            return Err(c.err(key, format!("{} is out of range; allowed 1 to {} (a follower)", o.robot, raw.robots - 1)));
+            return Err(
+                c.err(key, format!("{} is out of range; allowed 1 to {} (a follower)", o.robot, raw.robots - 1))
+            );
         }
         if std::mem::replace(&mut seen[o.robot as usize], true) {
             return Err(c.err(key, format!("robot {} is overridden twice", o.robot)));
@@ -122,7 +127,11 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         let law = match law {
             RawLaw::VelocityPursuit => Law::VelocityPursuit,
             RawLaw::DeviatedPursuit => Law::DeviatedPursuit {
-                alpha_rad: c.required(&format!("{prefix}alpha_rad"), alpha, "for deviated_pursuit, in [-0.17453, 0.17453] rad")?,
+                alpha_rad: c.required(
+                    &format!("{prefix}alpha_rad"),
+                    alpha,
+                    "for deviated_pursuit, in [-0.17453, 0.17453] rad",
+                )?,
             },
             RawLaw::ProportionalNavigation => Law::ProportionalNavigation {
                 k: c.required(&format!("{prefix}k"), k, "for proportional_navigation, in (1, 1.1]")?,
@@ -202,13 +211,18 @@ fn leader(c: &Checker, l: &RawLeader) -> Result<Option<Trajectory>> {
     ];
     for (key, present) in given {
         if present && !allowed.contains(&key) {
-            return Err(c.err(format!("leader.{key}"), format!("does not apply to trajectory `{name}` (its keys: {})", allowed.join(", "))));
+            return Err(c.err(
+                format!("leader.{key}"),
+                format!("does not apply to trajectory `{name}` (its keys: {})", allowed.join(", ")),
+            ));
         }
     }
     let need = |key: &str, v: Option<f64>| c.required(&format!("leader.{key}"), v, &format!("for trajectory `{name}`"));
     let tr = match l.trajectory {
         RawTrajectory::External => return Ok(None),
-        RawTrajectory::Circle => Trajectory::Circle { v_mps: need("v_mps", l.v_mps)?, omega_radps: need("omega_radps", l.omega_radps)? },
+        RawTrajectory::Circle => {
+            Trajectory::Circle { v_mps: need("v_mps", l.v_mps)?, omega_radps: need("omega_radps", l.omega_radps)? }
+        }
         RawTrajectory::Sinusoid => Trajectory::Sinusoid {
             v_mps: need("v_mps", l.v_mps)?,
             amplitude_rad: need("amplitude_rad", l.amplitude_rad)?,
@@ -220,7 +234,10 @@ fn leader(c: &Checker, l: &RawLeader) -> Result<Option<Trajectory>> {
             curvature_rate_per_s: need("curvature_rate_per_s", l.curvature_rate_per_s)?,
         },
         RawTrajectory::Segments => {
-            let raw = l.segments.as_ref().ok_or_else(|| c.err("leader.segments", "missing: required for trajectory `segments`"))?;
+            let raw = l
+                .segments
+                .as_ref()
+                .ok_or_else(|| c.err("leader.segments", "missing: required for trajectory `segments`"))?;
             let mut segments = Vec::with_capacity(raw.len());
             for (n, s) in raw.iter().enumerate() {
                 let key = format!("leader.segments[{n}]");
@@ -253,16 +270,44 @@ fn noise_of(c: &Checker, prefix: &str, n: &RawNoise) -> Result<NoiseParams> {
             LosNoise::None
         }
         RawLosNoise::Random => LosNoise::Random {
-            std_rad: c.range(&key("los_std_rad"), c.required(&key("los_std_rad"), n.los_std_rad, "for `los: random`")?, 0.0, 1.0, false, "[0, 1] rad")?,
+            std_rad: c.range(
+                &key("los_std_rad"),
+                c.required(&key("los_std_rad"), n.los_std_rad, "for `los: random`")?,
+                0.0,
+                1.0,
+                false,
+                "[0, 1] rad",
+            )?,
         },
         RawLosNoise::Proportional => LosNoise::Proportional {
-            factor: c.range(&key("los_factor"), c.required(&key("los_factor"), n.los_factor, "for `los: proportional`")?, -1.0, 1.0, false, "[-1, 1]")?,
+            factor: c.range(
+                &key("los_factor"),
+                c.required(&key("los_factor"), n.los_factor, "for `los: proportional`")?,
+                -1.0,
+                1.0,
+                false,
+                "[-1, 1]",
+            )?,
         },
     };
     Ok(NoiseParams {
         los,
-        speed_std_mps: c.range(&key("speed_std_mps"), n.speed_std_mps.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] m/s")?,
-        heading_std_rad: c.range(&key("heading_std_rad"), n.heading_std_rad.unwrap_or(0.0), 0.0, 1.0, false, "[0, 1] rad")?,
+        speed_std_mps: c.range(
+            &key("speed_std_mps"),
+            n.speed_std_mps.unwrap_or(0.0),
+            0.0,
+            10.0,
+            false,
+            "[0, 10] m/s",
+        )?,
+        heading_std_rad: c.range(
+            &key("heading_std_rad"),
+            n.heading_std_rad.unwrap_or(0.0),
+            0.0,
+            1.0,
+            false,
+            "[0, 1] rad",
+        )?,
     })
 }
 
@@ -292,6 +337,11 @@ fn limits(c: &Checker, prefix: &str, l: &RawLimits) -> Result<Limits> {
         v_max_mps: one("v_max_mps", l.v_max_mps, 100.0, "(0, 100] m/s")?,
         omega_max_radps: one("omega_max_radps", l.omega_max_radps, 100.0, "(0, 100] rad/s")?,
         accel_max_mps2: one("accel_max_mps2", l.accel_max_mps2, 1000.0, "(0, 1000] m/s²")?,
-        angular_accel_max_radps2: one("angular_accel_max_radps2", l.angular_accel_max_radps2, 1000.0, "(0, 1000] rad/s²")?,
+        angular_accel_max_radps2: one(
+            "angular_accel_max_radps2",
+            l.angular_accel_max_radps2,
+            1000.0,
+            "(0, 1000] rad/s²",
+        )?,
     })
 }

@@ -108,12 +108,8 @@ impl LeaderFilter {
     pub fn update(&mut self, own: &Pose, m: &LeaderMeasurement, dt_secs: f64) -> LeaderObservation {
         let (sin_s, cos_s) = m.los_rad.sin_cos();
         let (sin_h, cos_h) = m.theta_rad.sin_cos();
-        let z = Vector4::new(
-            own.x_m + m.range_m * cos_s,
-            own.y_m + m.range_m * sin_s,
-            m.v_mps * cos_h,
-            m.v_mps * sin_h,
-        );
+        let z =
+            Vector4::new(own.x_m + m.range_m * cos_s, own.y_m + m.range_m * sin_s, m.v_mps * cos_h, m.v_mps * sin_h);
         let r = self.measurement_covariance(m, (sin_s, cos_s), (sin_h, cos_h));
         let (x, p) = match self.state {
             None => (z, r),

@@ -56,8 +56,7 @@ impl Relative {
     /// speeds and angles, never by differencing a noisy σ.
     #[inline]
     pub fn los_rate_radps(&self, v_leader_mps: f64, v_follower_mps: f64) -> f64 {
-        (v_leader_mps * self.delta_leader_rad.sin() - v_follower_mps * self.delta_follower_rad.sin())
-            / self.range_m
+        (v_leader_mps * self.delta_leader_rad.sin() - v_follower_mps * self.delta_follower_rad.sin()) / self.range_m
     }
 }
 

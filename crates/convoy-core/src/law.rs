@@ -87,13 +87,16 @@ impl Law {
     pub fn validate(&self) -> Result<()> {
         match *self {
             Law::VelocityPursuit => Ok(()),
-            Law::DeviatedPursuit { alpha_rad } => {
-                check_range("alpha_rad", alpha_rad, -ALPHA_MAX_RAD, ALPHA_MAX_RAD, false, "[-0.17453, 0.17453] rad (±10°)")
-                    .map(|_| ())
-            }
-            Law::ProportionalNavigation { k } => {
-                check_range("k", k, 1.0, K_MAX, true, "(1, 1.1]").map(|_| ())
-            }
+            Law::DeviatedPursuit { alpha_rad } => check_range(
+                "alpha_rad",
+                alpha_rad,
+                -ALPHA_MAX_RAD,
+                ALPHA_MAX_RAD,
+                false,
+                "[-0.17453, 0.17453] rad (±10°)",
+            )
+            .map(|_| ()),
+            Law::ProportionalNavigation { k } => check_range("k", k, 1.0, K_MAX, true, "(1, 1.1]").map(|_| ()),
         }
     }
 
@@ -263,7 +266,8 @@ impl Guidance {
             }
             rel = rel.with_los(own, leader.pose.theta_rad, los);
         }
-        if !(rel.range_m >= MIN_RANGE_M) {
+        // Also refuses a NaN range.
+        if rel.range_m.is_nan() || rel.range_m < MIN_RANGE_M {
             return Err(CoreError::RangeTooSmall { range_m: rel.range_m, min_m: MIN_RANGE_M });
         }
         let deviation_rad = match p.law {

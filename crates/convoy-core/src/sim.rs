@@ -97,12 +97,8 @@ impl Simulation {
         }
         let poses = spec.initial_poses();
         let n = poses.len();
-        let followers = spec
-            .followers
-            .iter()
-            .enumerate()
-            .map(|(i, p)| Follower::new(*p, robot_seed(spec.seed, i + 1)))
-            .collect();
+        let followers =
+            spec.followers.iter().enumerate().map(|(i, p)| Follower::new(*p, robot_seed(spec.seed, i + 1))).collect();
         Ok(Self {
             dt_secs: 1.0 / rate_hz,
             step: 0,
@@ -168,9 +164,9 @@ impl Simulation {
             };
             // The leader's sample this step holds its command from t; its pose
             // in `poses` is still the one at t (integration comes last).
-            let out = self.followers[i - 1].command(&self.poses[i], &leader, dt).map_err(|e| {
-                CoreError::InFollower { robot: i, time_secs: t, source: Box::new(e) }
-            })?;
+            let out = self.followers[i - 1]
+                .command(&self.poses[i], &leader, dt)
+                .map_err(|e| CoreError::InFollower { robot: i, time_secs: t, source: Box::new(e) })?;
             self.outputs[i] = Some(out);
             let limits = self.spec.followers[i - 1].limits;
             self.apply(i, out.law.command, &limits);

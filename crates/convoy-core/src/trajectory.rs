@@ -130,7 +130,14 @@ impl Trajectory {
                         }
                         Segment::Arc { radius_m, angle_rad } => {
                             check_range("radius_m", radius_m, 0.0, 1.0e6, true, "(0, 1e6] m")?;
-                            check_range("angle_rad", angle_rad.abs(), 0.0, 100.0 * TAU, true, "non-zero, |angle| ≤ 200π rad")?;
+                            check_range(
+                                "angle_rad",
+                                angle_rad.abs(),
+                                0.0,
+                                100.0 * TAU,
+                                true,
+                                "non-zero, |angle| ≤ 200π rad",
+                            )?;
                         }
                     }
                 }

@@ -4,17 +4,14 @@
 mod common;
 
 use convoy_core::{
-    ConvoySpec, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, Pose,
-    Simulation, Trajectory,
+    ConvoySpec, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, Pose, Simulation,
+    Trajectory,
 };
 
 fn noisy_mixed_convoy(seed: u64) -> ConvoySpec {
     let noise = NoiseParams { los: LosNoise::Random { std_rad: 0.05 }, speed_std_mps: 0.02, heading_std_rad: 0.01 };
-    let laws = [
-        Law::VelocityPursuit,
-        Law::DeviatedPursuit { alpha_rad: -0.05 },
-        Law::ProportionalNavigation { k: 1.02 },
-    ];
+    let laws =
+        [Law::VelocityPursuit, Law::DeviatedPursuit { alpha_rad: -0.05 }, Law::ProportionalNavigation { k: 1.02 }];
     let followers = laws
         .iter()
         .enumerate()
@@ -41,7 +38,9 @@ fn trace(seed: u64) -> Vec<u64> {
     for _ in 0..3000 {
         sim.advance().expect("runs");
         for s in sim.samples() {
-            bits.extend([s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps].map(f64::to_bits));
+            bits.extend(
+                [s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps].map(f64::to_bits),
+            );
         }
     }
     bits

@@ -37,10 +37,7 @@ fn a_stopping_leader_brings_the_convoy_to_rest_at_distance_d() {
     let d = 0.5;
     let leader = Trajectory::Segments {
         v_mps: 1.0,
-        segments: vec![
-            Segment::Arc { radius_m: 3.0, angle_rad: 1.0 },
-            Segment::Line { length_m: 4.0 },
-        ],
+        segments: vec![Segment::Arc { radius_m: 3.0, angle_rad: 1.0 }, Segment::Line { length_m: 4.0 }],
     };
     let mut spec = convoy(5, d, leader.clone(), Law::VelocityPursuit, Gains::DEFAULT);
     // Followers that cannot stop at once overshoot and must back off.
@@ -51,8 +48,8 @@ fn a_stopping_leader_brings_the_convoy_to_rest_at_distance_d() {
     let mut sim = Simulation::new(spec, rate).expect("valid");
     let stop_secs = leader.end_secs().expect("ends");
     let mut heading_at_stop = None;
-    let mut sign_changes = vec![0u32; 5];
-    let mut last_sign = vec![0.0_f64; 5];
+    let mut sign_changes = [0u32; 5];
+    let mut last_sign = [0.0_f64; 5];
     for _ in 0..(40.0 * rate) as u64 {
         sim.advance().expect("runs");
         if sim.time_secs() < stop_secs + 0.5 {

@@ -4,8 +4,8 @@
 mod common;
 
 use convoy_core::{
-    ConvoySpec, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, MetricsAccumulator,
-    NoiseParams, Pose, Simulation, Trajectory,
+    ConvoySpec, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, MetricsAccumulator, NoiseParams,
+    Pose, Simulation, Trajectory,
 };
 
 struct Run {

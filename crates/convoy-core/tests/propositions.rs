@@ -6,8 +6,8 @@ mod common;
 
 use common::deterministic_runner;
 use convoy_core::{
-    wrap_to_pi, ConvoySpec, FollowerParams, Gains, Guidance, Law, LawParams, LeaderObservation, Limits, Pose,
-    Segment, Simulation, Trajectory, ALPHA_MAX_RAD,
+    wrap_to_pi, ConvoySpec, FollowerParams, Gains, Guidance, Law, LawParams, LeaderObservation, Limits, Pose, Segment,
+    Simulation, Trajectory, ALPHA_MAX_RAD,
 };
 use proptest::prelude::*;
 use std::f64::consts::PI;

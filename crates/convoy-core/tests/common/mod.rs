@@ -4,8 +4,8 @@
 #![allow(dead_code)]
 
 use convoy_core::{
-    ConvoySpec, FollowerMetrics, FollowerParams, Gains, Law, LawParams, Limits, MetricsAccumulator, Pose,
-    Simulation, Trajectory,
+    ConvoySpec, FollowerMetrics, FollowerParams, Gains, Law, LawParams, Limits, MetricsAccumulator, Pose, Simulation,
+    Trajectory,
 };
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
