@@ -1,0 +1,156 @@
+//! The ROS environment: which domain, and which networks DDS may use.
+//!
+//! | variable | meaning |
+//! | --- | --- |
+//! | `ROS_DOMAIN_ID` | DDS domain, 0 to 232; default 0 |
+//! | `ROS_AUTOMATIC_DISCOVERY_RANGE` | `LOCALHOST` (loopback only), `SUBNET` (default), `OFF`, `SYSTEM_DEFAULT` |
+//! | `ROS_LOCALHOST_ONLY` | the older switch: `1` means `LOCALHOST` |
+//! | `CONVOY_NETWORK_ADDRESS` | with `SUBNET`: the one local IP address to use on a host with several networks |
+//!
+//! ros2-client's `Context::new()` always joins domain 0, so the context is
+//! built from a RustDDS participant made here.
+
+use crate::{Result, RosError};
+use ros2_client::Context;
+use rustdds::DomainParticipantBuilder;
+use std::net::{IpAddr, Ipv4Addr};
+
+/// How far discovery reaches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// This host only: DDS is confined to the loopback interface.
+    Localhost,
+    /// The local networks (optionally one chosen address).
+    Subnet,
+    /// No automatic discovery beyond this host; treated as `Localhost`.
+    Off,
+    /// Whatever the middleware does by default (all interfaces).
+    SystemDefault,
+}
+
+/// The environment a node runs in.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RosEnv {
+    /// The DDS domain.
+    pub domain_id: u16,
+    /// How far discovery reaches.
+    pub range: DiscoveryRange,
+    /// The one address to use, if given.
+    pub address: Option<IpAddr>,
+}
+
+/// The largest domain id that maps to valid UDP ports on Linux.
+pub const MAX_DOMAIN_ID: u16 = 232;
+
+impl RosEnv {
+    /// Reads the process environment.
+    pub fn from_env() -> Result<Self> {
+        Self::from_lookup(|k| std::env::var(k).ok())
+    }
+
+    /// Reads variables through `lookup` (for tests).
+    pub fn from_lookup(lookup: impl Fn(&str) -> Option<String>) -> Result<Self> {
+        let get = |k: &str| lookup(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
+        let domain_id = match get("ROS_DOMAIN_ID") {
+            None => 0,
+            Some(v) => v.parse::<u16>().ok().filter(|d| *d <= MAX_DOMAIN_ID).ok_or(RosError::Env {
+                var: "ROS_DOMAIN_ID",
+                value: v,
+                allowed: "an integer from 0 to 232",
+            })?,
+        };
+        let range = match get("ROS_AUTOMATIC_DISCOVERY_RANGE") {
+            Some(v) => match v.to_ascii_uppercase().as_str() {
+                "LOCALHOST" => DiscoveryRange::Localhost,
+                "SUBNET" => DiscoveryRange::Subnet,
+                "OFF" => DiscoveryRange::Off,
+                "SYSTEM_DEFAULT" => DiscoveryRange::SystemDefault,
+                _ => {
+                    return Err(RosError::Env {
+                        var: "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                        value: v,
+                        allowed: "LOCALHOST, SUBNET, OFF or SYSTEM_DEFAULT",
+                    })
+                }
+            },
+            None if get("ROS_LOCALHOST_ONLY").as_deref() == Some("1") => DiscoveryRange::Localhost,
+            None => DiscoveryRange::Subnet,
+        };
+        let address = match get("CONVOY_NETWORK_ADDRESS") {
+            None => None,
+            Some(v) => Some(v.parse::<IpAddr>().map_err(|_| RosError::Env {
+                var: "CONVOY_NETWORK_ADDRESS",
+                value: v,
+                allowed: "an IP address of this host",
+            })?),
+        };
+        Ok(Self { domain_id, range, address })
+    }
+
+    /// The addresses DDS is confined to, or `None` for every interface.
+    pub fn only_networks(&self) -> Option<Vec<IpAddr>> {
+        match self.range {
+            DiscoveryRange::Localhost | DiscoveryRange::Off => Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]),
+            DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => self.address.map(|a| vec![a]),
+        }
+    }
+
+    /// A ros2-client context on this domain, confined as the variables say.
+    pub fn context(&self) -> Result<Context> {
+        let mut builder = DomainParticipantBuilder::new(self.domain_id);
+        if let Some(addrs) = self.only_networks() {
+            builder = builder.with_only_networks(addrs);
+        }
+        let participant = builder
+            .build()
+            .map_err(|e| RosError::Create { what: format!("DDS participant on domain {}", self.domain_id), reason: format!("{e:?}") })?;
+        Context::from_domain_participant(participant)
+            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    fn env(pairs: &[(&str, &str)]) -> Result<RosEnv> {
+        let m: HashMap<String, String> = pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        RosEnv::from_lookup(|k| m.get(k).cloned())
+    }
+
+    #[test]
+    fn defaults_are_domain_0_on_the_subnet() {
+        let e = env(&[]).expect("ok");
+        assert_eq!((e.domain_id, e.range), (0, DiscoveryRange::Subnet));
+        assert_eq!(e.only_networks(), None);
+    }
+
+    #[test]
+    fn localhost_confines_to_loopback() {
+        for pairs in [&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")][..], &[("ROS_LOCALHOST_ONLY", "1")][..]] {
+            let e = env(pairs).expect("ok");
+            assert_eq!(e.only_networks(), Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]));
+        }
+        // The newer variable wins over the older one.
+        let e = env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_LOCALHOST_ONLY", "1")]).expect("ok");
+        assert_eq!(e.range, DiscoveryRange::Subnet);
+    }
+
+    #[test]
+    fn bad_values_name_the_variable() {
+        let err = env(&[("ROS_DOMAIN_ID", "300")]).expect_err("too big").to_string();
+        assert!(err.contains("ROS_DOMAIN_ID") && err.contains("232"), "{err}");
+        let err = env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LAN")]).expect_err("bad").to_string();
+        assert!(err.contains("ROS_AUTOMATIC_DISCOVERY_RANGE"), "{err}");
+        let err = env(&[("CONVOY_NETWORK_ADDRESS", "eth0")]).expect_err("bad").to_string();
+        assert!(err.contains("CONVOY_NETWORK_ADDRESS"), "{err}");
+    }
+
+    #[test]
+    fn a_chosen_address_confines_the_subnet() {
+        let e = env(&[("ROS_DOMAIN_ID", "7"), ("CONVOY_NETWORK_ADDRESS", "10.0.0.2")]).expect("ok");
+        assert_eq!(e.domain_id, 7);
+        assert_eq!(e.only_networks(), Some(vec!["10.0.0.2".parse().expect("ip")]));
+    }
+}

@@ -1,0 +1,78 @@
+//! The ROS 2 glue of convoy, on ros2-client's DDS backend: the context
+//! (domain and network confinement from the ROS environment variables), the
+//! QoS profiles, the topic and node names, time stamps, the message types
+//! that mirror `msgs/` field by field with their conversions to the core's
+//! types, and the follower's ROS parameters.
+//!
+//! The core stays free of all of it; the nodes in the `convoy` binary join
+//! the two.
+//!
+//! ```
+//! use convoy_core::{Command, Pose};
+//! use convoy_ros::{msg, names};
+//!
+//! let twist = msg::Twist::from_command(Command::new(0.5, -0.2));
+//! assert_eq!(twist.to_command()?, Command::new(0.5, -0.2));
+//! let odom = msg::Odometry::from_state(3, &Pose::new(1.0, 2.0, 0.3), Command::STOP, msg::Time::from_nanos(1));
+//! assert_eq!(odom.child_frame_id, "robot3/base_link");
+//! assert_eq!(names::odom_topic(3), "/robot3/odom");
+//! # Ok::<(), convoy_ros::RosError>(())
+//! ```
+
+#![deny(missing_docs)]
+
+pub mod args;
+pub mod env;
+pub mod msg;
+pub mod names;
+pub mod params;
+pub mod qos;
+
+use thiserror::Error;
+
+pub use env::{DiscoveryRange, RosEnv};
+
+/// What the ROS layer can refuse.
+#[derive(Debug, Error)]
+pub enum RosError {
+    /// An environment variable has a value we cannot use.
+    #[error("environment variable {var}={value:?} is invalid: allowed {allowed}")]
+    Env {
+        /// The variable.
+        var: &'static str,
+        /// Its value.
+        value: String,
+        /// What is allowed.
+        allowed: &'static str,
+    },
+    /// ros2-client or RustDDS refused to create something.
+    #[error("cannot create {what}: {reason}")]
+    Create {
+        /// What.
+        what: String,
+        /// Why.
+        reason: String,
+    },
+    /// A message carried a value that must never reach a robot's state.
+    #[error("{topic_field} is not finite ({value})")]
+    NonFinite {
+        /// Which field.
+        topic_field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A command-line ROS argument is malformed or unknown.
+    #[error("--ros-args: {0}")]
+    RosArgs(String),
+    /// A parameter value is refused.
+    #[error("parameter {name}: {reason}")]
+    Parameter {
+        /// The parameter.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The ROS layer's result type.
+pub type Result<T, E = RosError> = std::result::Result<T, E>;

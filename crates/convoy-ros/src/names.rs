@@ -1,0 +1,55 @@
+//! Node, topic, frame and service names, following ROS conventions.
+
+/// The plant's node name.
+pub const PLANT_NODE: &str = "plant";
+/// The scripted leader's node name.
+pub const LEADER_NODE: &str = "leader";
+/// The launcher's monitoring node name.
+pub const MONITOR_NODE: &str = "convoy_launch";
+/// The odometry frame every pose is in.
+pub const ODOM_FRAME: &str = "odom";
+/// Simulated time, when the plant runs on it.
+pub const CLOCK_TOPIC: &str = "/clock";
+/// The plant's reset service (std_srvs/Empty), as turtlesim's.
+pub const RESET_SERVICE: &str = "/reset";
+
+/// The node name of follower `i` (i ≥ 1).
+pub fn follower_node(i: usize) -> String {
+    format!("follower_{i}")
+}
+
+/// The velocity command topic of robot `i`.
+pub fn cmd_vel_topic(i: usize) -> String {
+    format!("/robot{i}/cmd_vel")
+}
+
+/// The odometry topic of robot `i`.
+pub fn odom_topic(i: usize) -> String {
+    format!("/robot{i}/odom")
+}
+
+/// The body frame of robot `i`.
+pub fn base_frame(i: usize) -> String {
+    format!("robot{i}/base_link")
+}
+
+/// Splits an absolute topic name into ros2-client's (namespace, base name).
+pub fn split(topic: &str) -> (&str, &str) {
+    match topic.rfind('/') {
+        Some(0) | None => ("/", topic.trim_start_matches('/')),
+        Some(i) => (&topic[..i], &topic[i + 1..]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_follow_ros_conventions() {
+        assert_eq!(cmd_vel_topic(0), "/robot0/cmd_vel");
+        assert_eq!(follower_node(4), "follower_4");
+        assert_eq!(split("/robot2/odom"), ("/robot2", "odom"));
+        assert_eq!(split("/clock"), ("/", "clock"));
+    }
+}

@@ -1,0 +1,264 @@
+//! A follower's ROS 2 parameters: what `--ros-args -p name:=value`, the
+//! launch file and the parameter services (rclpy's parameter client,
+//! `ros2 param`) read and set.
+//!
+//! | parameter | type | unit | default |
+//! | --- | --- | --- | --- |
+//! | `law` | string | | `velocity_pursuit` (`deviated_pursuit`, `proportional_navigation`) |
+//! | `spacing_m` | double | m | from the launch file |
+//! | `alpha_rad` | double | rad | 0.0, in [−0.17453, 0.17453] |
+//! | `k` | double | | 1.05, in (1, 1.1] |
+//! | `pn_max_deviation_rad` | double | rad | 0.17453 |
+//! | `k_theta_per_s`, `k_r_per_s` | double | 1/s | 1.0, in [0, 50] |
+//! | `filter_enabled` | bool | | false |
+//! | `filter_process_noise_m2ps3` | double | m²/s³ | 0.5 |
+//! | `filter_range_std_m` | double | m | 0.005 |
+//! | `noise_los` | string | | `none` (`random`, `proportional`) |
+//! | `noise_los_std_rad`, `noise_los_factor` | double | rad, – | 0.0 |
+//! | `noise_speed_std_mps`, `noise_heading_std_rad` | double | m/s, rad | 0.0 |
+//! | `stale_timeout_secs` | double | s | 0.3, in (0, 10] |
+//!
+//! Every value is checked by the core's own validation before it is taken:
+//! a bad value is refused with the reason, a good one takes effect on the
+//! next control cycle.
+
+use convoy_core::{FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams};
+use ros2_client::ParameterValue;
+
+/// Every parameter name, in the order they are declared.
+pub const FOLLOWER_PARAMETERS: &[&str] = &[
+    "law",
+    "spacing_m",
+    "alpha_rad",
+    "k",
+    "pn_max_deviation_rad",
+    "k_theta_per_s",
+    "k_r_per_s",
+    "filter_enabled",
+    "filter_process_noise_m2ps3",
+    "filter_range_std_m",
+    "noise_los",
+    "noise_los_std_rad",
+    "noise_los_factor",
+    "noise_speed_std_mps",
+    "noise_heading_std_rad",
+    "stale_timeout_secs",
+];
+
+/// The default staleness timeout of a leader's odometry, seconds.
+pub const DEFAULT_STALE_TIMEOUT_SECS: f64 = 0.3;
+
+/// A follower's settings as flat parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowerSettings {
+    /// The law's launch-file name.
+    pub law: String,
+    /// d, metres.
+    pub spacing_m: f64,
+    /// α, radians (deviated pursuit).
+    pub alpha_rad: f64,
+    /// K (proportional navigation).
+    pub k: f64,
+    /// PN's deviation limit, radians.
+    pub pn_max_deviation_rad: f64,
+    /// k_θ, 1/s.
+    pub k_theta_per_s: f64,
+    /// k_r, 1/s.
+    pub k_r_per_s: f64,
+    /// The Kalman filter on the leader.
+    pub filter_enabled: bool,
+    /// Its process noise, m²/s³.
+    pub filter_process_noise_m2ps3: f64,
+    /// Its range noise, metres.
+    pub filter_range_std_m: f64,
+    /// `none`, `random` or `proportional`.
+    pub noise_los: String,
+    /// Random bearing noise, radians.
+    pub noise_los_std_rad: f64,
+    /// Proportional bearing noise factor.
+    pub noise_los_factor: f64,
+    /// Leader speed noise, m/s.
+    pub noise_speed_std_mps: f64,
+    /// Leader heading noise, radians.
+    pub noise_heading_std_rad: f64,
+    /// Leader odometry older than this is stale, seconds.
+    pub stale_timeout_secs: f64,
+    /// The robot's limits (applied by the plant; not a parameter here).
+    pub limits: Limits,
+}
+
+impl FollowerSettings {
+    /// The settings of a validated follower.
+    pub fn from_params(p: &FollowerParams) -> Self {
+        let (alpha_rad, k) = match p.law.law {
+            Law::VelocityPursuit => (0.0, 1.05),
+            Law::DeviatedPursuit { alpha_rad } => (alpha_rad, 1.05),
+            Law::ProportionalNavigation { k } => (0.0, k),
+        };
+        let (noise_los, noise_los_std_rad, noise_los_factor) = match p.noise.los {
+            LosNoise::None => ("none", 0.0, 0.0),
+            LosNoise::Random { std_rad } => ("random", std_rad, 0.0),
+            LosNoise::Proportional { factor } => ("proportional", 0.0, factor),
+        };
+        let filter = p.filter.unwrap_or_else(|| FilterParams::for_noise(&p.noise));
+        Self {
+            law: p.law.law.name().into(),
+            spacing_m: p.law.spacing_m,
+            alpha_rad,
+            k,
+            pn_max_deviation_rad: p.law.pn_max_deviation_rad,
+            k_theta_per_s: p.law.gains.k_theta_per_s,
+            k_r_per_s: p.law.gains.k_r_per_s,
+            filter_enabled: p.filter.is_some(),
+            filter_process_noise_m2ps3: filter.process_noise_m2ps3,
+            filter_range_std_m: filter.range_std_m,
+            noise_los: noise_los.into(),
+            noise_los_std_rad,
+            noise_los_factor,
+            noise_speed_std_mps: p.noise.speed_std_mps,
+            noise_heading_std_rad: p.noise.heading_std_rad,
+            stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
+            limits: p.limits,
+        }
+    }
+
+    /// Validates the settings into the core's parameters, or says why not.
+    pub fn to_params(&self) -> Result<FollowerParams, String> {
+        let law = match self.law.as_str() {
+            "velocity_pursuit" => Law::VelocityPursuit,
+            "deviated_pursuit" => Law::DeviatedPursuit { alpha_rad: self.alpha_rad },
+            "proportional_navigation" => Law::ProportionalNavigation { k: self.k },
+            other => {
+                return Err(format!(
+                    "law {other:?} is unknown: allowed velocity_pursuit, deviated_pursuit, proportional_navigation"
+                ))
+            }
+        };
+        // α and K are checked even when the current law does not use them,
+        // so that switching the law later cannot meet a bad value.
+        Law::DeviatedPursuit { alpha_rad: self.alpha_rad }.validate().map_err(|e| e.to_string())?;
+        Law::ProportionalNavigation { k: self.k }.validate().map_err(|e| e.to_string())?;
+        let law = LawParams {
+            law,
+            spacing_m: self.spacing_m,
+            gains: Gains { k_theta_per_s: self.k_theta_per_s, k_r_per_s: self.k_r_per_s },
+            pn_max_deviation_rad: self.pn_max_deviation_rad,
+        };
+        law.validate().map_err(|e| e.to_string())?;
+        let los = match self.noise_los.as_str() {
+            "none" => LosNoise::None,
+            "random" => LosNoise::Random { std_rad: self.noise_los_std_rad },
+            "proportional" => LosNoise::Proportional { factor: self.noise_los_factor },
+            other => return Err(format!("noise_los {other:?} is unknown: allowed none, random, proportional")),
+        };
+        let noise =
+            NoiseParams { los, speed_std_mps: self.noise_speed_std_mps, heading_std_rad: self.noise_heading_std_rad };
+        noise.validate().map_err(|e| e.to_string())?;
+        let mut filter = FilterParams::for_noise(&noise);
+        filter.process_noise_m2ps3 = self.filter_process_noise_m2ps3;
+        filter.range_std_m = self.filter_range_std_m;
+        filter.validate().map_err(|e| e.to_string())?;
+        if !(self.stale_timeout_secs.is_finite() && self.stale_timeout_secs > 0.0 && self.stale_timeout_secs <= 10.0) {
+            return Err(format!("stale_timeout_secs = {} is out of range: allowed (0, 10] s", self.stale_timeout_secs));
+        }
+        Ok(FollowerParams { law, noise, filter: self.filter_enabled.then_some(filter), limits: self.limits })
+    }
+
+    /// Every parameter with its current value.
+    pub fn to_ros(&self) -> Vec<(&'static str, ParameterValue)> {
+        use ParameterValue::{Boolean, Double, String as Str};
+        vec![
+            ("law", Str(self.law.clone())),
+            ("spacing_m", Double(self.spacing_m)),
+            ("alpha_rad", Double(self.alpha_rad)),
+            ("k", Double(self.k)),
+            ("pn_max_deviation_rad", Double(self.pn_max_deviation_rad)),
+            ("k_theta_per_s", Double(self.k_theta_per_s)),
+            ("k_r_per_s", Double(self.k_r_per_s)),
+            ("filter_enabled", Boolean(self.filter_enabled)),
+            ("filter_process_noise_m2ps3", Double(self.filter_process_noise_m2ps3)),
+            ("filter_range_std_m", Double(self.filter_range_std_m)),
+            ("noise_los", Str(self.noise_los.clone())),
+            ("noise_los_std_rad", Double(self.noise_los_std_rad)),
+            ("noise_los_factor", Double(self.noise_los_factor)),
+            ("noise_speed_std_mps", Double(self.noise_speed_std_mps)),
+            ("noise_heading_std_rad", Double(self.noise_heading_std_rad)),
+            ("stale_timeout_secs", Double(self.stale_timeout_secs)),
+        ]
+    }
+
+    /// Sets one parameter, refusing a wrong type, an unknown name or a value
+    /// the core refuses; on refusal the settings are unchanged.
+    pub fn set(&mut self, name: &str, value: &ParameterValue) -> Result<(), String> {
+        let mut next = self.clone();
+        let double = |v: &ParameterValue| match v {
+            ParameterValue::Double(d) => Ok(*d),
+            ParameterValue::Integer(i) => Ok(*i as f64),
+            other => Err(format!("expects a double, got {other:?}")),
+        };
+        let string = |v: &ParameterValue| match v {
+            ParameterValue::String(s) => Ok(s.clone()),
+            other => Err(format!("expects a string, got {other:?}")),
+        };
+        match name {
+            "law" => next.law = string(value)?,
+            "noise_los" => next.noise_los = string(value)?,
+            "filter_enabled" => match value {
+                ParameterValue::Boolean(b) => next.filter_enabled = *b,
+                other => return Err(format!("expects a bool, got {other:?}")),
+            },
+            "spacing_m" => next.spacing_m = double(value)?,
+            "alpha_rad" => next.alpha_rad = double(value)?,
+            "k" => next.k = double(value)?,
+            "pn_max_deviation_rad" => next.pn_max_deviation_rad = double(value)?,
+            "k_theta_per_s" => next.k_theta_per_s = double(value)?,
+            "k_r_per_s" => next.k_r_per_s = double(value)?,
+            "filter_process_noise_m2ps3" => next.filter_process_noise_m2ps3 = double(value)?,
+            "filter_range_std_m" => next.filter_range_std_m = double(value)?,
+            "noise_los_std_rad" => next.noise_los_std_rad = double(value)?,
+            "noise_los_factor" => next.noise_los_factor = double(value)?,
+            "noise_speed_std_mps" => next.noise_speed_std_mps = double(value)?,
+            "noise_heading_std_rad" => next.noise_heading_std_rad = double(value)?,
+            "stale_timeout_secs" => next.stale_timeout_secs = double(value)?,
+            "use_sim_time" => return Ok(()),
+            other => return Err(format!("unknown parameter {other:?}; known: {}", FOLLOWER_PARAMETERS.join(", "))),
+        }
+        next.to_params()?;
+        *self = next;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> FollowerSettings {
+        let law = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        FollowerSettings::from_params(&FollowerParams::new(law))
+    }
+
+    #[test]
+    fn round_trips_through_the_core() {
+        let s = settings();
+        let p = s.to_params().expect("valid");
+        assert_eq!(FollowerSettings::from_params(&p), s);
+        assert_eq!(s.to_ros().len(), FOLLOWER_PARAMETERS.len());
+    }
+
+    #[test]
+    fn good_values_take_and_bad_values_are_refused_with_a_reason() {
+        let mut s = settings();
+        s.set("law", &ParameterValue::String("deviated_pursuit".into())).expect("ok");
+        s.set("alpha_rad", &ParameterValue::Double(0.1)).expect("ok");
+        assert_eq!(s.to_params().expect("valid").law.law, Law::DeviatedPursuit { alpha_rad: 0.1 });
+        let err = s.set("alpha_rad", &ParameterValue::Double(0.5)).expect_err("out of range");
+        assert!(err.contains("alpha_rad") && err.contains("±10°"), "{err}");
+        assert_eq!(s.alpha_rad, 0.1, "a refused value leaves the old one");
+        assert!(s.set("k", &ParameterValue::Double(1.0)).is_err());
+        assert!(s.set("law", &ParameterValue::String("chase".into())).is_err());
+        assert!(s.set("spacing_m", &ParameterValue::String("far".into())).is_err());
+        assert!(s.set("no_such", &ParameterValue::Double(1.0)).is_err());
+        s.set("spacing_m", &ParameterValue::Integer(1)).expect("an integer for a double is fine");
+    }
+}

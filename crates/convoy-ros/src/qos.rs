@@ -1,0 +1,32 @@
+//! QoS profiles.
+//!
+//! Commands and odometry are reliable, volatile, keep-last 10: the profile
+//! rclpy and `ros2 topic` use by default, so any ROS 2 tool can subscribe
+//! and publish without a QoS mismatch. Latency does not build up behind a
+//! lost sample for long, because each follower discards odometry older than
+//! its staleness timeout and the plant stops a robot whose command is old.
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::QosProfile;
+use std::time::Duration;
+
+/// `cmd_vel` and `odom`.
+pub fn control() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Wait(Duration::from_millis(10)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// `/clock`: best effort, latest only, as rosgraph's clock publishers use.
+pub fn clock() -> QosProfile {
+    QosProfile::subscription_default().history(History::KeepLast { depth: 1 })
+}
+
+/// Services (the plant's reset).
+pub fn service() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}

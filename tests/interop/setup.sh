@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs the real ROS 2 peers the interoperability tests talk to: rclpy for
+# Kilted and for Jazzy (LTS), each with Fast DDS, in its own Python 3.11 venv,
+# from the pinned requirement files beside this script. Idempotent: a venv whose
+# requirements have not changed is kept.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+python="${CONVOY_PYTHON:-}"
+if [ -z "$python" ]; then
+  for p in python3.11 python3; do
+    if command -v "$p" >/dev/null && "$p" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+      python="$p"; break
+    fi
+  done
+fi
+[ -n "$python" ] || { echo "setup.sh: the ROS 2 wheels need Python 3.11; set CONVOY_PYTHON" >&2; exit 1; }
+
+for distro in kilted jazzy; do
+  venv="$root/.venv-$distro"
+  req="$here/requirements-$distro.txt"
+  stamp="$venv/.requirements.sha256"
+  want="$(sha256sum "$req" | cut -d' ' -f1)"
+  if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+    echo "venv $distro: up to date"
+    continue
+  fi
+  echo "venv $distro: installing $(grep -c . "$req") pinned packages"
+  rm -rf "$venv"
+  "$python" -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-input -r "$req"
+  echo "$want" > "$stamp"
+done
