@@ -3,6 +3,7 @@
 //! The binary is thin: it parses arguments, loads launch files through
 //! `convoy-config` and runs the core. Each subcommand lives in its own module.
 
+mod nodes;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,12 @@ struct Cli {
 enum Command {
     /// Run a launch file offline, deterministically, and write trajectory.csv and metrics.json.
     Sim(sim_cmd::SimArgs),
+    /// The plant node: integrates every robot and publishes its odometry.
+    Plant(nodes::plant::PlantArgs),
+    /// The leader node: drives robot 0 along the launch file's trajectory.
+    Leader(nodes::leader::LeaderArgs),
+    /// A follower node: drives one robot behind its leader.
+    Follower(nodes::follower::FollowerArgs),
     /// Validate launch files and print what they describe.
     Check {
         /// Launch files (launch_configs/*.yaml).
@@ -29,10 +36,23 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let (argv, ros_args) = match convoy_ros::args::split_ros_args(std::env::args().collect()) {
+        Ok(split) => split,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let cli = Cli::parse_from(argv);
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),
         Command::Check { configs } => sim_cmd::check(&configs),
+        Command::Plant(args) => ros_node(&ros_args, nodes::plant::run(args)),
+        Command::Leader(args) => ros_node(&ros_args, nodes::leader::run(args)),
+        Command::Follower(args) => {
+            let ros = ros_args.clone();
+            ros_node(&ros_args, nodes::follower::run(args, ros))
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -44,4 +64,12 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
+/// its own threads; the node's work is light and this keeps it cheap).
+fn ros_node(ros_args: &convoy_ros::args::RosArgs, node: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+    nodes::init_logging(ros_args.log_level.as_deref());
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(node)
 }

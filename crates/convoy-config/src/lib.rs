@@ -81,6 +81,10 @@ pub struct LaunchConfig {
     pub spacing_m: f64,
     /// Seeds every follower's noise.
     pub seed: u64,
+    /// `convoy launch` restarts a node that dies.
+    pub respawn: bool,
+    /// Delay before such a restart, seconds.
+    pub respawn_delay_secs: f64,
     /// R₀'s initial pose.
     pub initial: Pose,
     /// R₀'s script; `None` when it is driven from outside (`external`).

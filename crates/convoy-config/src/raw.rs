@@ -27,6 +27,12 @@ pub struct RawConfig {
     /// Metrics ignore samples before this, seconds.
     #[serde(default)]
     pub transient_secs: Option<f64>,
+    /// `convoy launch`: restart a node that dies instead of stopping the run.
+    #[serde(default)]
+    pub respawn: Option<bool>,
+    /// `convoy launch`: wait this long before a restart, seconds.
+    #[serde(default)]
+    pub respawn_delay_secs: Option<f64>,
     /// R₀'s initial pose.
     pub initial: RawPose,
     /// How R₀ moves.

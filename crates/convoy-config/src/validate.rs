@@ -162,6 +162,11 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         transient_secs,
         spacing_m,
         seed: raw.seed.unwrap_or(0),
+        respawn: raw.respawn.unwrap_or(false),
+        respawn_delay_secs: match raw.respawn_delay_secs {
+            Some(d) => c.range("respawn_delay_secs", d, 0.0, 60.0, false, "[0, 60] s")?,
+            None => 1.0,
+        },
         initial,
         leader,
         leader_limits,

@@ -39,13 +39,7 @@ impl ConvoySpec {
 
     /// The initial convoy: R₀ at `initial`, R_i at i·d behind it.
     pub fn initial_poses(&self) -> Vec<Pose> {
-        let (s, c) = self.initial.theta_rad.sin_cos();
-        (0..self.robots())
-            .map(|i| {
-                let back = self.spacing_m * i as f64;
-                Pose::new(self.initial.x_m - back * c, self.initial.y_m - back * s, self.initial.theta_rad)
-            })
-            .collect()
+        initial_line(&self.initial, self.spacing_m, self.robots())
     }
 
     /// What the metrics need of this convoy.
@@ -72,6 +66,18 @@ impl ConvoySpec {
             initial: self.initial_poses(),
         }
     }
+}
+
+/// A convoy of `robots` in line: R₀ at `leader`, R_i at i·`spacing_m` behind
+/// it with the same heading, each pointing at its leader, so (30) holds.
+pub fn initial_line(leader: &Pose, spacing_m: f64, robots: usize) -> Vec<Pose> {
+    let (s, c) = leader.theta_rad.sin_cos();
+    (0..robots)
+        .map(|i| {
+            let back = spacing_m * i as f64;
+            Pose::new(leader.x_m - back * c, leader.y_m - back * s, leader.theta_rad)
+        })
+        .collect()
 }
 
 /// The convoy in motion.

@@ -1,0 +1,143 @@
+//! The ROS 2 nodes, each run as its own process: `convoy plant`,
+//! `convoy leader` and `convoy follower --robot I`. Each is an adapter that
+//! joins ROS I/O (convoy-ros) to the core (convoy-core); this module holds
+//! what they share: start-up, logging and clean shutdown.
+
+pub mod follower;
+pub mod leader;
+pub mod plant;
+
+use anyhow::{Context as _, Result};
+use convoy_ros::{names, RosEnv};
+use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
+use std::time::Duration;
+
+/// Set by `convoy launch` on its children: the launcher's process id. A child
+/// whose parent is no longer that process shuts down, so a launcher killed
+/// with SIGKILL leaves no orphans.
+pub const PARENT_PID_ENV: &str = "CONVOY_LAUNCH_PID";
+
+/// The default log filter: convoy's own messages at info; the DDS stack only
+/// when it fails (RustDDS reports every discovery step at info and some
+/// harmless shutdown steps as errors; ros2-client's node reports a spinner
+/// already stopped, which [`RosNode::stop`] does on purpose). `RUST_LOG`
+/// overrides it.
+const DEFAULT_LOG_FILTER: &str = "warn,rustdds=off,ros2_client=error,ros2_client::node=off,convoy=info,convoy_ros=info";
+
+/// Installs the log subscriber of a node process: to stderr, level from
+/// `--ros-args --log-level` or `RUST_LOG` (default [`DEFAULT_LOG_FILTER`]).
+pub fn init_logging(level: Option<&str>) {
+    let filter = match level {
+        Some(l) => tracing_subscriber::EnvFilter::new(format!("{DEFAULT_LOG_FILTER},convoy={l}")),
+        None => tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG_FILTER)),
+    };
+    use std::io::IsTerminal;
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_target(false)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// A running node: its ros2-client node, the spinner task that serves its
+/// parameters and graph information, and the context under both. Fields
+/// drop in order: node before context.
+pub struct RosNode {
+    pub node: Node,
+    spinner: Option<tokio::task::JoinHandle<()>>,
+    _context: Context,
+}
+
+impl RosNode {
+    /// Stops the spinner and waits for it, so that its readers go before the
+    /// DDS participant does (otherwise RustDDS logs errors on exit).
+    pub async fn stop(&mut self) {
+        self.node.stop_spinner();
+        if let Some(handle) = self.spinner.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(1), handle).await;
+        }
+    }
+}
+
+/// A node on the domain and network the environment names, with its
+/// spinner (parameter services, graph information) running.
+pub fn start_node(name: &str, options: NodeOptions) -> Result<RosNode> {
+    let env = RosEnv::from_env()?;
+    let context = env.context()?;
+    let node_name = NodeName::new("/", name).map_err(|e| anyhow::anyhow!("node name {name:?}: {e:?}"))?;
+    let mut node = context.new_node(node_name, options).map_err(|e| anyhow::anyhow!("creating node {name}: {e:?}"))?;
+    let spinner = node.spinner().map_err(|e| anyhow::anyhow!("spinner of {name}: {e:?}"))?;
+    let spinner = tokio::spawn(async move {
+        if let Err(e) = spinner.spin().await {
+            tracing::error!("spinner stopped: {e:?}");
+        }
+    });
+    tracing::info!(
+        "node {name} on ROS_DOMAIN_ID {} ({:?}{})",
+        env.domain_id,
+        env.range,
+        env.address.map(|a| format!(", address {a}")).unwrap_or_default()
+    );
+    Ok(RosNode { node, spinner: Some(spinner), _context: context })
+}
+
+fn topic_name(topic: &str) -> Result<Name> {
+    let (ns, base) = names::split(topic);
+    Name::new(ns, base).map_err(|e| anyhow::anyhow!("topic name {topic:?}: {e:?}"))
+}
+
+/// A publisher of `pkg/msg/Type` on `topic` with the control QoS.
+pub fn publisher<M: serde::Serialize>(node: &mut Node, topic: &str, pkg: &str, ty: &str) -> Result<Publisher<M>> {
+    let t = node
+        .create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), &convoy_ros::qos::control())
+        .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))?;
+    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on {topic}: {e:?}"))
+}
+
+/// A subscription to `pkg/msg/Type` on `topic` with the control QoS.
+pub fn subscription<M: 'static>(node: &mut Node, topic: &str, pkg: &str, ty: &str) -> Result<Subscription<M>> {
+    let t = node
+        .create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), &convoy_ros::qos::control())
+        .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))?;
+    node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to {topic}: {e:?}"))
+}
+
+/// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.
+pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::msg::Clock>> {
+    let t = node
+        .create_topic(&topic_name(names::CLOCK_TOPIC)?, MessageTypeName::new("rosgraph_msgs", "Clock"), &convoy_ros::qos::clock())
+        .map_err(|e| anyhow::anyhow!("topic /clock: {e:?}"))?;
+    node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to /clock: {e:?}"))
+}
+
+/// Resolves when the process should stop: SIGINT, SIGTERM, or (under
+/// `convoy launch`) the launcher gone.
+pub async fn shutdown_signal() -> Result<&'static str> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut int = signal(SignalKind::interrupt()).context("SIGINT handler")?;
+    let mut term = signal(SignalKind::terminate()).context("SIGTERM handler")?;
+    let parent: Option<u32> = std::env::var(PARENT_PID_ENV).ok().and_then(|p| p.parse().ok());
+    let orphaned = async move {
+        match parent {
+            None => std::future::pending::<()>().await,
+            Some(pid) => loop {
+                tokio::time::sleep(Duration::from_millis(250)).await;
+                if std::os::unix::process::parent_id() != pid {
+                    return;
+                }
+            },
+        }
+    };
+    Ok(tokio::select! {
+        _ = int.recv() => "SIGINT",
+        _ = term.recv() => "SIGTERM",
+        () = orphaned => "launcher gone",
+    })
+}
+
+/// The current ROS time of `node` in nanoseconds (simulated if `use_sim_time`).
+pub fn now_nanos(node: &Node) -> i64 {
+    node.time_now().to_nanos()
+}

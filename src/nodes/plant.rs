@@ -1,0 +1,186 @@
+//! `convoy plant`: integrates every robot of the convoy with the core's exact
+//! step at the launch file's rate, applies each robot's limits, publishes
+//! every robot's odometry each step, and serves `/reset`.
+
+use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
+use anyhow::Result;
+use convoy_config::LaunchConfig;
+use convoy_core::{exact_step, initial_line, Command, Limits, Pose};
+use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist};
+use convoy_ros::{names, qos};
+use futures::{FutureExt, StreamExt};
+use ros2_client::{MessageTypeName, Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tracing::{info, warn};
+
+/// Arguments of `convoy plant`.
+#[derive(Debug, clap::Args)]
+pub struct PlantArgs {
+    /// The launch file (robots, rate, initial convoy, limits).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// A robot whose last cmd_vel is older than this stops, seconds
+    /// (ros2_control's diff_drive_controller uses 0.5).
+    #[arg(long, default_value_t = 0.5)]
+    pub cmd_timeout: f64,
+    /// Run on simulated time: stamp odometry with the plant's own time from 0
+    /// and publish it on /clock.
+    #[arg(long)]
+    pub sim_time: bool,
+}
+
+/// One robot as the plant holds it.
+#[derive(Debug, Clone)]
+struct Robot {
+    pose: Pose,
+    applied: Command,
+    requested: Command,
+    received: Option<Instant>,
+    timed_out: bool,
+    limits: Limits,
+    rejected: u64,
+    saturated: u64,
+}
+
+pub async fn run(args: PlantArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.cmd_timeout.is_finite() && args.cmd_timeout > 0.0,
+        "--cmd-timeout: {} is out of range; allowed a positive number of seconds",
+        args.cmd_timeout
+    );
+    let cfg = LaunchConfig::load(&args.config)?;
+    let n = cfg.robots();
+    let dt = 1.0 / cfg.rate_hz;
+    let initial = initial_line(&cfg.initial, cfg.spacing_m, n);
+    let limits: Vec<Limits> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+    let fresh = |i: usize| Robot {
+        pose: initial[i],
+        applied: Command::STOP,
+        requested: Command::STOP,
+        received: None,
+        timed_out: true,
+        limits: limits[i],
+        rejected: 0,
+        saturated: 0,
+    };
+    let mut robots: Vec<Robot> = (0..n).map(fresh).collect();
+
+    let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
+    let mut ros = start_node(names::PLANT_NODE, options)?;
+    let mut odom_pubs = Vec::with_capacity(n);
+    let mut cmd_subs = Vec::with_capacity(n);
+    for i in 0..n {
+        odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
+        cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
+    }
+    let clock_pub = if args.sim_time {
+        let t = ros
+            .node
+            .create_topic(
+                &Name::new("/", "clock").map_err(|e| anyhow::anyhow!("{e:?}"))?,
+                MessageTypeName::new("rosgraph_msgs", "Clock"),
+                &qos::clock(),
+            )
+            .map_err(|e| anyhow::anyhow!("/clock: {e:?}"))?;
+        Some(ros.node.create_publisher::<Clock>(&t, None).map_err(|e| anyhow::anyhow!("/clock: {e:?}"))?)
+    } else {
+        None
+    };
+    let reset_server = ros.node
+        .create_server::<EmptyRequest, EmptyResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/", "reset").map_err(|e| anyhow::anyhow!("{e:?}"))?,
+            &ServiceTypeName::new("std_srvs", "Empty"),
+            qos::service(),
+            qos::service(),
+        )
+        .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
+
+    info!(
+        "{n} robots at {} Hz, cmd_vel timeout {} s, {} time",
+        cfg.rate_hz,
+        args.cmd_timeout,
+        if args.sim_time { "simulated" } else { "wall-clock" }
+    );
+    let timeout = Duration::from_secs_f64(args.cmd_timeout);
+    let mut cmds =
+        futures::stream::select_all(cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))));
+    let resets = reset_server.receive_request_stream();
+    futures::pin_mut!(resets);
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let shutdown = shutdown_signal().fuse();
+    futures::pin_mut!(shutdown);
+    let mut step: u64 = 0;
+
+    let reason = loop {
+        tokio::select! {
+            why = &mut shutdown => break why?,
+            _ = ticker.tick() => {
+                let stamp = if args.sim_time { (step as f64 * dt * 1e9) as i64 } else { now_nanos(&ros.node) };
+                for (i, r) in robots.iter_mut().enumerate() {
+                    let fresh = r.received.is_some_and(|at| at.elapsed() <= timeout);
+                    if !fresh && !r.timed_out && r.received.is_some() {
+                        warn!("robot {i}: no cmd_vel for {} s; stopping it", args.cmd_timeout);
+                    } else if fresh && r.timed_out && step > 0 {
+                        info!("robot {i}: cmd_vel received; moving");
+                    }
+                    r.timed_out = !fresh;
+                    let requested = if fresh { r.requested } else { Command::STOP };
+                    let (applied, saturated) = r.limits.saturate(requested, r.applied, dt);
+                    r.saturated += u64::from(saturated);
+                    r.applied = applied;
+                    if step > 0 {
+                        r.pose = exact_step(&r.pose, applied, dt);
+                    }
+                    let odom = Odometry::from_state(i, &r.pose, applied, Time::from_nanos(stamp));
+                    if let Err(e) = odom_pubs[i].publish(odom) {
+                        warn!("robot {i}: odometry not published: {e:?}");
+                    }
+                }
+                if let Some(p) = &clock_pub {
+                    let _ = p.publish(Clock { clock: Time::from_nanos(stamp) });
+                }
+                step += 1;
+            }
+            Some((i, msg)) = cmds.next() => match msg {
+                Ok((twist, _info)) => match twist.to_command() {
+                    Ok(cmd) => {
+                        robots[i].requested = cmd;
+                        robots[i].received = Some(Instant::now());
+                    }
+                    Err(e) => {
+                        robots[i].rejected += 1;
+                        if robots[i].rejected == 1 || robots[i].rejected % 100 == 0 {
+                            warn!("robot {i}: rejected non-finite cmd_vel ({e}); {} rejected so far, keeping the last good command", robots[i].rejected);
+                        }
+                    }
+                },
+                Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
+            },
+            Some(req) = resets.next() => match req {
+                Ok((id, _)) => {
+                    for (i, r) in robots.iter_mut().enumerate() {
+                        let rejected = r.rejected;
+                        *r = fresh(i);
+                        r.rejected = rejected;
+                    }
+                    info!("reset: every robot back in its initial convoy");
+                    if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
+                        warn!("reset response not sent: {e:?}");
+                    }
+                }
+                Err(e) => warn!("reset request error: {e:?}"),
+            },
+        }
+    };
+    let rejected: Vec<String> = robots.iter().enumerate().filter(|(_, r)| r.rejected > 0).map(|(i, r)| format!("robot {i}: {}", r.rejected)).collect();
+    info!(
+        "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",
+        if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
+    );
+    drop(cmds);
+    ros.stop().await;
+    Ok(())
+}
