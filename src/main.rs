@@ -3,6 +3,7 @@
 //! The binary is thin: it parses arguments, loads launch files through
 //! `convoy-config` and runs the core. Each subcommand lives in its own module.
 
+mod launch;
 mod nodes;
 mod sim_cmd;
 
@@ -21,6 +22,8 @@ struct Cli {
 enum Command {
     /// Run a launch file offline, deterministically, and write trajectory.csv and metrics.json.
     Sim(sim_cmd::SimArgs),
+    /// Launch a convoy: the plant, the leader and one process per follower.
+    Launch(launch::LaunchArgs),
     /// The plant node: integrates every robot and publishes its odometry.
     Plant(nodes::plant::PlantArgs),
     /// The leader node: drives robot 0 along the launch file's trajectory.
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),
         Command::Check { configs } => sim_cmd::check(&configs),
+        Command::Launch(args) => launch_convoy(args),
         Command::Plant(args) => ros_node(&ros_args, nodes::plant::run(args)),
         Command::Leader(args) => ros_node(&ros_args, nodes::leader::run(args)),
         Command::Follower(args) => {
@@ -66,9 +70,23 @@ fn main() -> ExitCode {
     }
 }
 
+/// Runs the launcher; a node that died makes the exit code 1.
+fn launch_convoy(args: launch::LaunchArgs) -> anyhow::Result<()> {
+    nodes::init_logging(None);
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    if runtime.block_on(launch::run(args))? {
+        Ok(())
+    } else {
+        std::process::exit(1)
+    }
+}
+
 /// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
 /// its own threads; the node's work is light and this keeps it cheap).
-fn ros_node(ros_args: &convoy_ros::args::RosArgs, node: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+fn ros_node(
+    ros_args: &convoy_ros::args::RosArgs,
+    node: impl std::future::Future<Output = anyhow::Result<()>>,
+) -> anyhow::Result<()> {
     nodes::init_logging(ros_args.log_level.as_deref());
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(node)

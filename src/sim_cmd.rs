@@ -137,6 +137,12 @@ fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) 
         cfg.seed,
         cfg.transient_secs
     );
+    print_table(followers);
+    println!("wrote {0}/trajectory.csv and {0}/metrics.json", out.display());
+}
+
+/// The per-follower metrics as a table on stdout.
+pub fn print_table(followers: &[FollowerMetrics]) {
     println!(
         "{:<5} {:<24} {:>12} {:>12} {:>12} {:>10} {:>10} {:>9} {:>11} {:>9}",
         "robot",
@@ -166,7 +172,6 @@ fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) 
             m.saturated_commands
         );
     }
-    println!("wrote {0}/trajectory.csv and {0}/metrics.json", out.display());
 }
 
 /// Progress on stderr for long runs: a live line on a terminal, a line per

@@ -82,12 +82,21 @@ impl Track {
 }
 
 pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
-    anyhow::ensure!(args.robot >= 1, "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)", args.robot);
+    anyhow::ensure!(
+        args.robot >= 1,
+        "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",
+        args.robot
+    );
     let (params, seed) = match &args.config {
         Some(path) => {
             let cfg = LaunchConfig::load(path)?;
             let p = cfg.followers.get(args.robot - 1).copied().with_context(|| {
-                format!("--robot {}: {} has robots 1 to {} as followers", args.robot, path.display(), cfg.followers.len())
+                format!(
+                    "--robot {}: {} has robots 1 to {} as followers",
+                    args.robot,
+                    path.display(),
+                    cfg.followers.len()
+                )
             })?;
             (p, cfg.seed)
         }

@@ -107,7 +107,11 @@ pub fn subscription<M: 'static>(node: &mut Node, topic: &str, pkg: &str, ty: &st
 /// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.
 pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::msg::Clock>> {
     let t = node
-        .create_topic(&topic_name(names::CLOCK_TOPIC)?, MessageTypeName::new("rosgraph_msgs", "Clock"), &convoy_ros::qos::clock())
+        .create_topic(
+            &topic_name(names::CLOCK_TOPIC)?,
+            MessageTypeName::new("rosgraph_msgs", "Clock"),
+            &convoy_ros::qos::clock(),
+        )
         .map_err(|e| anyhow::anyhow!("topic /clock: {e:?}"))?;
     node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to /clock: {e:?}"))
 }

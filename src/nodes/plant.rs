@@ -53,7 +53,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let n = cfg.robots();
     let dt = 1.0 / cfg.rate_hz;
     let initial = initial_line(&cfg.initial, cfg.spacing_m, n);
-    let limits: Vec<Limits> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+    let limits: Vec<Limits> =
+        std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
     let fresh = |i: usize| Robot {
         pose: initial[i],
         applied: Command::STOP,
@@ -87,7 +88,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     } else {
         None
     };
-    let reset_server = ros.node
+    let reset_server = ros
+        .node
         .create_server::<EmptyRequest, EmptyResponse>(
             ServiceMapping::Enhanced,
             &Name::new("/", "reset").map_err(|e| anyhow::anyhow!("{e:?}"))?,
@@ -104,8 +106,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         if args.sim_time { "simulated" } else { "wall-clock" }
     );
     let timeout = Duration::from_secs_f64(args.cmd_timeout);
-    let mut cmds =
-        futures::stream::select_all(cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))));
+    let mut cmds = futures::stream::select_all(
+        cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
+    );
     let resets = reset_server.receive_request_stream();
     futures::pin_mut!(resets);
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
@@ -175,7 +178,12 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             },
         }
     };
-    let rejected: Vec<String> = robots.iter().enumerate().filter(|(_, r)| r.rejected > 0).map(|(i, r)| format!("robot {i}: {}", r.rejected)).collect();
+    let rejected: Vec<String> = robots
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.rejected > 0)
+        .map(|(i, r)| format!("robot {i}: {}", r.rejected))
+        .collect();
     info!(
         "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",
         if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }

@@ -52,6 +52,6 @@ pub use kinematics::Relative;
 pub use law::{Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, ALPHA_MAX_RAD, K_MAX};
 pub use metrics::{pursuit_circle_radius_m, FollowerMetrics, MetricsAccumulator, MetricsConfig, RobotSample};
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
-pub use sim::{initial_line, ConvoySpec, Simulation};
+pub use sim::{initial_line, metrics_config, ConvoySpec, Simulation};
 pub use trajectory::{Segment, Trajectory};
 pub use unicycle::{exact_step, Command, Limits, Pose};

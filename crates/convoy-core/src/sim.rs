@@ -44,27 +44,36 @@ impl ConvoySpec {
 
     /// What the metrics need of this convoy.
     pub fn metrics_config(&self, transient_secs: f64) -> MetricsConfig {
-        MetricsConfig {
-            spacing_m: self.spacing_m,
-            transient_secs,
-            leader_circle: match self.leader {
-                Trajectory::Circle { omega_radps, .. } => {
-                    self.leader.circle_radius_m().map(|r| (r, omega_radps.signum()))
-                }
-                _ => None,
-            },
-            pursuit_deviations_rad: self
-                .followers
-                .iter()
-                .map(|f| match f.law.law {
-                    Law::VelocityPursuit => Some(0.0),
-                    Law::DeviatedPursuit { alpha_rad } => Some(alpha_rad),
-                    Law::ProportionalNavigation { .. } => None,
-                })
-                .collect(),
-            law_names: self.followers.iter().map(|f| f.law.law.name()).collect(),
-            initial: self.initial_poses(),
-        }
+        metrics_config(Some(&self.leader), &self.followers, &self.initial, self.spacing_m, transient_secs)
+    }
+}
+
+/// What the metrics need of a convoy whose leader follows `leader` (`None`
+/// when it is driven from outside), with R₀ starting at `initial`.
+pub fn metrics_config(
+    leader: Option<&Trajectory>,
+    followers: &[FollowerParams],
+    initial: &Pose,
+    spacing_m: f64,
+    transient_secs: f64,
+) -> MetricsConfig {
+    MetricsConfig {
+        spacing_m,
+        transient_secs,
+        leader_circle: match leader {
+            Some(t @ Trajectory::Circle { omega_radps, .. }) => t.circle_radius_m().map(|r| (r, omega_radps.signum())),
+            _ => None,
+        },
+        pursuit_deviations_rad: followers
+            .iter()
+            .map(|f| match f.law.law {
+                Law::VelocityPursuit => Some(0.0),
+                Law::DeviatedPursuit { alpha_rad } => Some(alpha_rad),
+                Law::ProportionalNavigation { .. } => None,
+            })
+            .collect(),
+        law_names: followers.iter().map(|f| f.law.law.name()).collect(),
+        initial: initial_line(initial, spacing_m, followers.len() + 1),
     }
 }
 

@@ -39,7 +39,9 @@ pub fn split_ros_args(argv: Vec<String>) -> Result<(Vec<String>, RosArgs)> {
                 ros.log_level = Some(level.clone());
             }
             other => {
-                return Err(RosError::RosArgs(format!("{other:?} is not supported (supported: -p name:=value, --log-level LEVEL)")))
+                return Err(RosError::RosArgs(format!(
+                    "{other:?} is not supported (supported: -p name:=value, --log-level LEVEL)"
+                )))
             }
         }
     }
@@ -82,9 +84,10 @@ mod tests {
 
     #[test]
     fn splits_and_parses() {
-        let (ours, ros) =
-            split_ros_args(argv("convoy follower --robot 2 --ros-args -p alpha_rad:=0.1 -p law:=deviated_pursuit -p filter_enabled:=true"))
-                .expect("ok");
+        let (ours, ros) = split_ros_args(argv(
+            "convoy follower --robot 2 --ros-args -p alpha_rad:=0.1 -p law:=deviated_pursuit -p filter_enabled:=true",
+        ))
+        .expect("ok");
         assert_eq!(ours, argv("convoy follower --robot 2"));
         assert_eq!(ros.params[0], ("alpha_rad".into(), ParameterValue::Double(0.1)));
         assert_eq!(ros.params[1], ("law".into(), ParameterValue::String("deviated_pursuit".into())));

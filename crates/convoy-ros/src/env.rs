@@ -101,9 +101,10 @@ impl RosEnv {
         if let Some(addrs) = self.only_networks() {
             builder = builder.with_only_networks(addrs);
         }
-        let participant = builder
-            .build()
-            .map_err(|e| RosError::Create { what: format!("DDS participant on domain {}", self.domain_id), reason: format!("{e:?}") })?;
+        let participant = builder.build().map_err(|e| RosError::Create {
+            what: format!("DDS participant on domain {}", self.domain_id),
+            reason: format!("{e:?}"),
+        })?;
         Context::from_domain_participant(participant)
             .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
     }

@@ -123,7 +123,10 @@ impl Message for Twist {}
 impl Twist {
     /// A unicycle command: v along body x, ω about body z.
     pub fn from_command(c: Command) -> Self {
-        Self { linear: Vector3 { x: c.v_mps, ..Default::default() }, angular: Vector3 { z: c.omega_radps, ..Default::default() } }
+        Self {
+            linear: Vector3 { x: c.v_mps, ..Default::default() },
+            angular: Vector3 { z: c.omega_radps, ..Default::default() },
+        }
     }
 
     /// The unicycle command it carries; every field must be finite, since a

@@ -1,0 +1,330 @@
+//! `convoy launch CONFIG`: starts the plant, the leader and one process per
+//! follower from a launch file, prefixes their log lines with their node
+//! names, shows a live status line, and shuts everything down cleanly, as
+//! `ros2 launch` does: SIGINT, then SIGTERM after 5 s, then SIGKILL after 5 s
+//! more. A node that dies ends the run with a non-zero exit, unless the file
+//! asks for `respawn: true`.
+
+mod console;
+mod monitor;
+
+use crate::nodes::{shutdown_signal, PARENT_PID_ENV};
+use anyhow::{Context as _, Result};
+use console::Console;
+use convoy_config::LaunchConfig;
+use convoy_core::FollowerMetrics;
+use convoy_ros::names;
+use futures::StreamExt;
+use rustix::process::{kill_process, Pid, Signal};
+use std::path::PathBuf;
+use std::process::{ExitStatus, Stdio};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, BufReader};
+use tokio::sync::mpsc;
+
+/// Arguments of `convoy launch`.
+#[derive(Debug, clap::Args)]
+pub struct LaunchArgs {
+    /// The launch file (the same files `convoy sim` reads).
+    pub config: PathBuf,
+    /// How long to run, seconds; default: the file's `duration_secs`.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Write the live run's trajectory.csv and metrics.json here, in the
+    /// offline simulator's format.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run on simulated time: the plant publishes /clock and every node uses it.
+    #[arg(long)]
+    pub sim_time: bool,
+    /// Print nothing but node logs and errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// How long each stage of the shutdown escalation waits.
+const ESCALATION: Duration = Duration::from_secs(5);
+
+/// One node process the launcher runs.
+#[derive(Debug, Clone)]
+struct NodeSpec {
+    name: String,
+    args: Vec<String>,
+}
+
+/// A node that is running, and how to reach it.
+#[derive(Debug)]
+struct Running {
+    spec: NodeSpec,
+    pid: Option<u32>,
+    done: bool,
+}
+
+/// A message from a node's watcher task.
+#[derive(Debug)]
+enum Event {
+    Exited { index: usize, generation: u32, status: std::io::Result<ExitStatus> },
+}
+
+fn node_specs(cfg: &LaunchConfig, config: &str, sim_time: bool) -> Vec<NodeSpec> {
+    let sim = |mut v: Vec<String>| {
+        if sim_time {
+            v.push("--sim-time".into());
+        }
+        v
+    };
+    let mut specs = vec![NodeSpec {
+        name: names::PLANT_NODE.into(),
+        args: sim(vec!["plant".into(), "--config".into(), config.into()]),
+    }];
+    if cfg.leader.is_some() {
+        specs.push(NodeSpec {
+            name: names::LEADER_NODE.into(),
+            args: vec!["leader".into(), "--config".into(), config.into()],
+        });
+    }
+    for i in 1..cfg.robots() {
+        specs.push(NodeSpec {
+            name: names::follower_node(i),
+            args: sim(vec!["follower".into(), "--robot".into(), i.to_string(), "--config".into(), config.into()]),
+        });
+    }
+    specs
+}
+
+/// Starts one node process with its output forwarded, and a task that
+/// reports its exit.
+fn spawn(
+    spec: &NodeSpec,
+    index: usize,
+    generation: u32,
+    console: &Arc<Console>,
+    events: &mpsc::UnboundedSender<Event>,
+) -> Result<u32> {
+    let exe = std::env::current_exe().context("locating the convoy binary")?;
+    let mut child = tokio::process::Command::new(exe)
+        .args(&spec.args)
+        .env(PARENT_PID_ENV, std::process::id().to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        // Its own process group: a terminal's Ctrl-C reaches the launcher,
+        // which then stops the nodes in order.
+        .process_group(0)
+        .spawn()
+        .with_context(|| format!("starting {}", spec.name))?;
+    let pid = child.id().context("child has no pid")?;
+    type Output = Box<dyn tokio::io::AsyncRead + Unpin + Send>;
+    let outputs: [(Option<Output>, bool); 2] = [
+        (child.stdout.take().map(|s| Box::new(s) as Output), false),
+        (child.stderr.take().map(|s| Box::new(s) as Output), true),
+    ];
+    for (stream, to_stderr) in outputs {
+        if let Some(stream) = stream {
+            let console = Arc::clone(console);
+            let name = spec.name.clone();
+            tokio::spawn(async move {
+                let mut lines = BufReader::new(stream).lines();
+                while let Ok(Some(line)) = lines.next_line().await {
+                    console.line(&name, &line, to_stderr);
+                }
+            });
+        }
+    }
+    let events = events.clone();
+    tokio::spawn(async move {
+        let status = child.wait().await;
+        let _ = events.send(Event::Exited { index, generation, status });
+    });
+    Ok(pid)
+}
+
+fn signal(pid: u32, sig: Signal) {
+    if let Some(pid) = i32::try_from(pid).ok().and_then(Pid::from_raw) {
+        let _ = kill_process(pid, sig);
+    }
+}
+
+pub async fn run(args: LaunchArgs) -> Result<bool> {
+    let mut cfg = LaunchConfig::load(&args.config)?;
+    if let Some(d) = args.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration: {d} is out of range; allowed a positive number of seconds"
+        );
+        cfg.duration_secs = d;
+        cfg.transient_secs = cfg.transient_secs.min(d);
+    }
+    let config = args.config.to_str().context("the launch file's path is not UTF-8")?.to_string();
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let console = Arc::new(Console::new());
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    let specs = node_specs(&cfg, &config, args.sim_time);
+    let mut running = Vec::with_capacity(specs.len());
+    let mut generations = vec![0u32; specs.len()];
+    for (index, spec) in specs.iter().enumerate() {
+        let pid = spawn(spec, index, 0, &console, &tx)?;
+        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
+    }
+    if !args.quiet {
+        console.status(format!("launched {} nodes from {} for {} s", running.len(), config, cfg.duration_secs));
+    }
+
+    let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
+    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref())?;
+    let subs = std::mem::take(&mut monitor.subs);
+    let mut odoms = futures::stream::select_all(
+        subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
+    );
+    let shutdown = shutdown_signal();
+    futures::pin_mut!(shutdown);
+    let deadline = tokio::time::sleep(Duration::from_secs_f64(cfg.duration_secs));
+    futures::pin_mut!(deadline);
+    let mut status_tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
+    let mut failed: Option<String> = None;
+    let mut respawns: Vec<(usize, tokio::time::Instant)> = Vec::new();
+
+    let reason = loop {
+        let next_respawn = respawns.iter().map(|(_, at)| *at).min();
+        tokio::select! {
+            why = &mut shutdown => break why?.to_string(),
+            () = &mut deadline => break format!("{} s elapsed", cfg.duration_secs),
+            Some((i, msg)) = odoms.next() => if let Ok((odom, _)) = msg {
+                monitor.take(i, &odom)?;
+            },
+            _ = status_tick.tick() => if !args.quiet {
+                console.status(monitor::status_line(monitor.latest.as_ref()));
+            },
+            () = async { match next_respawn { Some(at) => tokio::time::sleep_until(at).await, None => std::future::pending().await } } => {
+                let now = tokio::time::Instant::now();
+                let due: Vec<usize> = respawns.iter().filter(|(_, at)| *at <= now).map(|(i, _)| *i).collect();
+                respawns.retain(|(_, at)| *at > now);
+                for index in due {
+                    generations[index] += 1;
+                    let pid = spawn(&running[index].spec, index, generations[index], &console, &tx)?;
+                    running[index].pid = Some(pid);
+                    running[index].done = false;
+                    console.line("launch", &format!("respawned {}", running[index].spec.name), true);
+                }
+            },
+            Some(Event::Exited { index, generation, status }) = rx.recv() => {
+                if generation != generations[index] {
+                    continue;
+                }
+                let name = running[index].spec.name.clone();
+                running[index].done = true;
+                running[index].pid = None;
+                let how = match &status { Ok(s) => s.to_string(), Err(e) => e.to_string() };
+                if cfg.respawn {
+                    console.line("launch", &format!("{name} died ({how}); respawning in {} s", cfg.respawn_delay_secs), true);
+                    respawns.push((index, tokio::time::Instant::now() + Duration::from_secs_f64(cfg.respawn_delay_secs)));
+                } else {
+                    failed = Some(format!("{name} died ({how})"));
+                    break format!("{name} died");
+                }
+            },
+        }
+    };
+    console.finish();
+    console.line("launch", &format!("shutting down: {reason}"), true);
+    shutdown_children(&mut running, &mut rx, &generations, &console).await;
+    drop(odoms);
+    drop(subs);
+    let metrics = monitor.finish()?;
+    monitor.ros.stop().await;
+    if let Some(out) = &args.out {
+        write_metrics(out, &cfg, &metrics, monitor.samples)?;
+    }
+    if !args.quiet {
+        print_summary(&cfg, &metrics, monitor.samples);
+    }
+    match failed {
+        Some(why) => {
+            eprintln!("error: {why}");
+            Ok(false)
+        }
+        None => Ok(true),
+    }
+}
+
+/// SIGINT every node, then SIGTERM after 5 s, then SIGKILL after 5 s more.
+async fn shutdown_children(
+    running: &mut [Running],
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    generations: &[u32],
+    console: &Console,
+) {
+    for (stage, sig) in [("SIGINT", Signal::INT), ("SIGTERM", Signal::TERM), ("SIGKILL", Signal::KILL)] {
+        let alive: Vec<&Running> = running.iter().filter(|r| !r.done).collect();
+        if alive.is_empty() {
+            return;
+        }
+        if stage != "SIGINT" {
+            let names: Vec<&str> = alive.iter().map(|r| r.spec.name.as_str()).collect();
+            console.line("launch", &format!("{} still running; sending {stage}", names.join(", ")), true);
+        }
+        for r in &alive {
+            if let Some(pid) = r.pid {
+                signal(pid, sig);
+            }
+        }
+        let wait = tokio::time::sleep(ESCALATION);
+        futures::pin_mut!(wait);
+        while running.iter().any(|r| !r.done) {
+            tokio::select! {
+                () = &mut wait => break,
+                Some(Event::Exited { index, generation, .. }) = rx.recv() => if generation == generations[index] {
+                    running[index].done = true;
+                    running[index].pid = None;
+                },
+            }
+        }
+    }
+}
+
+#[derive(serde::Serialize)]
+struct LiveMetrics<'a> {
+    name: &'a str,
+    config: String,
+    source: &'static str,
+    robots: usize,
+    duration_secs: f64,
+    rate_hz: f64,
+    transient_secs: f64,
+    spacing_m: f64,
+    samples: u64,
+    followers: &'a [FollowerMetrics],
+}
+
+fn write_metrics(out: &std::path::Path, cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) -> Result<()> {
+    let file = LiveMetrics {
+        name: &cfg.name,
+        config: cfg.file.display().to_string(),
+        source: "convoy launch",
+        robots: cfg.robots(),
+        duration_secs: cfg.duration_secs,
+        rate_hz: cfg.rate_hz,
+        transient_secs: cfg.transient_secs,
+        spacing_m: cfg.spacing_m,
+        samples,
+        followers: metrics,
+    };
+    let mut json = serde_json::to_string_pretty(&file)?;
+    json.push('\n');
+    let path = out.join("metrics.json");
+    std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))
+}
+
+fn print_summary(cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) {
+    println!(
+        "convoy launch: {} | {} robots | {} odometry sets | metrics after {} s",
+        cfg.name,
+        cfg.robots(),
+        samples,
+        cfg.transient_secs
+    );
+    crate::sim_cmd::print_table(metrics);
+}
