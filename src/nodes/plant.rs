@@ -116,12 +116,15 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;
+    // Odometry is stamped on the plant's own time base, start + k·dt, the
+    // time its exact integration is in; on wall-clock time the start is now.
+    let start_nanos = if args.sim_time { 0 } else { now_nanos(&ros.node) };
 
     let reason = loop {
         tokio::select! {
             why = &mut shutdown => break why?,
             _ = ticker.tick() => {
-                let stamp = if args.sim_time { (step as f64 * dt * 1e9) as i64 } else { now_nanos(&ros.node) };
+                let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
                 for (i, r) in robots.iter_mut().enumerate() {
                     let fresh = r.received.is_some_and(|at| at.elapsed() <= timeout);
                     if !fresh && !r.timed_out && r.received.is_some() {

@@ -41,3 +41,185 @@ pub fn stderr(out: &Output) -> String {
 pub fn stdout(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
+
+// --- ROS 2 processes -------------------------------------------------------------
+
+use std::process::{Child, ExitStatus, Stdio};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// The ROS 2 distributions whose rclpy the interoperability tests talk to.
+pub const DISTROS: [&str; 2] = ["kilted", "jazzy"];
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// DDS tests of one binary run one at a time: a convoy is several processes
+/// and the machine has two cores.
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The python of an rclpy venv made by tests/interop/setup.sh.
+pub fn venv_python(distro: &str) -> PathBuf {
+    let p = root().join(format!(".venv-{distro}/bin/python"));
+    assert!(
+        p.exists(),
+        "{} is missing: run tests/run.sh (or tests/interop/setup.sh) to install the rclpy peers",
+        p.display()
+    );
+    p
+}
+
+/// A process that is stopped (SIGINT, then SIGKILL) when dropped, so a
+/// failing test leaves nothing behind.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+    pub log: PathBuf,
+}
+
+impl Proc {
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    pub fn signal(&self, sig: &str) {
+        let _ = Command::new("kill").args([format!("-{sig}"), self.pid().to_string()]).status();
+    }
+
+    /// Waits up to `secs` for the process to exit.
+    pub fn wait_for(&mut self, secs: f64) -> Option<ExitStatus> {
+        let end = Instant::now() + Duration::from_secs_f64(secs);
+        while Instant::now() < end {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// SIGINT, and the exit status within `secs`.
+    pub fn interrupt(&mut self, secs: f64) -> Option<ExitStatus> {
+        self.signal("INT");
+        self.wait_for(secs)
+    }
+
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            self.signal("INT");
+            if self.wait_for(5.0).is_none() {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+            }
+        }
+    }
+}
+
+/// One test's DDS world: its own domain, confined to loopback.
+pub struct Ros {
+    pub domain: u16,
+    pub dir: tempfile::TempDir,
+}
+
+impl Ros {
+    pub fn new(domain: u16) -> Self {
+        Self { domain, dir: tempfile::tempdir().expect("tmp") }
+    }
+
+    fn env(&self, cmd: &mut Command) {
+        cmd.env("ROS_DOMAIN_ID", self.domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("ROS_LOCALHOST_ONLY")
+            .env_remove("CONVOY_NETWORK_ADDRESS");
+    }
+
+    /// A path in this test's directory.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    /// Writes a launch file into this test's directory.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.path(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+
+    /// Starts `convoy ARGS`, its output in `NAME.log`.
+    pub fn convoy(&self, name: &str, args: &[&str]) -> Proc {
+        let log = self.path(&format!("{name}.log"));
+        let file = std::fs::File::create(&log).expect("log");
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_convoy"));
+        cmd.args(args)
+            .current_dir(self.dir.path())
+            .stdin(Stdio::null())
+            .stdout(file.try_clone().expect("dup"))
+            .stderr(file);
+        self.env(&mut cmd);
+        Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
+    }
+
+    /// Runs the rclpy peer of `distro` to completion (at most `timeout_secs`)
+    /// and returns its JSON summary; panics with its output if it failed.
+    pub fn peer(&self, distro: &str, args: &[&str], timeout_secs: f64) -> serde_json::Value {
+        let log = self.path(&format!("peer-{distro}-{}.log", args[0]));
+        let mut cmd = Command::new(venv_python(distro));
+        cmd.arg(root().join("tests/interop/peer.py")).args(args).current_dir(self.dir.path());
+        cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(std::fs::File::create(&log).expect("log"));
+        self.env(&mut cmd);
+        let mut p = Proc { name: format!("peer {distro}"), child: cmd.spawn().expect("python starts"), log };
+        let status = p.wait_for(timeout_secs);
+        let mut out = String::new();
+        if let Some(mut s) = p.child.stdout.take() {
+            use std::io::Read;
+            let _ = s.read_to_string(&mut out);
+        }
+        let status = status.unwrap_or_else(|| {
+            panic!("{distro} peer {args:?} timed out after {timeout_secs} s; stderr:\n{}", p.log_text())
+        });
+        assert!(status.success(), "{distro} peer {args:?} failed: {out}\nstderr:\n{}", p.log_text());
+        serde_json::from_str(out.lines().last().unwrap_or("{}")).unwrap_or_else(|e| panic!("peer output {out:?}: {e}"))
+    }
+}
+
+/// The pids of processes whose command line contains `needle`.
+pub fn pids_matching(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if pid == std::process::id() {
+            continue;
+        }
+        if let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) {
+            let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+            if cmdline.contains(needle) && cmdline.contains("convoy") {
+                out.push(pid);
+            }
+        }
+    }
+    out
+}
+
+/// Waits until `cond` holds or `secs` pass; returns whether it held.
+pub fn eventually(secs: f64, mut cond: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    cond()
+}
+
+/// Waits until a process's log contains `needle`.
+pub fn log_contains(p: &Proc, needle: &str, secs: f64) -> bool {
+    eventually(secs, || p.log_text().contains(needle))
+}

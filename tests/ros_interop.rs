@@ -1,0 +1,144 @@
+//! Interoperability with real ROS 2 peers: rclpy from Kilted and from Jazzy
+//! (Fast DDS), against convoy's Rust processes over real DDS on loopback.
+//! Each test has its own ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+
+mod common;
+
+use common::{launch_config, serial, Ros, DISTROS};
+
+fn follower_nodes(n: usize) -> String {
+    let mut v = vec!["plant".to_string(), "leader".to_string()];
+    v.extend((1..n).map(|i| format!("follower_{i}")));
+    v.join(",")
+}
+
+#[test]
+fn rclpy_receives_every_odometry_and_sees_every_node_and_topic() {
+    let _serial = serial();
+    let ros = Ros::new(21);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let mut launch = ros.convoy("launch", &["launch", cfg.to_str().expect("utf8"), "--duration", "120"]);
+    let nodes = follower_nodes(6);
+    for distro in DISTROS {
+        // R0 drives the clockwise circle of radius c0 = 1.9285 m centred at (0, −c0).
+        let seen = ros.peer(
+            distro,
+            &[
+                "observe",
+                "--robots",
+                "6",
+                "--secs",
+                "3",
+                "--min-messages",
+                "200",
+                "--nodes",
+                &nodes,
+                "--circle-radius",
+                "1.9285",
+                "--center-x",
+                "0",
+                "--center-y",
+                "-1.9285",
+            ],
+            90.0,
+        );
+        for f in ["plant", "leader", "follower_1", "follower_5"] {
+            assert!(seen["nodes"].as_array().expect("nodes").iter().any(|n| n == f), "{distro}: {f} not in {seen}");
+        }
+    }
+    let status = launch.interrupt(15.0).expect("the launcher exits on SIGINT");
+    assert!(status.success(), "launcher: {status}\n{}", launch.log_text());
+}
+
+#[test]
+fn rclpy_teleop_drives_an_external_leader_and_the_rust_followers_keep_their_spacing() {
+    let _serial = serial();
+    let ros = Ros::new(22);
+    let cfg = ros.write(
+        "external.yaml",
+        "name: external-teleop\nduration_secs: 120\nrate_hz: 100\nrobots: 4\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: external}\n\
+         followers: {law: velocity_pursuit}\n",
+    );
+    let mut launch = ros.convoy("launch", &["launch", cfg.to_str().expect("utf8")]);
+    for distro in DISTROS {
+        // Tolerance: 2 cm of spacing error after a 3 s transient, while the
+        // teleop turns left then right at 0.6 m/s.
+        let out = ros.peer(
+            distro,
+            &["teleop", "--robots", "4", "--secs", "10", "--spacing", "0.5", "--tolerance", "0.02", "--transient", "3"],
+            90.0,
+        );
+        assert_eq!(out["ok"], true, "{distro}: {out}");
+    }
+    let status = launch.interrupt(15.0).expect("exits");
+    assert!(status.success(), "{}", launch.log_text());
+}
+
+#[test]
+fn rclpy_reads_and_sets_a_follower_parameter_and_the_behaviour_changes() {
+    let _serial = serial();
+    let ros = Ros::new(23);
+    let cfg = ros.write(
+        "dp.yaml",
+        "name: parameter-change\nduration_secs: 120\nrate_hz: 100\nrobots: 3\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 0.5, omega_radps: 0.0}\n\
+         followers: {law: deviated_pursuit, alpha_rad: 0.0}\n",
+    );
+    let mut launch = ros.convoy("launch", &["launch", cfg.to_str().expect("utf8")]);
+    // Kilted turns follower_2's deviation to 0.15 rad, then Jazzy to −0.1 rad;
+    // each checks θ₂ − σ settles at the new α and that 0.5 rad is refused.
+    for (distro, alpha) in [("kilted", "0.15"), ("jazzy", "-0.1")] {
+        let out = ros.peer(distro, &["params", "--node", "follower_2", "--robot", "2", "--alpha", alpha], 90.0);
+        assert_eq!(out["ok"], true, "{distro}: {out}");
+    }
+    assert!(launch.log_text().contains("parameter alpha_rad = Double(-0.1)"), "{}", launch.log_text());
+    let status = launch.interrupt(15.0).expect("exits");
+    assert!(status.success());
+}
+
+#[test]
+fn a_stale_leader_makes_its_follower_command_zero_and_it_resumes() {
+    let _serial = serial();
+    let ros = Ros::new(24);
+    let cfg = ros.write(
+        "two.yaml",
+        "name: stale\nduration_secs: 60\nrate_hz: 50\nrobots: 2\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: external}\n\
+         followers: {law: velocity_pursuit}\n",
+    );
+    for distro in DISTROS {
+        // rclpy plays the plant; the Rust follower is the only convoy process.
+        let follower = ros.convoy(
+            &format!("follower-{distro}"),
+            &["follower", "--robot", "1", "--config", cfg.to_str().expect("utf8")],
+        );
+        let out = ros.peer(distro, &["fake-plant", "--spacing", "0.5", "--stale-timeout", "0.3"], 90.0);
+        assert_eq!(out["ok"], true, "{distro}: {out}");
+        let log = follower.log_text();
+        assert!(log.contains("leader odometry stale"), "{distro}: {log}");
+        assert!(log.contains("leader odometry back"), "{distro}: {log}");
+        assert!(log.contains("ignored non-finite odometry"), "{distro}: {log}");
+    }
+}
+
+#[test]
+fn nan_on_cmd_vel_is_rejected_and_reset_restores_the_convoy() {
+    let _serial = serial();
+    let ros = Ros::new(25);
+    let cfg = ros.write(
+        "plant.yaml",
+        "name: nan\nduration_secs: 60\nrate_hz: 100\nrobots: 2\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: external}\n\
+         followers: {law: velocity_pursuit}\n",
+    );
+    let mut plant = ros.convoy("plant", &["plant", "--config", cfg.to_str().expect("utf8")]);
+    for distro in DISTROS {
+        let out = ros.peer(distro, &["nan-cmd", "--reset-x", "-0.5"], 90.0);
+        assert_eq!(out["ok"], true, "{distro}: {out}");
+    }
+    assert!(plant.log_text().contains("rejected non-finite cmd_vel"), "{}", plant.log_text());
+    assert!(plant.interrupt(10.0).expect("exits").success());
+    let log = plant.log_text();
+    assert!(log.contains("non-finite commands rejected: robot 1:"), "the plant counts them: {log}");
+}
