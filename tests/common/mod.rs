@@ -169,12 +169,24 @@ impl Ros {
     /// Runs the rclpy peer of `distro` to completion (at most `timeout_secs`)
     /// and returns its JSON summary; panics with its output if it failed.
     pub fn peer(&self, distro: &str, args: &[&str], timeout_secs: f64) -> serde_json::Value {
+        let p = self.peer_start(distro, args);
+        self.peer_finish(p, timeout_secs)
+    }
+
+    /// Starts the rclpy peer of `distro` in the background.
+    pub fn peer_start(&self, distro: &str, args: &[&str]) -> Proc {
         let log = self.path(&format!("peer-{distro}-{}.log", args[0]));
         let mut cmd = Command::new(venv_python(distro));
         cmd.arg(root().join("tests/interop/peer.py")).args(args).current_dir(self.dir.path());
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(std::fs::File::create(&log).expect("log"));
         self.env(&mut cmd);
-        let mut p = Proc { name: format!("peer {distro}"), child: cmd.spawn().expect("python starts"), log };
+        Proc { name: format!("peer {distro} {}", args[0]), child: cmd.spawn().expect("python starts"), log }
+    }
+
+    /// Waits for a peer started with [`Ros::peer_start`] and returns its summary.
+    pub fn peer_finish(&self, mut p: Proc, timeout_secs: f64) -> serde_json::Value {
+        let args = p.name.clone();
+        let distro = args.clone();
         let status = p.wait_for(timeout_secs);
         let mut out = String::new();
         if let Some(mut s) = p.child.stdout.take() {
@@ -222,4 +234,31 @@ pub fn eventually(secs: f64, mut cond: impl FnMut() -> bool) -> bool {
 /// Waits until a process's log contains `needle`.
 pub fn log_contains(p: &Proc, needle: &str, secs: f64) -> bool {
     eventually(secs, || p.log_text().contains(needle))
+}
+
+/// Seconds since the Unix epoch, the clock the plant stamps odometry on.
+pub fn epoch_secs() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("after 1970").as_secs_f64()
+}
+
+/// One odometry sample as the recording peer writes it.
+#[derive(Debug, Clone, Copy)]
+pub struct OdomRow {
+    pub stamp: f64,
+    pub robot: usize,
+    pub x: f64,
+    pub y: f64,
+    pub v: f64,
+}
+
+/// Reads the recording peer's CSV.
+pub fn read_odom_csv(path: &Path) -> Vec<OdomRow> {
+    let text = std::fs::read_to_string(path).expect("recording");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            OdomRow { stamp: f[0], robot: f[1] as usize, x: f[2], y: f[3], v: f[5] }
+        })
+        .collect()
 }

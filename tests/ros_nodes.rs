@@ -1,0 +1,225 @@
+//! The convoy as separate ROS 2 processes over real DDS: fidelity to the
+//! offline simulator, a mixed-law convoy, robustness when a follower dies and
+//! comes back, and the launcher's process handling. Each test has its own
+//! ROS_DOMAIN_ID, confined to loopback.
+
+mod common;
+
+use common::{epoch_secs, eventually, launch_config, log_contains, pids_matching, read_odom_csv, serial, Ros};
+use serde_json::Value;
+
+fn metrics(dir: &std::path::Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json")).expect("json")
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))
+}
+
+/// Tolerances: each launched radius within 2 % of sqrt(c0² − i d²) (the
+/// issue's bound) and within 0.5 % of the simulator's; spacing RMS under
+/// 5 mm; path and heading RMS within 10 % of the simulator's.
+#[test]
+fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim() {
+    let _serial = serial();
+    let ros = Ros::new(31);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let cfg = cfg.to_str().expect("utf8");
+    let live = ros.path("live");
+    let mut launch = ros.convoy("launch", &["launch", cfg, "--duration", "45", "--out", live.to_str().expect("utf8")]);
+    let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
+    assert!(status.success(), "{}", launch.log_text());
+    let sim = ros.path("sim");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .args(["sim", cfg, "--duration", "45", "--quiet", "--out", sim.to_str().expect("utf8")])
+        .output()
+        .expect("sim");
+    assert!(out.status.success());
+    let (live, sim) = (metrics(&live), metrics(&sim));
+    assert!(f(&live, "samples") > 4000.0, "the monitor saw {} odometry sets", live["samples"]);
+    let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
+    assert_eq!(lf.len(), 5);
+    for (l, s) in lf.iter().zip(sf) {
+        let robot = l["robot"].as_u64().expect("robot");
+        let closed = f(l, "closed_form_radius_m");
+        let c0 = 0.5 / (2.0 * 0.13_f64.sin());
+        assert!((closed - (c0 * c0 - robot as f64 * 0.25).sqrt()).abs() < 1e-4);
+        let radius = f(l, "steady_state_radius_m");
+        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: launched radius {radius} vs closed form {closed}");
+        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: radius vs sim");
+        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: spacing {}", l["spacing_error_rms_m"]);
+        for key in ["path_error_rms_m", "heading_error_rms_rad"] {
+            let (a, b) = (f(l, key), f(s, key));
+            assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} launched {a} vs sim {b}");
+        }
+    }
+}
+
+#[test]
+fn a_mixed_law_convoy_runs() {
+    let _serial = serial();
+    let ros = Ros::new(32);
+    let cfg = launch_config("mixed-laws.yaml");
+    let out = ros.path("out");
+    let mut launch = ros.convoy(
+        "launch",
+        &["launch", cfg.to_str().expect("utf8"), "--duration", "20", "--out", out.to_str().expect("utf8")],
+    );
+    let status = launch.wait_for(60.0).expect("ends");
+    assert!(status.success(), "{}", launch.log_text());
+    let m = metrics(&out);
+    let laws: Vec<&str> =
+        m["followers"].as_array().expect("followers").iter().map(|f| f["law"].as_str().expect("law")).collect();
+    assert_eq!(
+        laws,
+        ["velocity_pursuit", "deviated_pursuit", "proportional_navigation", "deviated_pursuit", "velocity_pursuit"]
+    );
+    for fm in m["followers"].as_array().expect("followers") {
+        assert!(f(fm, "spacing_error_max_m") < 0.05, "{fm}");
+        assert!(f(fm, "path_error_max_m") < 0.15, "{fm}");
+    }
+}
+
+/// Kills follower_2 with SIGKILL, then restarts it by hand. Robot 2 stops
+/// within the plant's 0.5 s cmd_vel timeout, robots 3 and 4 stop behind it
+/// (their leader is still), nobody drifts or collides, and after the restart
+/// every spacing error is back under 5 cm within 9 s.
+#[test]
+fn killing_a_follower_stops_the_robots_behind_it_and_a_restarted_follower_rejoins() {
+    let _serial = serial();
+    let ros = Ros::new(33);
+    let cfg = ros.write(
+        "line.yaml",
+        "name: kill-and-restart\nduration_secs: 600\nrate_hz: 100\nrobots: 5\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 0.5, omega_radps: 0.0}\n\
+         followers: {law: velocity_pursuit, limits: {v_max_mps: 1.5, omega_max_radps: 4.0}}\n",
+    );
+    let cfg = cfg.to_str().expect("utf8");
+    let csv = ros.path("odom.csv");
+    let recorder =
+        ros.peer_start("kilted", &["record", "--robots", "5", "--secs", "24", "--out", csv.to_str().expect("utf8")]);
+    let _plant = ros.convoy("plant", &["plant", "--config", cfg]);
+    let _leader = ros.convoy("leader", &["leader", "--config", cfg]);
+    let followers: Vec<_> = (1..5)
+        .map(|i| ros.convoy(&format!("follower_{i}"), &["follower", "--robot", &i.to_string(), "--config", cfg]))
+        .collect();
+    std::thread::sleep(std::time::Duration::from_secs(7));
+    followers[1].signal("KILL");
+    let killed_at = epoch_secs();
+    std::thread::sleep(std::time::Duration::from_secs(5));
+    let restarted_at = epoch_secs();
+    let _again = ros.convoy("follower_2-again", &["follower", "--robot", "2", "--config", cfg]);
+    let summary = ros.peer_finish(recorder, 60.0);
+    assert_eq!(summary["ok"], true);
+
+    let rows = read_odom_csv(&csv);
+    let at =
+        |robot: usize, lo: f64, hi: f64| rows.iter().filter(move |r| r.robot == robot && r.stamp >= lo && r.stamp < hi);
+    // Robot 2 stops within the 0.5 s timeout (plus DDS and tick slack).
+    for r in at(2, killed_at + 0.7, restarted_at) {
+        assert_eq!(r.v, 0.0, "robot 2 still moves {:.2} s after its follower died", r.stamp - killed_at);
+    }
+    for robot in [2, 3, 4] {
+        let still: Vec<_> = at(robot, killed_at + 1.5, restarted_at).collect();
+        assert!(still.len() > 200, "robot {robot}: {} samples while stopped", still.len());
+        assert!(still.iter().all(|r| r.v.abs() < 0.02), "robot {robot} keeps moving behind a dead follower");
+        let (a, b) = (still[0], still[still.len() - 1]);
+        assert!(
+            (b.x - a.x).hypot(b.y - a.y) < 0.05,
+            "robot {robot} drifts {:.3} m while stopped",
+            (b.x - a.x).hypot(b.y - a.y)
+        );
+    }
+    // Nobody collides: consecutive robots never closer than half the spacing.
+    let mut by_stamp = std::collections::BTreeMap::<i64, [Option<(f64, f64)>; 5]>::new();
+    for r in &rows {
+        by_stamp.entry((r.stamp * 1e6).round() as i64).or_default()[r.robot] = Some((r.x, r.y));
+    }
+    let mut last_errors = Vec::new();
+    for (stamp, set) in &by_stamp {
+        let t = *stamp as f64 * 1e-6;
+        for i in 1..5 {
+            if let (Some(a), Some(b)) = (set[i - 1], set[i]) {
+                let r = (a.0 - b.0).hypot(a.1 - b.1);
+                assert!(r > 0.25, "robots {} and {i} within {r:.3} m", i - 1);
+                if t > restarted_at + 9.0 {
+                    last_errors.push((i, r - 0.5));
+                }
+            }
+        }
+    }
+    assert!(!last_errors.is_empty(), "no samples after the rejoin");
+    for (i, e) in &last_errors {
+        assert!(e.abs() < 0.05, "robot {i}: spacing error {e:.3} m 9 s after follower_2 restarted");
+    }
+    assert!(at(2, restarted_at + 9.0, f64::INFINITY).all(|r| r.v > 0.3), "robot 2 is not moving again");
+}
+
+fn running_launch(ros: &Ros, cfg_text: &str) -> (common::Proc, String) {
+    let cfg = ros.write("convoy-under-test.yaml", cfg_text);
+    let cfg = cfg.to_str().expect("utf8").to_string();
+    let launch = ros.convoy("launch", &["launch", &cfg, "--duration", "300"]);
+    assert!(
+        log_contains(&launch, "[plant]", 20.0) && log_contains(&launch, "leader odometry received", 20.0),
+        "{}",
+        launch.log_text()
+    );
+    assert_eq!(pids_matching(&cfg).len(), 1 + 1 + 1 + 3, "launcher, plant, leader and three followers");
+    (launch, cfg)
+}
+
+const FOUR_ROBOTS: &str = "name: launcher\nduration_secs: 300\nrate_hz: 50\nrobots: 4\nspacing_m: 0.5\n\
+    initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 0.5, omega_radps: 0.2}\n\
+    followers: {law: velocity_pursuit}\n";
+
+#[test]
+fn the_launcher_shuts_down_cleanly_on_sigint_and_sigterm_and_leaves_no_orphans() {
+    let _serial = serial();
+    for sig in ["INT", "TERM"] {
+        let ros = Ros::new(34);
+        let (mut launch, cfg) = running_launch(&ros, FOUR_ROBOTS);
+        launch.signal(sig);
+        let status = launch.wait_for(20.0).expect("the launcher exits");
+        assert!(status.success(), "SIG{sig}: {status}\n{}", launch.log_text());
+        let log = launch.log_text();
+        assert!(log.contains("shutting down: SIG"), "{log}");
+        for node in ["plant", "leader", "follower_1", "follower_3"] {
+            assert!(log.contains(&format!("[{node}]")) && log.contains("stopping (SIGINT)"), "{node}: {log}");
+        }
+        assert!(pids_matching(&cfg).is_empty(), "orphans after SIG{sig}: {:?}", pids_matching(&cfg));
+    }
+}
+
+#[test]
+fn nodes_stop_by_themselves_when_the_launcher_is_killed() {
+    let _serial = serial();
+    let ros = Ros::new(35);
+    let (launch, cfg) = running_launch(&ros, FOUR_ROBOTS);
+    launch.signal("KILL");
+    assert!(eventually(5.0, || pids_matching(&cfg).is_empty()), "orphans: {:?}", pids_matching(&cfg));
+}
+
+#[test]
+fn a_node_that_dies_ends_the_launch_with_a_failure_unless_respawn_is_asked() {
+    let _serial = serial();
+    let ros = Ros::new(36);
+    let (mut launch, cfg) = running_launch(&ros, FOUR_ROBOTS);
+    let victim = pids_matching(&format!("follower --robot 2 --config {cfg}"));
+    assert_eq!(victim.len(), 1);
+    let _ = std::process::Command::new("kill").args(["-KILL", &victim[0].to_string()]).status();
+    let status = launch.wait_for(20.0).expect("the launcher exits");
+    assert_eq!(status.code(), Some(1), "{}", launch.log_text());
+    assert!(launch.log_text().contains("follower_2 died"));
+    assert!(pids_matching(&cfg).is_empty());
+
+    let ros = Ros::new(37);
+    let (mut launch, cfg) = running_launch(&ros, &format!("{FOUR_ROBOTS}respawn: true\nrespawn_delay_secs: 0.5\n"));
+    let victim = pids_matching(&format!("follower --robot 2 --config {cfg}"));
+    let _ = std::process::Command::new("kill").args(["-KILL", &victim[0].to_string()]).status();
+    assert!(log_contains(&launch, "respawned follower_2", 10.0), "{}", launch.log_text());
+    let again = pids_matching(&format!("follower --robot 2 --config {cfg}"));
+    assert!(again.len() == 1 && again != victim, "{again:?} vs {victim:?}");
+    let status = launch.interrupt(20.0).expect("exits");
+    assert!(status.success(), "{}", launch.log_text());
+    assert!(pids_matching(&cfg).is_empty());
+}
