@@ -142,3 +142,34 @@ fn nan_on_cmd_vel_is_rejected_and_reset_restores_the_convoy() {
     let log = plant.log_text();
     assert!(log.contains("non-finite commands rejected: robot 1:"), "the plant counts them: {log}");
 }
+
+#[test]
+fn on_simulated_time_the_plant_publishes_clock_and_the_convoy_runs_on_it() {
+    let _serial = serial();
+    let ros = Ros::new(26);
+    let cfg = launch_config("example2-sinusoid-velocity-pursuit.yaml");
+    let out = ros.path("out");
+    let mut launch = ros.convoy(
+        "launch",
+        &[
+            "launch",
+            cfg.to_str().expect("utf8"),
+            "--sim-time",
+            "--duration",
+            "20",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+    );
+    for distro in DISTROS {
+        let seen = ros.peer(distro, &["clock", "--secs", "3", "--min-messages", "200"], 60.0);
+        assert_eq!(seen["ok"], true, "{distro}: {seen}");
+    }
+    let status = launch.wait_for(60.0).expect("ends after --duration");
+    assert!(status.success(), "{}", launch.log_text());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics")).expect("json");
+    for f in m["followers"].as_array().expect("followers") {
+        assert!(f["spacing_error_max_m"].as_f64().expect("max") < 0.01, "on simulated time: {f}");
+    }
+}

@@ -325,6 +325,27 @@ def nan_cmd(node, a):
     print(json.dumps({"ok": True, "moved_m": x1 - x0, "x_after_reset": x_reset}))
 
 
+# --- clock: a convoy on simulated time --------------------------------------------
+
+
+def clock(node, a):
+    from rosgraph_msgs.msg import Clock
+
+    clocks, odoms = [], Odoms(node, 2)
+    # /clock is best effort, keep-last 1, as ROS 2's clock QoS (rclcpp::ClockQoS) is.
+    clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec + m.clock.nanosec * 1e-9), clock_qos)
+    wait_for(node, lambda: clocks and odoms.latest(1) is not None, 20.0, "/clock and odometry")
+    clocks.clear()
+    spin_for(node, a.secs)
+    check(len(clocks) >= a.min_messages, f"{len(clocks)} /clock messages in {a.secs} s")
+    check(all(b > c for c, b in zip(clocks, clocks[1:])), "/clock does not increase")
+    check(clocks[-1] < 1000.0, f"/clock = {clocks[-1]} s is not simulated time from 0")
+    stamp = stamp_s(odoms.latest(1))
+    check(abs(stamp - clocks[-1]) < 0.2, f"odometry stamped {stamp} s while /clock is {clocks[-1]} s")
+    print(json.dumps({"ok": True, "clock_messages": len(clocks), "clock_s": clocks[-1], "odom_stamp_s": stamp}))
+
+
 # --- record: write every odometry sample for the Rust side to analyse ------------
 
 
@@ -373,6 +394,9 @@ def main():
     p.add_argument("--stale-timeout", type=float, default=0.3)
     p = sub.add_parser("nan-cmd")
     p.add_argument("--reset-x", type=float, required=True)
+    p = sub.add_parser("clock")
+    p.add_argument("--secs", type=float, default=3.0)
+    p.add_argument("--min-messages", type=int, default=100)
     p = sub.add_parser("record")
     p.add_argument("--robots", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
@@ -382,7 +406,7 @@ def main():
     node = Node(f"peer_{a.cmd.replace('-', '_')}")
     try:
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
-         "nan-cmd": nan_cmd, "record": record}[a.cmd](node, a)
+         "nan-cmd": nan_cmd, "clock": clock, "record": record}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
