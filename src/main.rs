@@ -3,6 +3,7 @@
 //! The binary is thin: it parses arguments, loads launch files through
 //! `convoy-config` and runs the core. Each subcommand lives in its own module.
 
+mod bench;
 mod launch;
 mod nodes;
 mod sim_cmd;
@@ -30,6 +31,8 @@ enum Command {
     Leader(nodes::leader::LeaderArgs),
     /// A follower node: drives one robot behind its leader.
     Follower(nodes::follower::FollowerArgs),
+    /// Benchmark the distributed convoy against an rclpy follower: latency, CPU, memory, start-up.
+    Bench(bench::BenchArgs),
     /// Validate launch files and print what they describe.
     Check {
         /// Launch files (launch_configs/*.yaml).
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),
         Command::Check { configs } => sim_cmd::check(&configs),
+        Command::Bench(args) => bench::run(&args),
         Command::Launch(args) => launch_convoy(args),
         Command::Plant(args) => ros_node(&ros_args, nodes::plant::run(args)),
         Command::Leader(args) => ros_node(&ros_args, nodes::leader::run(args)),

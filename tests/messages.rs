@@ -83,6 +83,7 @@ fn rust_types_mirror_the_definitions_field_by_field() {
         ("geometry_msgs/msg/Quaternion.msg", rust_fields(msg::Quaternion::default())),
         ("geometry_msgs/msg/Pose.msg", rust_fields(msg::PoseMsg::default())),
         ("geometry_msgs/msg/Twist.msg", rust_fields(msg::Twist::default())),
+        ("geometry_msgs/msg/TwistStamped.msg", rust_fields(msg::TwistStamped::default())),
         ("geometry_msgs/msg/PoseWithCovariance.msg", rust_fields(msg::PoseWithCovariance::default())),
         ("geometry_msgs/msg/TwistWithCovariance.msg", rust_fields(msg::TwistWithCovariance::default())),
         ("nav_msgs/msg/Odometry.msg", rust_fields(msg::Odometry::default())),

@@ -9,7 +9,7 @@ use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{exact_step, Command, Follower, FollowerParams, Gains, Law, LawParams, LeaderObservation};
 use convoy_ros::args::RosArgs;
-use convoy_ros::msg::{OdomState, Odometry, Twist};
+use convoy_ros::msg::{OdomState, Odometry, Twist, TwistStamped};
 use convoy_ros::names;
 use convoy_ros::params::FollowerSettings;
 use futures::{FutureExt, StreamExt};
@@ -32,6 +32,10 @@ pub struct FollowerArgs {
     /// Take "now" from /clock (the plant's `--sim-time`) instead of the wall clock.
     #[arg(long)]
     pub sim_time: bool,
+    /// Also publish each command on /robotI/cmd_vel_stamped, stamped with the
+    /// odometry sample it answers, so `convoy bench` can measure the loop.
+    #[arg(long, hide = true)]
+    pub stamped_cmd: bool,
 }
 
 /// Settings shared with the parameter callbacks, and a version the control
@@ -135,6 +139,16 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
     let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
     let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
+    let stamped_pub = if args.stamped_cmd {
+        Some(publisher::<TwistStamped>(
+            &mut ros.node,
+            &names::cmd_vel_stamped_topic(i),
+            "geometry_msgs",
+            "TwistStamped",
+        )?)
+    } else {
+        None
+    };
     let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
     let mut sim_now: Option<i64> = None;
     info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m);
@@ -211,6 +225,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     }
                 };
                 let _ = cmd_pub.publish(Twist::from_command(command));
+                if let Some(p) = &stamped_pub {
+                    let _ = p.publish(TwistStamped { header: odom.header.clone(), twist: Twist::from_command(command) });
+                }
             },
         }
     };

@@ -101,7 +101,8 @@ pub fn subscription<M: 'static>(node: &mut Node, topic: &str, pkg: &str, ty: &st
     let t = node
         .create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), &convoy_ros::qos::control())
         .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))?;
-    node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to {topic}: {e:?}"))
+    node.create_subscription(&t, Some(convoy_ros::qos::control_subscription()))
+        .map_err(|e| anyhow::anyhow!("subscription to {topic}: {e:?}"))
 }
 
 /// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.

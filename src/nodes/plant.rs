@@ -3,10 +3,10 @@
 //! every robot's odometry each step, and serves `/reset`.
 
 use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::{exact_step, initial_line, Command, Limits, Pose};
-use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist};
+use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist, TwistStamped};
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
 use ros2_client::{MessageTypeName, Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
@@ -28,6 +28,52 @@ pub struct PlantArgs {
     /// and publish it on /clock.
     #[arg(long)]
     pub sim_time: bool,
+    /// Measure the control loop for `convoy bench` and write the report here
+    /// on exit: the latency from publishing each robot's odometry to the
+    /// arrival of the command computed from it (matched by stamp on
+    /// /robotI/cmd_vel_stamped), each follower's first command, and the last
+    /// follower's spacing error.
+    #[arg(long, hide = true)]
+    pub bench_report: Option<PathBuf>,
+}
+
+/// Seconds since the Unix epoch.
+fn epoch_secs() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// What `--bench-report` collects.
+#[derive(Debug, Default, serde::Serialize)]
+struct BenchReport {
+    robots: usize,
+    /// When each robot's first cmd_vel arrived, epoch seconds.
+    first_cmd_epoch_secs: Vec<Option<f64>>,
+    /// Per answered odometry sample: arrival (epoch s), robot, latency (µs).
+    latency: Vec<(f64, usize, u32)>,
+    /// Per step: epoch s and the last follower's r − d, metres.
+    last_spacing_error: Vec<(f64, f64)>,
+    /// Stamped commands whose odometry sample was no longer known.
+    unmatched: u64,
+}
+
+/// The publication instants of the last steps, by stamp.
+#[derive(Debug, Default)]
+struct Published {
+    ticks: std::collections::VecDeque<(i64, Vec<Instant>)>,
+}
+
+impl Published {
+    const KEEP: usize = 1000;
+    fn push(&mut self, stamp: i64, at: Vec<Instant>) {
+        if self.ticks.len() == Self::KEEP {
+            self.ticks.pop_front();
+        }
+        self.ticks.push_back((stamp, at));
+    }
+    fn find(&self, stamp: i64, robot: usize) -> Option<Instant> {
+        let i = self.ticks.binary_search_by_key(&stamp, |(s, _)| *s).ok()?;
+        self.ticks[i].1.get(robot).copied()
+    }
 }
 
 /// One robot as the plant holds it.
@@ -88,6 +134,21 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     } else {
         None
     };
+    let bench = args.bench_report.is_some();
+    let mut stamped_subs = Vec::new();
+    if bench {
+        for i in 1..n {
+            stamped_subs.push(subscription::<TwistStamped>(
+                &mut ros.node,
+                &names::cmd_vel_stamped_topic(i),
+                "geometry_msgs",
+                "TwistStamped",
+            )?);
+        }
+    }
+    let mut report = BenchReport { robots: n, first_cmd_epoch_secs: vec![None; n], ..Default::default() };
+    let mut published = Published::default();
+    let mut all_commanding = false;
     let reset_server = ros
         .node
         .create_server::<EmptyRequest, EmptyResponse>(
@@ -109,6 +170,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let mut cmds = futures::stream::select_all(
         cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
+    let mut stamped = futures::stream::select_all(
+        stamped_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i + 1, m)))),
+    );
     let resets = reset_server.receive_request_stream();
     futures::pin_mut!(resets);
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
@@ -125,6 +189,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             why = &mut shutdown => break why?,
             _ = ticker.tick() => {
                 let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
+                let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
                 for (i, r) in robots.iter_mut().enumerate() {
                     let fresh = r.received.is_some_and(|at| at.elapsed() <= timeout);
                     if !fresh && !r.timed_out && r.received.is_some() {
@@ -141,8 +206,18 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                         r.pose = exact_step(&r.pose, applied, dt);
                     }
                     let odom = Odometry::from_state(i, &r.pose, applied, Time::from_nanos(stamp));
+                    if bench {
+                        at.push(Instant::now());
+                    }
                     if let Err(e) = odom_pubs[i].publish(odom) {
                         warn!("robot {i}: odometry not published: {e:?}");
+                    }
+                }
+                if bench {
+                    published.push(stamp, at);
+                    if n >= 2 {
+                        let e = robots[n - 1].pose.distance_to(&robots[n - 2].pose) - cfg.spacing_m;
+                        report.last_spacing_error.push((epoch_secs(), e));
                     }
                 }
                 if let Some(p) = &clock_pub {
@@ -155,6 +230,13 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     Ok(cmd) => {
                         robots[i].requested = cmd;
                         robots[i].received = Some(Instant::now());
+                        if bench && report.first_cmd_epoch_secs[i].is_none() {
+                            report.first_cmd_epoch_secs[i] = Some(epoch_secs());
+                            if !all_commanding && report.first_cmd_epoch_secs[1..].iter().all(Option::is_some) {
+                                all_commanding = true;
+                                info!("every follower is commanding");
+                            }
+                        }
                     }
                     Err(e) => {
                         robots[i].rejected += 1;
@@ -164,6 +246,13 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     }
                 },
                 Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
+            },
+            Some((i, msg)) = stamped.next() => if let Ok((m, _)) = msg {
+                let arrived = Instant::now();
+                match published.find(m.header.stamp.to_nanos(), i) {
+                    Some(sent) => report.latency.push((epoch_secs(), i, arrived.duration_since(sent).as_micros() as u32)),
+                    None => report.unmatched += 1,
+                }
             },
             Some(req) = resets.next() => match req {
                 Ok((id, _)) => {
@@ -192,6 +281,10 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
     );
     drop(cmds);
+    drop(stamped);
+    if let Some(path) = &args.bench_report {
+        std::fs::write(path, serde_json::to_vec(&report)?).with_context(|| format!("writing {}", path.display()))?;
+    }
     ros.stop().await;
     Ok(())
 }

@@ -148,6 +148,18 @@ impl Twist {
     }
 }
 
+/// `geometry_msgs/msg/TwistStamped`: a follower's command stamped with the
+/// odometry sample it was computed from (the benchmark's latency probe).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TwistStamped {
+    /// The stamp of the odometry sample the command answers.
+    pub header: Header,
+    /// The command.
+    pub twist: Twist,
+}
+
+impl Message for TwistStamped {}
+
 /// A row-major 6×6 covariance: `float64[36]`, a fixed-size CDR array (no length).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Covariance(pub [f64; 36]);

@@ -23,6 +23,11 @@ pub fn cmd_vel_topic(i: usize) -> String {
     format!("/robot{i}/cmd_vel")
 }
 
+/// The stamped echo of robot `i`'s command (`convoy bench` only).
+pub fn cmd_vel_stamped_topic(i: usize) -> String {
+    format!("/robot{i}/cmd_vel_stamped")
+}
+
 /// The odometry topic of robot `i`.
 pub fn odom_topic(i: usize) -> String {
     format!("/robot{i}/odom")

@@ -18,6 +18,15 @@ pub fn control() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// What convoy's own nodes subscribe to `cmd_vel` and `odom` with: best
+/// effort, keep-last 10. A best-effort reader matches reliable and
+/// best-effort writers alike, and it sends no acknowledgements, so a
+/// follower's CPU goes to control rather than to the reliability protocol;
+/// a lost sample is not worth resending when the next one is 10 ms away.
+pub fn control_subscription() -> QosProfile {
+    QosProfile::subscription_default().history(History::KeepLast { depth: 10 })
+}
+
 /// `/clock`: best effort, latest only, as rosgraph's clock publishers use.
 pub fn clock() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 1 })

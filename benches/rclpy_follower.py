@@ -1,0 +1,105 @@
+#!/usr/bin/env python3
+"""The rclpy peer of `convoy bench`: the follower a ROS user would otherwise
+write in Python. It implements the same control loop as `convoy follower`
+with velocity pursuit and the same feedback (k_theta = k_r = 1/s):
+
+    v = v_l cos(delta_l) + k_r (r - d)
+    w = sigma' + k_theta wrap(sigma - theta),  sigma' = (v_l sin delta_l - v sin delta_f) / r
+
+computed on every sample of its own odometry, with both robots predicted from
+their stamps to now along their arcs, zero when the leader's odometry is older
+than 0.3 s. It publishes /robotI/cmd_vel and, for the latency measurement,
+/robotI/cmd_vel_stamped stamped with the odometry sample it answers.
+"""
+
+import argparse
+import math
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+K_THETA, K_R, STALE_S = 1.0, 1.0, 0.3
+
+
+def wrap(a):
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def state(m):
+    q = m.pose.pose.orientation
+    th = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+    return t, m.pose.pose.position.x, m.pose.pose.position.y, th, m.twist.twist.linear.x, m.twist.twist.angular.z
+
+
+def ahead(s, now):
+    t, x, y, th, v, w = s
+    dt = max(now - t, 0.0)
+    if abs(w * dt) < 1e-6:
+        return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th + w * dt
+    r = v / w
+    return x + r * (math.sin(th + w * dt) - math.sin(th)), y + r * (math.cos(th) - math.cos(th + w * dt)), th + w * dt
+
+
+class Follower(Node):
+    def __init__(self, robot, spacing):
+        super().__init__(f"follower_{robot}")
+        self.d = spacing
+        self.leader = None
+        self.cmd = self.create_publisher(Twist, f"/robot{robot}/cmd_vel", QOS)
+        self.stamped = self.create_publisher(TwistStamped, f"/robot{robot}/cmd_vel_stamped", QOS)
+        self.create_subscription(Odometry, f"/robot{robot - 1}/odom", self.on_leader, QOS)
+        self.create_subscription(Odometry, f"/robot{robot}/odom", self.on_own, QOS)
+
+    def on_leader(self, m):
+        s = state(m)
+        if all(math.isfinite(v) for v in s) and (self.leader is None or s[0] >= self.leader[0]):
+            self.leader = s
+
+    def on_own(self, m):
+        me = state(m)
+        if not all(math.isfinite(v) for v in me):
+            return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        out = Twist()
+        if self.leader is not None and now - self.leader[0] <= STALE_S:
+            lx, ly, lth = ahead(self.leader, now)
+            x, y, th = ahead(me, now)
+            vl = self.leader[4]
+            r = math.hypot(lx - x, ly - y)
+            if r > 1e-6:
+                sigma = math.atan2(ly - y, lx - x)
+                dl, df = wrap(lth - sigma), wrap(th - sigma)
+                v = vl * math.cos(dl) + K_R * (r - self.d)
+                sigma_dot = (vl * math.sin(dl) - v * math.sin(df)) / r
+                out.linear.x = v
+                out.angular.z = sigma_dot + K_THETA * wrap(-df)
+        self.cmd.publish(out)
+        echo = TwistStamped()
+        echo.header = m.header
+        echo.twist = out
+        self.stamped.publish(echo)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--robot", type=int, required=True)
+    ap.add_argument("--spacing", type=float, required=True)
+    a = ap.parse_args()
+    rclpy.init()
+    node = Follower(a.robot, a.spacing)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

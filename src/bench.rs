@@ -1,0 +1,539 @@
+//! `convoy bench`: the distributed convoy measured as it runs, side by side
+//! with a follower written in rclpy (`benches/rclpy_follower.py`), in the
+//! same run. For each convoy size and rate, each implementation runs
+//! `--runs` times; every figure is the median over those runs.
+//!
+//! * **Control-loop latency**: from the plant's publication of a robot's
+//!   odometry sample to the arrival at the plant of the command computed from
+//!   it. Followers echo each command on /robotI/cmd_vel_stamped with the
+//!   sample's stamp, so the plant matches them by identity, not by timing.
+//! * **Cost per process**: CPU (% of one core, from /proc utime + stime over
+//!   the measurement window) and peak RSS (VmHWM) of every follower and of the
+//!   plant.
+//! * **Start-up**: from starting the processes until every follower's first
+//!   command reached the plant (each follower commands only once it has its
+//!   leader's odometry, so this is DDS discovery plus the first sample).
+//! * **Quality**: the RMS spacing error of the last follower in the window.
+
+use anyhow::{bail, Context as _, Result};
+use rustix::process::{kill_process, Pid, Signal};
+use serde::{Deserialize, Serialize};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// Arguments of `convoy bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Convoy sizes N (robots, leader included).
+    #[arg(long, value_delimiter = ',', default_values_t = [6usize, 12, 25, 50])]
+    pub sizes: Vec<usize>,
+    /// Plant rates, Hz.
+    #[arg(long, value_delimiter = ',', default_values_t = [50.0, 100.0])]
+    pub rates: Vec<f64>,
+    /// Runs per configuration; figures are medians over them.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Length of each measurement window, seconds.
+    #[arg(long, default_value_t = 6.0)]
+    pub window_secs: f64,
+    /// Which followers to run: rust, rclpy.
+    #[arg(long, value_delimiter = ',', default_values = ["rust", "rclpy"])]
+    pub impls: Vec<String>,
+    /// The python of an rclpy venv (tests/interop/setup.sh makes .venv-kilted).
+    #[arg(long, default_value = ".venv-kilted/bin/python")]
+    pub python: PathBuf,
+    /// The rclpy follower.
+    #[arg(long, default_value = "benches/rclpy_follower.py")]
+    pub rclpy_follower: PathBuf,
+    /// Where the JSON results and the runs' files go.
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+    /// Also write the table as Markdown here (BENCHMARKS.md).
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+    /// First ROS_DOMAIN_ID to use; each run takes the next.
+    #[arg(long, default_value_t = 150)]
+    pub domain_base: u16,
+    /// Wait this long after every follower is commanding before measuring, so
+    /// the convoy has settled on its circle, seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub settle_secs: f64,
+    /// Give up on a run whose followers are not all commanding by then, seconds.
+    #[arg(long, default_value_t = 180.0)]
+    pub startup_timeout_secs: f64,
+}
+
+/// Which follower implementation a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum Impl {
+    Rust,
+    Rclpy,
+}
+
+/// The measurements of one run.
+#[derive(Debug, Clone, Serialize)]
+struct Run {
+    imp: Impl,
+    robots: usize,
+    rate_hz: f64,
+    latency_ms: Percentiles,
+    latency_samples: usize,
+    follower_cpu_pct_mean: f64,
+    follower_cpu_pct_max: f64,
+    plant_cpu_pct: f64,
+    follower_rss_mb_max: f64,
+    plant_rss_mb: f64,
+    startup_secs: f64,
+    last_spacing_rms_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+struct Percentiles {
+    p50: f64,
+    p99: f64,
+    max: f64,
+}
+
+/// The plant's `--bench-report`.
+#[derive(Debug, Deserialize)]
+struct PlantReport {
+    first_cmd_epoch_secs: Vec<Option<f64>>,
+    latency: Vec<(f64, usize, u32)>,
+    last_spacing_error: Vec<(f64, f64)>,
+}
+
+fn epoch_secs() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// utime + stime of a process, in clock ticks.
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// Peak resident set (VmHWM), MB.
+fn peak_rss_mb(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    v.sort_by(f64::total_cmp);
+    percentile(&v, 0.5)
+}
+
+/// A child stopped with SIGINT (then SIGKILL) when dropped.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            if let Some(pid) = i32::try_from(self.0.id()).ok().and_then(Pid::from_raw) {
+                let _ = kill_process(pid, Signal::INT);
+            }
+            let end = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < end {
+                if let Ok(Some(_)) = self.0.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16, dir: &Path) -> Result<Run> {
+    std::fs::create_dir_all(dir)?;
+    let cfg = dir.join("convoy.yaml");
+    // A circle wide enough for 50 robots 0.5 m apart under velocity pursuit
+    // (c0² > 49 d²), the feedback gains the rclpy follower also uses.
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: bench\nduration_secs: 100000\nrate_hz: {rate_hz}\nrobots: {robots}\nspacing_m: 0.5\n\
+             initial: {{x_m: 0.0, y_m: 0.0, theta_rad: 0.0}}\nleader: {{trajectory: circle, v_mps: 1.0, omega_radps: 0.1}}\n\
+             followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}}}}\n"
+        ),
+    )?;
+    let cfg_s = cfg.to_str().context("path")?;
+    let report_path = dir.join("plant-report.json");
+    let exe = std::env::current_exe()?;
+    let env = |c: &mut Command| {
+        c.env("ROS_DOMAIN_ID", domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("ROS_LOCALHOST_ONLY")
+            .stdin(Stdio::null());
+    };
+    let spawn_epoch = epoch_secs();
+    let mut plant = Command::new(&exe);
+    plant.args(["plant", "--config", cfg_s, "--bench-report", report_path.to_str().context("path")?]);
+    env(&mut plant);
+    let mut plant = plant.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().context("starting the plant")?;
+    let stderr = plant.stderr.take().context("plant stderr")?;
+    let plant = Guard(plant);
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if line.contains("every follower is commanding") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    let mut leader = Command::new(&exe);
+    leader.args(["leader", "--config", cfg_s]);
+    env(&mut leader);
+    let _leader = Guard(leader.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the leader")?);
+    let mut followers = Vec::with_capacity(robots - 1);
+    for i in 1..robots {
+        let mut c = match imp {
+            Impl::Rust => {
+                let mut c = Command::new(&exe);
+                c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd"]);
+                c
+            }
+            Impl::Rclpy => {
+                let mut c = Command::new(&args.python);
+                c.arg(&args.rclpy_follower).args(["--robot", &i.to_string(), "--spacing", "0.5"]);
+                c
+            }
+        };
+        env(&mut c);
+        followers.push(Guard(
+            c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().with_context(|| format!("starting follower {i}"))?,
+        ));
+    }
+    rx.recv_timeout(Duration::from_secs_f64(args.startup_timeout_secs)).with_context(|| {
+        format!("{imp:?} N={robots} {rate_hz} Hz: not every follower commanded within {} s", args.startup_timeout_secs)
+    })?;
+    std::thread::sleep(Duration::from_secs_f64(args.settle_secs));
+    let pids: Vec<u32> = std::iter::once(plant.0.id()).chain(followers.iter().map(|f| f.0.id())).collect();
+    let w0 = epoch_secs();
+    let t0 = Instant::now();
+    let before: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
+    std::thread::sleep(Duration::from_secs_f64(args.window_secs));
+    let after: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
+    let elapsed = t0.elapsed().as_secs_f64();
+    let w1 = epoch_secs();
+    let rss: Vec<f64> = pids.iter().map(|p| peak_rss_mb(*p).unwrap_or(f64::NAN)).collect();
+    let hz = rustix::param::clock_ticks_per_second() as f64;
+    let cpu: Vec<f64> = before
+        .iter()
+        .zip(&after)
+        .map(|(b, a)| match (b, a) {
+            (Some(b), Some(a)) => (a - b) as f64 / hz / elapsed * 100.0,
+            _ => f64::NAN,
+        })
+        .collect();
+    drop(followers);
+    drop(_leader);
+    drop(plant);
+    let report: PlantReport = serde_json::from_slice(
+        &std::fs::read(&report_path).with_context(|| format!("reading {}", report_path.display()))?,
+    )?;
+    let mut lat: Vec<f64> = report
+        .latency
+        .iter()
+        .filter(|(at, _, _)| *at >= w0 && *at < w1)
+        .map(|(_, _, us)| f64::from(*us) / 1000.0)
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let spacing: Vec<f64> =
+        report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
+    let startup =
+        report.first_cmd_epoch_secs[1..].iter().map(|t| t.map_or(f64::NAN, |t| t - spawn_epoch)).fold(0.0, f64::max);
+    let fcpu = &cpu[1..];
+    Ok(Run {
+        imp,
+        robots,
+        rate_hz,
+        latency_ms: Percentiles {
+            p50: percentile(&lat, 0.5),
+            p99: percentile(&lat, 0.99),
+            max: lat.last().copied().unwrap_or(f64::NAN),
+        },
+        latency_samples: lat.len(),
+        follower_cpu_pct_mean: fcpu.iter().sum::<f64>() / fcpu.len() as f64,
+        follower_cpu_pct_max: fcpu.iter().copied().fold(0.0, f64::max),
+        plant_cpu_pct: cpu[0],
+        follower_rss_mb_max: rss[1..].iter().copied().fold(0.0, f64::max),
+        plant_rss_mb: rss[0],
+        startup_secs: startup,
+        last_spacing_rms_m: (spacing.iter().map(|e| e * e).sum::<f64>() / spacing.len().max(1) as f64).sqrt(),
+    })
+}
+
+/// The medians of one configuration's runs.
+#[derive(Debug, Clone, Serialize)]
+struct Summary {
+    imp: Impl,
+    robots: usize,
+    rate_hz: f64,
+    runs: usize,
+    latency_p50_ms: f64,
+    latency_p99_ms: f64,
+    latency_max_ms: f64,
+    follower_cpu_pct: f64,
+    follower_cpu_pct_max: f64,
+    plant_cpu_pct: f64,
+    follower_rss_mb: f64,
+    plant_rss_mb: f64,
+    startup_secs: f64,
+    last_spacing_rms_m: f64,
+}
+
+fn summarise(runs: &[Run]) -> Summary {
+    let m = |f: fn(&Run) -> f64| median(runs.iter().map(f).collect());
+    Summary {
+        imp: runs[0].imp,
+        robots: runs[0].robots,
+        rate_hz: runs[0].rate_hz,
+        runs: runs.len(),
+        latency_p50_ms: m(|r| r.latency_ms.p50),
+        latency_p99_ms: m(|r| r.latency_ms.p99),
+        latency_max_ms: m(|r| r.latency_ms.max),
+        follower_cpu_pct: m(|r| r.follower_cpu_pct_mean),
+        follower_cpu_pct_max: m(|r| r.follower_cpu_pct_max),
+        plant_cpu_pct: m(|r| r.plant_cpu_pct),
+        follower_rss_mb: m(|r| r.follower_rss_mb_max),
+        plant_rss_mb: m(|r| r.plant_rss_mb),
+        startup_secs: m(|r| r.startup_secs),
+        last_spacing_rms_m: m(|r| r.last_spacing_rms_m),
+    }
+}
+
+/// A goal, measured.
+#[derive(Debug, Clone, Serialize)]
+struct Goal {
+    goal: String,
+    measured: String,
+    met: Option<bool>,
+}
+
+fn goals(summaries: &[Summary]) -> Vec<Goal> {
+    let find =
+        |imp: Impl, n: usize, hz: f64| summaries.iter().find(|s| s.imp == imp && s.robots == n && s.rate_hz == hz);
+    let rust: Vec<&Summary> = summaries.iter().filter(|s| s.imp == Impl::Rust).collect();
+    let mut out = Vec::new();
+    out.push(match find(Impl::Rust, 25, 100.0) {
+        Some(s) => Goal {
+            goal: "p99 control-loop latency ≤ 2 ms at N = 25, 100 Hz".into(),
+            measured: format!("{:.3} ms", s.latency_p99_ms),
+            met: Some(s.latency_p99_ms <= 2.0),
+        },
+        None => Goal {
+            goal: "p99 control-loop latency ≤ 2 ms at N = 25, 100 Hz".into(),
+            measured: "not run".into(),
+            met: None,
+        },
+    });
+    let rss = rust.iter().map(|s| s.follower_rss_mb).fold(f64::NAN, f64::max);
+    out.push(Goal {
+        goal: "follower peak RSS ≤ 15 MB".into(),
+        measured: format!("{rss:.1} MB (largest over all runs)"),
+        met: rss.is_finite().then_some(rss <= 15.0),
+    });
+    let cpu = rust.iter().filter(|s| s.rate_hz == 100.0).map(|s| s.follower_cpu_pct).fold(f64::NAN, f64::max);
+    out.push(Goal {
+        goal: "follower CPU ≤ 2 % of a core at 100 Hz".into(),
+        measured: format!("{cpu:.2} % (worst N)"),
+        met: cpu.is_finite().then_some(cpu <= 2.0),
+    });
+    let mut ratios = Vec::new();
+    let mut lower_p99 = true;
+    for r in &rust {
+        if let Some(p) = find(Impl::Rclpy, r.robots, r.rate_hz) {
+            ratios.push(p.follower_cpu_pct / r.follower_cpu_pct);
+            lower_p99 &= r.latency_p99_ms < p.latency_p99_ms;
+        }
+    }
+    let worst = ratios.iter().copied().fold(f64::NAN, f64::min);
+    out.push(Goal {
+        goal: "≥ 5× less CPU per follower than rclpy, and lower p99 latency".into(),
+        measured: if ratios.is_empty() {
+            "rclpy not run".into()
+        } else {
+            format!("{worst:.1}× less CPU at worst; p99 lower in every configuration: {lower_p99}")
+        },
+        met: (!ratios.is_empty()).then_some(worst >= 5.0 && lower_p99),
+    });
+    let n50: Vec<&&Summary> = rust.iter().filter(|s| s.robots == 50).collect();
+    let spacing = n50.iter().map(|s| s.last_spacing_rms_m).fold(f64::NAN, f64::max);
+    out.push(Goal {
+        goal: "stable at N = 50 (last follower's spacing error RMS < 5 cm)".into(),
+        measured: if n50.is_empty() { "not run".into() } else { format!("{:.2} mm", spacing * 1000.0) },
+        met: (!n50.is_empty()).then_some(spacing < 0.05),
+    });
+    out
+}
+
+fn machine() -> String {
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cores} cores, {model}")
+}
+
+fn table(summaries: &[Summary]) -> String {
+    let mut t = String::from(
+        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | start-up (s) | last spacing RMS (mm) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for s in summaries {
+        t.push_str(&format!(
+            "| {} | {} Hz | {:?} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} |\n",
+            s.robots, s.rate_hz, s.imp, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
+            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.startup_secs, s.last_spacing_rms_m * 1000.0
+        ));
+    }
+    let mut ratios = String::from("\n| N | rate | CPU per follower, rclpy / Rust | p99 latency, rclpy / Rust | start-up, rclpy / Rust |\n| --- | --- | --- | --- | --- |\n");
+    let mut any = false;
+    for r in summaries.iter().filter(|s| s.imp == Impl::Rust) {
+        if let Some(p) =
+            summaries.iter().find(|s| s.imp == Impl::Rclpy && s.robots == r.robots && s.rate_hz == r.rate_hz)
+        {
+            any = true;
+            ratios.push_str(&format!(
+                "| {} | {} Hz | {:.1}× | {:.1}× | {:.1}× |\n",
+                r.robots,
+                r.rate_hz,
+                p.follower_cpu_pct / r.follower_cpu_pct,
+                p.latency_p99_ms / r.latency_p99_ms,
+                p.startup_secs / r.startup_secs
+            ));
+        }
+    }
+    if any {
+        t.push_str(&ratios);
+    }
+    t
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    anyhow::ensure!(args.runs >= 1, "--runs: allowed 1 or more");
+    anyhow::ensure!(args.window_secs > 0.0, "--window-secs: allowed a positive number of seconds");
+    let mut impls = Vec::new();
+    for i in &args.impls {
+        impls.push(match i.as_str() {
+            "rust" => Impl::Rust,
+            "rclpy" => Impl::Rclpy,
+            other => bail!("--impls: {other:?} is unknown; allowed rust, rclpy"),
+        });
+    }
+    for n in &args.sizes {
+        anyhow::ensure!(*n >= 2, "--sizes: {n} robots; allowed 2 or more");
+    }
+    if impls.contains(&Impl::Rclpy) {
+        anyhow::ensure!(
+            args.python.exists(),
+            "{} not found: run tests/interop/setup.sh, or pass --python",
+            args.python.display()
+        );
+        anyhow::ensure!(
+            args.rclpy_follower.exists(),
+            "{} not found: run from the repository root, or pass --rclpy-follower",
+            args.rclpy_follower.display()
+        );
+    }
+    std::fs::create_dir_all(&args.out)?;
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let total = args.sizes.len() * args.rates.len() * impls.len() * args.runs;
+    let mut all = Vec::new();
+    let mut summaries = Vec::new();
+    let mut k = 0;
+    for &n in &args.sizes {
+        for &hz in &args.rates {
+            // Interleave the implementations run by run, so a slow drift of the
+            // machine affects both alike.
+            let mut by_impl: Vec<Vec<Run>> = vec![Vec::new(); impls.len()];
+            for run in 0..args.runs {
+                for (j, &imp) in impls.iter().enumerate() {
+                    k += 1;
+                    let domain = args.domain_base + (k % 80) as u16;
+                    let dir = args.out.join(format!("{imp:?}-n{n}-{hz}hz-run{run}").to_lowercase());
+                    eprintln!("bench {k}/{total}: {imp:?} N = {n} at {hz} Hz, run {}", run + 1);
+                    let r = run_one(args, imp, n, hz, domain, &dir)?;
+                    eprintln!(
+                        "  latency p50 {:.3} ms p99 {:.3} ms, follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
+                        r.latency_ms.p50,
+                        r.latency_ms.p99,
+                        r.follower_cpu_pct_mean,
+                        r.follower_rss_mb_max,
+                        r.startup_secs
+                    );
+                    by_impl[j].push(r);
+                }
+            }
+            for runs in by_impl {
+                summaries.push(summarise(&runs));
+                all.extend(runs);
+            }
+        }
+    }
+    let goals = goals(&summaries);
+    let machine = machine();
+    let json = serde_json::json!({ "machine": machine, "command": command, "runs": all, "summaries": summaries, "goals": goals });
+    let json_path = args.out.join("benchmarks.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
+    let mut text = format!(
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower is commanding.\n\n",
+        args.runs, args.window_secs, args.settle_secs
+    );
+    text.push_str(&table(&summaries));
+    text.push_str("\n| goal | measured | met |\n| --- | --- | --- |\n");
+    for g in &goals {
+        text.push_str(&format!(
+            "| {} | {} | {} |\n",
+            g.goal,
+            g.measured,
+            g.met.map_or("n/a", |m| if m { "yes" } else { "no" })
+        ));
+    }
+    println!("{text}");
+    println!("wrote {}", json_path.display());
+    if let Some(md) = &args.markdown {
+        write_markdown(md, &text)?;
+        println!("wrote {}", md.display());
+    }
+    Ok(())
+}
+
+/// Replaces the generated part of BENCHMARKS.md, keeping the prose around it.
+fn write_markdown(path: &Path, generated: &str) -> Result<()> {
+    const BEGIN: &str = "<!-- convoy bench: begin -->";
+    const END: &str = "<!-- convoy bench: end -->";
+    let old = std::fs::read_to_string(path).unwrap_or_default();
+    let block = format!("{BEGIN}\n{generated}{END}");
+    let new = match (old.find(BEGIN), old.find(END)) {
+        (Some(b), Some(e)) if e > b => format!("{}{}{}", &old[..b], block, &old[e + END.len()..]),
+        _ => format!("{old}\n{block}\n"),
+    };
+    std::fs::write(path, new).with_context(|| format!("writing {}", path.display()))
+}

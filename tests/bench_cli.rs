@@ -1,0 +1,44 @@
+//! `convoy bench` works end to end: a short smoke run with a Rust and an
+//! rclpy follower. It checks that every figure is produced, not how fast.
+
+mod common;
+
+use common::{root, serial, venv_python};
+
+#[test]
+fn a_short_benchmark_run_measures_both_followers() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("bench");
+    let md = dir.path().join("BENCHMARKS.md");
+    std::fs::write(&md, "# Benchmarks\n\nProse that the command keeps.\n").expect("write");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .args(["bench", "--sizes", "3", "--rates", "50", "--runs", "1", "--window-secs", "1.5", "--settle-secs", "0.5"])
+        .args(["--domain-base", "60", "--out", out.to_str().expect("utf8"), "--markdown", md.to_str().expect("utf8")])
+        .arg("--python")
+        .arg(venv_python("kilted"))
+        .arg("--rclpy-follower")
+        .arg(root().join("benches/rclpy_follower.py"))
+        .current_dir(root())
+        .status()
+        .expect("bench runs");
+    assert!(status.success());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("benchmarks.json")).expect("json")).expect("valid");
+    let summaries = json["summaries"].as_array().expect("summaries");
+    assert_eq!(summaries.len(), 2, "one Rust and one rclpy configuration");
+    for s in summaries {
+        for key in
+            ["latency_p50_ms", "latency_p99_ms", "follower_cpu_pct", "follower_rss_mb", "plant_rss_mb", "startup_secs"]
+        {
+            let v = s[key].as_f64().unwrap_or(f64::NAN);
+            assert!(v.is_finite() && v > 0.0, "{key} = {v} in {s}");
+        }
+        assert!(s["last_spacing_rms_m"].as_f64().expect("spacing") < 0.05, "{s}");
+    }
+    assert!(json["runs"][0]["latency_samples"].as_u64().expect("samples") > 50);
+    assert_eq!(json["goals"].as_array().expect("goals").len(), 5);
+    let text = std::fs::read_to_string(&md).expect("markdown");
+    assert!(text.starts_with("# Benchmarks\n\nProse that the command keeps."));
+    assert!(text.contains("<!-- convoy bench: begin -->") && text.contains("| 3 | 50 Hz | Rust |"), "{text}");
+}
