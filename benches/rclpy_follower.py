@@ -14,6 +14,7 @@ than 0.3 s. It publishes /robotI/cmd_vel and, for the latency measurement,
 
 import argparse
 import math
+import os
 
 import rclpy
 from rclpy.node import Node
@@ -92,6 +93,10 @@ def main():
     a = ap.parse_args()
     rclpy.init()
     node = Follower(a.robot, a.spacing)
+    # Like convoy's own nodes: stop when the benchmark that started us is gone.
+    parent = os.environ.get("CONVOY_LAUNCH_PID")
+    if parent:
+        node.create_timer(0.25, lambda: os.getppid() != int(parent) and rclpy.try_shutdown())
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):

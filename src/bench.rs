@@ -89,6 +89,30 @@ struct Run {
     plant_rss_mb: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
+    /// Why the run produced no figures, if it failed.
+    error: Option<String>,
+}
+
+impl Run {
+    /// A run that failed: its figures are missing, its reason kept.
+    fn failed(imp: Impl, robots: usize, rate_hz: f64, error: String) -> Self {
+        let nan = f64::NAN;
+        Self {
+            imp,
+            robots,
+            rate_hz,
+            latency_ms: Percentiles { p50: nan, p99: nan, max: nan },
+            latency_samples: 0,
+            follower_cpu_pct_mean: nan,
+            follower_cpu_pct_max: nan,
+            plant_cpu_pct: nan,
+            follower_rss_mb_max: nan,
+            plant_rss_mb: nan,
+            startup_secs: nan,
+            last_spacing_rms_m: nan,
+            error: Some(error),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -182,6 +206,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let env = |c: &mut Command| {
         c.env("ROS_DOMAIN_ID", domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            // Every process of a run stops by itself if the bench is killed.
+            .env(crate::nodes::PARENT_PID_ENV, std::process::id().to_string())
             .env_remove("ROS_LOCALHOST_ONLY")
             .stdin(Stdio::null());
     };
@@ -280,6 +306,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         plant_rss_mb: rss[0],
         startup_secs: startup,
         last_spacing_rms_m: (spacing.iter().map(|e| e * e).sum::<f64>() / spacing.len().max(1) as f64).sqrt(),
+        error: None,
     })
 }
 
@@ -300,6 +327,8 @@ struct Summary {
     plant_rss_mb: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
+    /// Runs that failed (their reasons are in the runs).
+    failed_runs: usize,
 }
 
 fn summarise(runs: &[Run]) -> Summary {
@@ -319,6 +348,7 @@ fn summarise(runs: &[Run]) -> Summary {
         plant_rss_mb: m(|r| r.plant_rss_mb),
         startup_secs: m(|r| r.startup_secs),
         last_spacing_rms_m: m(|r| r.last_spacing_rms_m),
+        failed_runs: runs.iter().filter(|r| r.error.is_some()).count(),
     }
 }
 
@@ -408,8 +438,8 @@ fn table(summaries: &[Summary]) -> String {
     );
     for s in summaries {
         t.push_str(&format!(
-            "| {} | {} Hz | {:?} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} |\n",
-            s.robots, s.rate_hz, s.imp, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
+            "| {} | {} Hz | {:?}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} |\n",
+            s.robots, s.rate_hz, s.imp, if s.failed_runs > 0 { format!(" ({} of {} runs failed)", s.failed_runs, s.runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
             s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.startup_secs, s.last_spacing_rms_m * 1000.0
         ));
     }
@@ -479,7 +509,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                     let domain = args.domain_base + (k % 80) as u16;
                     let dir = args.out.join(format!("{imp:?}-n{n}-{hz}hz-run{run}").to_lowercase());
                     eprintln!("bench {k}/{total}: {imp:?} N = {n} at {hz} Hz, run {}", run + 1);
-                    let r = run_one(args, imp, n, hz, domain, &dir)?;
+                    let r = run_one(args, imp, n, hz, domain, &dir).unwrap_or_else(|e| {
+                        eprintln!("  run failed: {e:#}");
+                        Run::failed(imp, n, hz, format!("{e:#}"))
+                    });
                     eprintln!(
                         "  latency p50 {:.3} ms p99 {:.3} ms, follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
                         r.latency_ms.p50,

@@ -48,12 +48,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         cfg.seed = seed;
     }
     if let Some(d) = args.duration {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--duration: {d} is out of range; allowed a positive number of seconds"
-        );
-        cfg.duration_secs = d;
-        cfg.transient_secs = cfg.transient_secs.min(d);
+        cfg.override_duration(d)?;
     }
     let spec = cfg.convoy_spec()?;
     let mut sim = Simulation::new(spec, cfg.rate_hz).with_context(|| format!("{}", cfg.file.display()))?;

@@ -149,12 +149,7 @@ fn signal(pid: u32, sig: Signal) {
 pub async fn run(args: LaunchArgs) -> Result<bool> {
     let mut cfg = LaunchConfig::load(&args.config)?;
     if let Some(d) = args.duration {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--duration: {d} is out of range; allowed a positive number of seconds"
-        );
-        cfg.duration_secs = d;
-        cfg.transient_secs = cfg.transient_secs.min(d);
+        cfg.override_duration(d)?;
     }
     let config = args.config.to_str().context("the launch file's path is not UTF-8")?.to_string();
     if let Some(out) = &args.out {

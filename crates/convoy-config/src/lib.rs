@@ -109,6 +109,21 @@ impl LaunchConfig {
         validate::validate(&raw, file)
     }
 
+    /// Runs for `secs` instead of the file's `duration_secs` (a command line's
+    /// `--duration`); the transient is cut to fit.
+    pub fn override_duration(&mut self, secs: f64) -> Result<()> {
+        if !(secs.is_finite() && secs > 0.0 && secs <= 1.0e6) {
+            return Err(ConfigError::Invalid {
+                file: self.file.clone(),
+                key: "--duration".into(),
+                message: format!("{secs} is out of range; allowed (0, 1e6] s"),
+            });
+        }
+        self.duration_secs = secs;
+        self.transient_secs = self.transient_secs.min(secs);
+        Ok(())
+    }
+
     /// Robots in the convoy, leader included.
     pub fn robots(&self) -> usize {
         self.followers.len() + 1

@@ -1,10 +1,11 @@
 //! QoS profiles.
 //!
-//! Commands and odometry are reliable, volatile, keep-last 10: the profile
-//! rclpy and `ros2 topic` use by default, so any ROS 2 tool can subscribe
-//! and publish without a QoS mismatch. Latency does not build up behind a
-//! lost sample for long, because each follower discards odometry older than
-//! its staleness timeout and the plant stops a robot whose command is old.
+//! Commands and odometry are published reliable, volatile, keep-last 10: the
+//! profile rclpy and `ros2 topic` subscribe with by default, so any ROS 2
+//! tool can subscribe without a QoS mismatch. Convoy's own nodes subscribe
+//! best effort ([`control_subscription`]), which matches any writer. A
+//! follower discards odometry older than its staleness timeout and the plant
+//! stops a robot whose command is old, so a lost sample costs one step.
 
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::QosProfile;
