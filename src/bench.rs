@@ -305,7 +305,11 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         follower_rss_mb_max: rss[1..].iter().copied().fold(0.0, f64::max),
         plant_rss_mb: rss[0],
         startup_secs: startup,
-        last_spacing_rms_m: (spacing.iter().map(|e| e * e).sum::<f64>() / spacing.len().max(1) as f64).sqrt(),
+        last_spacing_rms_m: if spacing.is_empty() {
+            f64::NAN
+        } else {
+            (spacing.iter().map(|e| e * e).sum::<f64>() / spacing.len() as f64).sqrt()
+        },
         error: None,
     })
 }
@@ -392,7 +396,10 @@ fn goals(summaries: &[Summary]) -> Vec<Goal> {
     let mut ratios = Vec::new();
     let mut lower_p99 = true;
     for r in &rust {
-        if let Some(p) = find(Impl::Rclpy, r.robots, r.rate_hz) {
+        // Only where both implementations produced figures.
+        if let Some(p) = find(Impl::Rclpy, r.robots, r.rate_hz)
+            .filter(|p| p.latency_p99_ms.is_finite() && r.latency_p99_ms.is_finite())
+        {
             ratios.push(p.follower_cpu_pct / r.follower_cpu_pct);
             lower_p99 &= r.latency_p99_ms < p.latency_p99_ms;
         }
