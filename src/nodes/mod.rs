@@ -88,32 +88,40 @@ fn topic_name(topic: &str) -> Result<Name> {
     Name::new(ns, base).map_err(|e| anyhow::anyhow!("topic name {topic:?}: {e:?}"))
 }
 
+/// The topic `topic` of type `pkg/msg/Type` with QoS `qos`.
+fn topic(
+    node: &Node,
+    topic: &str,
+    pkg: &str,
+    ty: &str,
+    qos: &ros2_client::QosProfile,
+) -> Result<ros2_client::dds::rustdds::Topic> {
+    node.create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), qos)
+        .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))
+}
+
 /// A publisher of `pkg/msg/Type` on `topic` with the control QoS.
-pub fn publisher<M: serde::Serialize>(node: &mut Node, topic: &str, pkg: &str, ty: &str) -> Result<Publisher<M>> {
-    let t = node
-        .create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), &convoy_ros::qos::control())
-        .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))?;
-    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on {topic}: {e:?}"))
+pub fn publisher<M: serde::Serialize>(node: &mut Node, name: &str, pkg: &str, ty: &str) -> Result<Publisher<M>> {
+    let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
+    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on {name}: {e:?}"))
 }
 
 /// A subscription to `pkg/msg/Type` on `topic` with the control QoS.
-pub fn subscription<M: 'static>(node: &mut Node, topic: &str, pkg: &str, ty: &str) -> Result<Subscription<M>> {
-    let t = node
-        .create_topic(&topic_name(topic)?, MessageTypeName::new(pkg, ty), &convoy_ros::qos::control())
-        .map_err(|e| anyhow::anyhow!("topic {topic}: {e:?}"))?;
+pub fn subscription<M: 'static>(node: &mut Node, name: &str, pkg: &str, ty: &str) -> Result<Subscription<M>> {
+    let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
     node.create_subscription(&t, Some(convoy_ros::qos::control_subscription()))
-        .map_err(|e| anyhow::anyhow!("subscription to {topic}: {e:?}"))
+        .map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+}
+
+/// The plant's `/clock` publisher (rosgraph_msgs/Clock), on simulated time.
+pub fn clock_publisher(node: &mut Node) -> Result<Publisher<convoy_ros::msg::Clock>> {
+    let t = topic(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", &convoy_ros::qos::clock())?;
+    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on /clock: {e:?}"))
 }
 
 /// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.
 pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::msg::Clock>> {
-    let t = node
-        .create_topic(
-            &topic_name(names::CLOCK_TOPIC)?,
-            MessageTypeName::new("rosgraph_msgs", "Clock"),
-            &convoy_ros::qos::clock(),
-        )
-        .map_err(|e| anyhow::anyhow!("topic /clock: {e:?}"))?;
+    let t = topic(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", &convoy_ros::qos::clock())?;
     node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to /clock: {e:?}"))
 }
 

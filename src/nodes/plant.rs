@@ -9,7 +9,7 @@ use convoy_core::{exact_step, initial_line, Command, Limits, Pose};
 use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist, TwistStamped};
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
-use ros2_client::{MessageTypeName, Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
+use ros2_client::{Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tracing::{info, warn};
@@ -121,19 +121,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
         cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
     }
-    let clock_pub = if args.sim_time {
-        let t = ros
-            .node
-            .create_topic(
-                &Name::new("/", "clock").map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                MessageTypeName::new("rosgraph_msgs", "Clock"),
-                &qos::clock(),
-            )
-            .map_err(|e| anyhow::anyhow!("/clock: {e:?}"))?;
-        Some(ros.node.create_publisher::<Clock>(&t, None).map_err(|e| anyhow::anyhow!("/clock: {e:?}"))?)
-    } else {
-        None
-    };
+    let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
     let bench = args.bench_report.is_some();
     let mut stamped_subs = Vec::new();
     if bench {
