@@ -3,9 +3,13 @@
 //! The binary is thin: it parses arguments, loads launch files through
 //! `convoy-config` and runs the core. Each subcommand lives in its own module.
 
+mod bag_cmd;
+mod bag_topics;
 mod bench;
 mod launch;
 mod nodes;
+mod play;
+mod record;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +35,13 @@ enum Command {
     Leader(nodes::leader::LeaderArgs),
     /// A follower node: drives one robot behind its leader.
     Follower(nodes::follower::FollowerArgs),
+    /// Record the convoy's topics (or those named, or --all) into a rosbag2 bag (MCAP).
+    Record(record::RecordArgs),
+    /// Republish a bag's messages with their recorded timing.
+    Play(play::PlayArgs),
+    /// Inspect or repair a bag.
+    #[command(subcommand)]
+    Bag(bag_cmd::BagCommand),
     /// Benchmark the distributed convoy against an rclpy follower: latency, CPU, memory, start-up.
     Bench(bench::BenchArgs),
     /// Validate launch files and print what they describe.
@@ -54,6 +65,9 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim_cmd::run(&args),
         Command::Check { configs } => sim_cmd::check(&configs),
         Command::Bench(args) => bench::run(&args),
+        Command::Bag(command) => bag_cmd::run(&command),
+        Command::Record(args) => ros_node_local(&ros_args, record::run(args)),
+        Command::Play(args) => ros_node(&ros_args, play::run(args)),
         Command::Launch(args) => launch_convoy(args),
         Command::Plant(args) => ros_node(&ros_args, nodes::plant::run(args)),
         Command::Leader(args) => ros_node(&ros_args, nodes::leader::run(args)),
@@ -94,4 +108,14 @@ fn ros_node(
     nodes::init_logging(ros_args.log_level.as_deref());
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(node)
+}
+
+/// [`ros_node`] inside a `LocalSet`, for nodes that spawn a task per subscription.
+fn ros_node_local(
+    ros_args: &convoy_ros::args::RosArgs,
+    node: impl std::future::Future<Output = anyhow::Result<()>>,
+) -> anyhow::Result<()> {
+    nodes::init_logging(ros_args.log_level.as_deref());
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    tokio::task::LocalSet::new().block_on(&runtime, node)
 }

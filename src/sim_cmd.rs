@@ -22,9 +22,55 @@ pub struct SimArgs {
     /// Overrides the file's duration, seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Also write the run as a rosbag2 bag (MCAP) here, with the topics and
+    /// types a launched run has: every /robotI/odom and /robotI/cmd_vel.
+    #[arg(long, value_name = "DIR")]
+    pub bag: Option<PathBuf>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// The offline run as a bag: simulated time is the log and publish time.
+struct SimBag {
+    writer: convoy_bag::BagWriter,
+    odom: Vec<convoy_bag::TopicId>,
+    cmd: Vec<convoy_bag::TopicId>,
+}
+
+impl SimBag {
+    fn create(dir: &Path, cfg: &LaunchConfig) -> Result<Self> {
+        let text = std::fs::read_to_string(&cfg.file).with_context(|| format!("reading {}", cfg.file.display()))?;
+        let options = convoy_bag::WriterOptions {
+            ros_distro: crate::bag_topics::ros_distro(),
+            extra_metadata: vec![crate::bag_topics::config_record(&text, &cfg.file)],
+            ..convoy_bag::WriterOptions::default()
+        };
+        let mut writer = convoy_bag::BagWriter::create(dir, options)?;
+        let (mut odom, mut cmd) = (Vec::new(), Vec::new());
+        for (name, kind) in crate::bag_topics::convoy_topics(cfg.robots()) {
+            let id = writer.add_topic(&kind.spec(&name))?;
+            match kind {
+                crate::bag_topics::Recordable::Odometry => odom.push(id),
+                _ => cmd.push(id),
+            }
+        }
+        Ok(Self { writer, odom, cmd })
+    }
+
+    fn step(&mut self, t_secs: f64, samples: &[convoy_core::RobotSample]) -> Result<()> {
+        let ns = (t_secs * 1e9).round() as u64;
+        let stamp = convoy_ros::msg::Time::from_nanos(ns as i64);
+        for (i, s) in samples.iter().enumerate() {
+            let odom = convoy_ros::msg::Odometry::from_state(i, &s.pose, s.command, stamp);
+            self.writer.write(self.odom[i], ns, ns, &convoy_ros::cdr::encode(&odom)?)?;
+        }
+        for (i, s) in samples.iter().enumerate() {
+            let twist = convoy_ros::msg::Twist::from_command(s.command);
+            self.writer.write(self.cmd[i], ns, ns, &convoy_ros::cdr::encode(&twist)?)?;
+        }
+        Ok(())
+    }
 }
 
 /// What metrics.json holds.
@@ -57,6 +103,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let csv_path = args.out.join("trajectory.csv");
     let mut csv = BufWriter::new(File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?);
     writeln!(csv, "t,robot,x,y,theta,v,omega")?;
+    let mut bag = args.bag.as_deref().map(|dir| SimBag::create(dir, &cfg)).transpose()?;
 
     let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
     let mut progress = Progress::new(steps, cfg.robots(), args.quiet);
@@ -71,9 +118,23 @@ pub fn run(args: &SimArgs) -> Result<()> {
             )?;
         }
         metrics.push(t, sim.samples());
+        if let Some(bag) = &mut bag {
+            bag.step(t, sim.samples())?;
+        }
         progress.tick(k);
     }
     csv.flush()?;
+    if let Some(bag) = bag {
+        let m = bag.writer.finish()?;
+        if !args.quiet {
+            println!(
+                "wrote bag {}: {} messages on {} topics",
+                args.bag.as_deref().unwrap_or(Path::new("")).display(),
+                m.message_count,
+                m.topics_with_message_count.len()
+            );
+        }
+    }
     progress.done();
 
     let followers = metrics.finish();

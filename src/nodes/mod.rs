@@ -51,6 +51,11 @@ pub struct RosNode {
 }
 
 impl RosNode {
+    /// The context under the node (its DDS participant and discovery).
+    pub fn context(&self) -> &Context {
+        &self._context
+    }
+
     /// Stops the spinner and waits for it, so that its readers go before the
     /// DDS participant does (otherwise RustDDS logs errors on exit).
     pub async fn stop(&mut self) {
@@ -111,6 +116,31 @@ pub fn subscription<M: 'static>(node: &mut Node, name: &str, pkg: &str, ty: &str
     let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
     node.create_subscription(&t, Some(convoy_ros::qos::control_subscription()))
         .map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+}
+
+/// A subscription to `pkg/msg/Type` on `topic` with the given QoS (both the
+/// topic's and the reader's).
+pub fn subscription_with<M: 'static>(
+    node: &mut Node,
+    name: &str,
+    pkg: &str,
+    ty: &str,
+    qos: ros2_client::QosProfile,
+) -> Result<Subscription<M>> {
+    let t = topic(node, name, pkg, ty, &qos)?;
+    node.create_subscription(&t, Some(qos)).map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+}
+
+/// A publisher of `pkg/msg/Type` on `topic` with the given QoS.
+pub fn publisher_with<M: serde::Serialize>(
+    node: &mut Node,
+    name: &str,
+    pkg: &str,
+    ty: &str,
+    qos: ros2_client::QosProfile,
+) -> Result<Publisher<M>> {
+    let t = topic(node, name, pkg, ty, &qos)?;
+    node.create_publisher(&t, Some(qos)).map_err(|e| anyhow::anyhow!("publisher on {name}: {e:?}"))
 }
 
 /// The plant's `/clock` publisher (rosgraph_msgs/Clock), on simulated time.

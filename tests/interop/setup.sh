@@ -16,18 +16,23 @@ if [ -z "$python" ]; then
 fi
 [ -n "$python" ] || { echo "setup.sh: the ROS 2 wheels need Python 3.11; set CONVOY_PYTHON" >&2; exit 1; }
 
+# The Kilted venv also holds the independent bag readers (rosbags, mcap with
+# mcap-ros2-support), pinned in requirements-bags.txt.
 for distro in kilted jazzy; do
   venv="$root/.venv-$distro"
-  req="$here/requirements-$distro.txt"
+  reqs=("$here/requirements-$distro.txt")
+  [ "$distro" = kilted ] && reqs+=("$here/requirements-bags.txt")
   stamp="$venv/.requirements.sha256"
-  want="$(sha256sum "$req" | cut -d' ' -f1)"
+  want="$(cat "${reqs[@]}" | sha256sum | cut -d' ' -f1)"
   if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
     echo "venv $distro: up to date"
     continue
   fi
-  echo "venv $distro: installing $(grep -c . "$req") pinned packages"
+  echo "venv $distro: installing $(cat "${reqs[@]}" | grep -c .) pinned packages"
   rm -rf "$venv"
   "$python" -m venv "$venv"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-input -r "$req"
+  args=()
+  for r in "${reqs[@]}"; do args+=(-r "$r"); done
+  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-input "${args[@]}"
   echo "$want" > "$stamp"
 done

@@ -22,6 +22,7 @@
 #![deny(missing_docs)]
 
 pub mod args;
+pub mod cdr;
 pub mod env;
 pub mod msg;
 pub mod names;
@@ -64,6 +65,9 @@ pub enum RosError {
     /// A command-line ROS argument is malformed or unknown.
     #[error("--ros-args: {0}")]
     RosArgs(String),
+    /// A payload that is not the CDR of the expected message.
+    #[error("CDR: {0}")]
+    Cdr(String),
     /// A parameter value is refused.
     #[error("parameter {name}: {reason}")]
     Parameter {

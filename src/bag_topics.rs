@@ -1,0 +1,127 @@
+//! The message types convoy records and plays: their ROS and DDS names, the
+//! QoS convoy's nodes offer them with, and the topics of a convoy of N robots.
+
+use convoy_bag::{QosProfile, Reliability, TopicSpec};
+use convoy_ros::names;
+
+/// A message type `convoy record` and `convoy play` handle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recordable {
+    /// nav_msgs/msg/Odometry (the plant's `/robotI/odom`).
+    Odometry,
+    /// geometry_msgs/msg/Twist (`/robotI/cmd_vel`).
+    Twist,
+    /// geometry_msgs/msg/TwistStamped (`/robotI/cmd_vel_stamped`).
+    TwistStamped,
+    /// rosgraph_msgs/msg/Clock (`/clock`).
+    Clock,
+}
+
+impl Recordable {
+    /// Every recordable type.
+    pub const ALL: [Recordable; 4] =
+        [Recordable::Odometry, Recordable::Twist, Recordable::TwistStamped, Recordable::Clock];
+
+    /// `(package, type)`.
+    pub fn parts(self) -> (&'static str, &'static str) {
+        match self {
+            Recordable::Odometry => ("nav_msgs", "Odometry"),
+            Recordable::Twist => ("geometry_msgs", "Twist"),
+            Recordable::TwistStamped => ("geometry_msgs", "TwistStamped"),
+            Recordable::Clock => ("rosgraph_msgs", "Clock"),
+        }
+    }
+
+    /// `pkg/msg/Type`.
+    pub fn type_name(self) -> String {
+        let (pkg, ty) = self.parts();
+        format!("{pkg}/msg/{ty}")
+    }
+
+    /// From `pkg/msg/Type` or `pkg/Type`.
+    pub fn from_type_name(name: &str) -> Option<Self> {
+        let canonical = convoy_bag::msgdef::canonical_type_name(name);
+        Self::ALL.into_iter().find(|r| r.type_name() == canonical)
+    }
+
+    /// From the DDS type name discovery reports (`pkg::msg::dds_::Type_`).
+    pub fn from_dds_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| {
+            let (pkg, ty) = r.parts();
+            name == format!("{pkg}::msg::dds_::{ty}_")
+        })
+    }
+
+    /// The type convoy's naming convention gives a topic.
+    pub fn by_convention(topic: &str) -> Option<Self> {
+        if topic == names::CLOCK_TOPIC {
+            return Some(Recordable::Clock);
+        }
+        let rest = topic.strip_prefix("/robot")?;
+        let (index, leaf) = rest.split_once('/')?;
+        index.parse::<usize>().ok()?;
+        match leaf {
+            "odom" => Some(Recordable::Odometry),
+            "cmd_vel" => Some(Recordable::Twist),
+            "cmd_vel_stamped" => Some(Recordable::TwistStamped),
+            _ => None,
+        }
+    }
+
+    /// The QoS convoy's publishers offer (see convoy_ros::qos).
+    pub fn offered_qos(self) -> QosProfile {
+        match self {
+            Recordable::Clock => QosProfile::keep_last(1, Reliability::BestEffort),
+            _ => QosProfile::keep_last(10, Reliability::Reliable),
+        }
+    }
+
+    /// The bag topic for `name`.
+    pub fn spec(self, name: &str) -> TopicSpec {
+        TopicSpec { name: name.to_owned(), type_name: self.type_name(), offered_qos_profiles: vec![self.offered_qos()] }
+    }
+}
+
+/// The topics of a convoy of `robots` robots: every odometry and every command.
+pub fn convoy_topics(robots: usize) -> Vec<(String, Recordable)> {
+    let mut out = Vec::new();
+    for i in 0..robots {
+        out.push((names::odom_topic(i), Recordable::Odometry));
+    }
+    for i in 0..robots {
+        out.push((names::cmd_vel_topic(i), Recordable::Twist));
+    }
+    out
+}
+
+/// The name of the MCAP metadata record that carries the launch file of a run.
+pub const CONFIG_RECORD: &str = "convoy";
+
+/// That record: the launch file's text and where it came from.
+pub fn config_record(text: &str, file: &std::path::Path) -> (String, std::collections::BTreeMap<String, String>) {
+    let mut map = std::collections::BTreeMap::new();
+    map.insert("config_yaml".to_owned(), text.to_owned());
+    map.insert("config_file".to_owned(), file.display().to_string());
+    (CONFIG_RECORD.to_owned(), map)
+}
+
+/// The ROS distribution recorded in bags: `ROS_DISTRO` if set, else the one
+/// convoy's messages are built for.
+pub fn ros_distro() -> String {
+    std::env::var("ROS_DISTRO").ok().filter(|d| !d.is_empty()).unwrap_or_else(|| "jazzy".to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn convention_and_dds_names_map_to_types() {
+        assert_eq!(Recordable::by_convention("/robot3/odom"), Some(Recordable::Odometry));
+        assert_eq!(Recordable::by_convention("/robot0/cmd_vel"), Some(Recordable::Twist));
+        assert_eq!(Recordable::by_convention("/robotx/odom"), None);
+        assert_eq!(Recordable::by_convention("/rosout"), None);
+        assert_eq!(Recordable::from_dds_name("nav_msgs::msg::dds_::Odometry_"), Some(Recordable::Odometry));
+        assert_eq!(Recordable::from_type_name("geometry_msgs/Twist"), Some(Recordable::Twist));
+    }
+}

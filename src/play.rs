@@ -1,0 +1,131 @@
+//! `convoy play DIR`: republishes a bag's messages on their topics with the
+//! recorded timing (scaled by `--rate`), once or in a loop, as `ros2 bag play`
+//! does. Messages are published in log-time order.
+
+use crate::bag_topics::Recordable;
+use crate::nodes::{publisher_with, shutdown_signal, start_node};
+use anyhow::{Context as _, Result};
+use convoy_bag::{Bag, Reliability};
+use convoy_ros::cdr;
+use convoy_ros::msg::{Clock, Odometry, Twist, TwistStamped};
+use ros2_client::qos::{History, WhenFull};
+use ros2_client::{NodeOptions, Publisher};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+use tracing::info;
+
+/// Arguments of `convoy play`.
+#[derive(Debug, clap::Args)]
+pub struct PlayArgs {
+    /// The bag directory.
+    pub bag: PathBuf,
+    /// Playback speed: 2 plays twice as fast.
+    #[arg(long, short, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start again from the beginning when the bag ends.
+    #[arg(long = "loop", short)]
+    pub repeat: bool,
+    /// Wait this long after creating the publishers before the first message, seconds
+    /// (time for subscribers to be discovered).
+    #[arg(long, short, default_value_t = 0.0)]
+    pub delay: f64,
+}
+
+enum Pub {
+    Odometry(Publisher<Odometry>),
+    Twist(Publisher<Twist>),
+    TwistStamped(Publisher<TwistStamped>),
+    Clock(Publisher<Clock>),
+}
+
+impl Pub {
+    fn publish(&self, data: &[u8]) -> Result<()> {
+        let sent = match self {
+            Pub::Odometry(p) => p.publish(cdr::decode(data)?).is_ok(),
+            Pub::Twist(p) => p.publish(cdr::decode(data)?).is_ok(),
+            Pub::TwistStamped(p) => p.publish(cdr::decode(data)?).is_ok(),
+            Pub::Clock(p) => p.publish(cdr::decode(data)?).is_ok(),
+        };
+        if !sent {
+            tracing::warn!("a sample could not be sent");
+        }
+        Ok(())
+    }
+}
+
+pub async fn run(args: PlayArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.rate.is_finite() && args.rate > 0.0 && args.rate <= 1000.0,
+        "--rate = {} is out of range: allowed (0, 1000]",
+        args.rate
+    );
+    anyhow::ensure!(
+        args.delay.is_finite() && args.delay >= 0.0,
+        "--delay = {} is out of range: allowed ≥ 0 s",
+        args.delay
+    );
+    let bag = Bag::open(&args.bag)?;
+    let messages = bag.read_messages(|_, _| {})?;
+    let mut ros = start_node("convoy_play", NodeOptions::new().start_parameter_services(false))?;
+    let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
+    for t in &bag.metadata().topics_with_message_count {
+        let m = &t.topic_metadata;
+        let kind = Recordable::from_type_name(&m.type_name).with_context(|| {
+            format!("{}: topic {} has type {}, which convoy cannot play", bag.dir().display(), m.name, m.type_name)
+        })?;
+        let offered = m.offered_qos_profiles.first().copied().unwrap_or_else(|| kind.offered_qos());
+        let base = ros2_client::QosProfile::publisher_default()
+            .durability(ros2_client::qos::Durability::Volatile)
+            .history(History::KeepLast { depth: offered.depth.max(1) as usize });
+        let qos = match offered.reliability {
+            Reliability::BestEffort => base.reliability_best_effort(),
+            _ => base.reliability_reliable(WhenFull::Wait(Duration::from_millis(100))),
+        };
+        let (pkg, ty) = kind.parts();
+        let node = &mut ros.node;
+        let p = match kind {
+            Recordable::Odometry => Pub::Odometry(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::Twist => Pub::Twist(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::Clock => Pub::Clock(publisher_with(node, &m.name, pkg, ty, qos)?),
+        };
+        pubs.insert(m.name.clone(), p);
+    }
+    info!(
+        "playing {} messages on {} topics from {} at rate {}{}",
+        messages.len(),
+        pubs.len(),
+        bag.dir().display(),
+        args.rate,
+        if args.repeat { ", looping" } else { "" }
+    );
+    let shutdown = shutdown_signal();
+    futures::pin_mut!(shutdown);
+    let play = async {
+        tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
+        loop {
+            let start = tokio::time::Instant::now();
+            let first = messages.first().map_or(0, |m| m.log_time_ns);
+            for m in &messages {
+                let offset = Duration::from_secs_f64((m.log_time_ns - first) as f64 * 1e-9 / args.rate);
+                tokio::time::sleep_until(start + offset).await;
+                if let Some(p) = pubs.get(&m.topic.name) {
+                    p.publish(&m.data)?;
+                }
+            }
+            if !args.repeat {
+                // Let reliable writers deliver the last samples before the node goes.
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                return Ok::<_, anyhow::Error>(());
+            }
+        }
+    };
+    let outcome = tokio::select! {
+        why = &mut shutdown => { info!("stopped ({})", why?); Ok(()) }
+        done = play => done,
+    };
+    drop(pubs);
+    ros.stop().await;
+    outcome
+}

@@ -1,0 +1,210 @@
+//! `convoy record`: a ROS 2 node that subscribes to the convoy's topics (or
+//! those named, or every topic of a type convoy knows) and writes a rosbag2
+//! bag directory in MCAP storage, as `ros2 bag record -s mcap` does.
+//!
+//! Log time is the receive time on this host's clock; publish time is the
+//! DDS source timestamp. SIGINT or SIGTERM finishes the bag; after SIGKILL,
+//! `convoy bag reindex` recovers everything up to the last chunk, and chunks
+//! close at least once a second.
+
+use crate::bag_topics::{self, Recordable};
+use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
+use anyhow::{Context as _, Result};
+use convoy_bag::{BagWriter, TopicId, WriterOptions};
+use convoy_ros::msg::{Clock, Odometry, Twist, TwistStamped};
+use futures::StreamExt;
+use ros2_client::{NodeOptions, Subscription};
+use serde::{de::DeserializeOwned, Serialize};
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+/// Arguments of `convoy record`.
+#[derive(Debug, clap::Args)]
+pub struct RecordArgs {
+    /// Topics to record (types by convoy's naming convention, or as discovered).
+    pub topics: Vec<String>,
+    /// Record every topic whose type convoy knows, as it is discovered.
+    #[arg(long, short)]
+    pub all: bool,
+    /// The bag directory to create; default rosbag2_YYYY_MM_DD-HH_MM_SS.
+    #[arg(long, short)]
+    pub output: Option<PathBuf>,
+    /// The launch file of the run, stored in the bag for `convoy analyze`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Split to a new file after this many bytes.
+    #[arg(long, value_name = "BYTES")]
+    pub max_bag_size: Option<u64>,
+    /// Split to a new file after this many seconds.
+    #[arg(long, value_name = "SECS")]
+    pub max_bag_duration: Option<f64>,
+    /// Close the open chunk at least this often, seconds (what a SIGKILL can lose).
+    #[arg(long, default_value_t = 1.0, value_name = "SECS")]
+    pub flush_interval: f64,
+}
+
+/// One received sample, on its way to the bag writer.
+struct Sample {
+    topic: TopicId,
+    log_time_ns: u64,
+    publish_time_ns: u64,
+    data: Vec<u8>,
+}
+
+fn wall_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+}
+
+/// The default bag name, as `ros2 bag record` makes it (UTC).
+fn default_output() -> PathBuf {
+    let (y, mo, d, h, mi, s) = convoy_bag::info::utc_datetime(wall_ns());
+    PathBuf::from(format!("rosbag2_{y}_{mo:02}_{d:02}-{h:02}_{mi:02}_{s:02}"))
+}
+
+fn check(args: &RecordArgs) -> Result<()> {
+    anyhow::ensure!(args.all || !args.topics.is_empty(), "name the topics to record, or pass --all");
+    anyhow::ensure!(!args.all || args.topics.is_empty(), "pass either topics or --all, not both");
+    for t in &args.topics {
+        anyhow::ensure!(t.starts_with('/'), "topic {t:?}: give the absolute name (starting with /)");
+    }
+    anyhow::ensure!(
+        args.flush_interval.is_finite() && args.flush_interval > 0.0 && args.flush_interval <= 60.0,
+        "--flush-interval = {} is out of range: allowed (0, 60] s",
+        args.flush_interval
+    );
+    if let Some(d) = args.max_bag_duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--max-bag-duration = {d} is out of range: allowed > 0 s");
+    }
+    if let Some(b) = args.max_bag_size {
+        anyhow::ensure!(b >= 1024, "--max-bag-size = {b} is out of range: allowed ≥ 1024 bytes (rosbag2's minimum)");
+    }
+    Ok(())
+}
+
+pub async fn run(args: RecordArgs) -> Result<()> {
+    check(&args)?;
+    let mut options = WriterOptions {
+        max_bag_size_bytes: args.max_bag_size,
+        max_bag_duration_ns: args.max_bag_duration.map(|s| (s * 1e9) as u64),
+        flush_interval_ns: (args.flush_interval * 1e9) as u64,
+        ros_distro: bag_topics::ros_distro(),
+        ..WriterOptions::default()
+    };
+    if let Some(path) = &args.config {
+        // Validate it now: a bag whose configuration cannot be analysed is worth an early error.
+        convoy_config::LaunchConfig::load(path)?;
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        options.extra_metadata.push(bag_topics::config_record(&text, path));
+    }
+    let output = args.output.clone().unwrap_or_else(default_output);
+    let mut bag = BagWriter::create(&output, options)?;
+    let mut ros = start_node("convoy_record", NodeOptions::new().start_parameter_services(false))?;
+
+    let (tx, mut rx) = mpsc::unbounded_channel::<Sample>();
+    let mut subscribed: BTreeSet<String> = BTreeSet::new();
+    let mut skipped: BTreeSet<String> = BTreeSet::new();
+    let wanted: BTreeSet<String> = args.topics.iter().cloned().collect();
+    // Named topics of a known type are subscribed at once, so that nothing
+    // their publishers send after start-up is missed.
+    for name in &wanted {
+        if let Some(kind) = Recordable::by_convention(name) {
+            subscribe(&mut ros, &mut bag, name, kind, &tx)?;
+            subscribed.insert(name.clone());
+        }
+    }
+    info!("recording to {} ({} topics so far)", output.display(), subscribed.len());
+
+    let shutdown = shutdown_signal();
+    futures::pin_mut!(shutdown);
+    let mut poll = tokio::time::interval(Duration::from_millis(200));
+    let reason = loop {
+        tokio::select! {
+            why = &mut shutdown => break why?,
+            Some(s) = rx.recv() => bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?,
+            _ = poll.tick() => {
+                bag.tick(wall_ns())?;
+                for t in ros.context().discovered_topics() {
+                    if subscribed.contains(&t.name) || !(args.all || wanted.contains(&t.name)) {
+                        continue;
+                    }
+                    match Recordable::from_dds_name(&t.type_name) {
+                        Some(kind) => {
+                            subscribe(&mut ros, &mut bag, &t.name, kind, &tx)?;
+                            subscribed.insert(t.name.clone());
+                            info!("recording {} ({})", t.name, kind.type_name());
+                        }
+                        // --all skips foreign types quietly; a named topic says why once.
+                        None => if skipped.insert(t.name.clone()) && wanted.contains(&t.name) {
+                            warn!("topic {} has type {}, which convoy cannot record", t.name, t.type_name);
+                        },
+                    }
+                }
+            },
+        }
+    };
+    // What arrived before the signal is written too.
+    while let Ok(s) = rx.try_recv() {
+        bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?;
+    }
+    let metadata = bag.finish()?;
+    info!(
+        "stopped ({reason}); wrote {} messages on {} topics to {}",
+        metadata.message_count,
+        metadata.topics_with_message_count.len(),
+        output.display()
+    );
+    ros.stop().await;
+    Ok(())
+}
+
+fn subscribe(
+    ros: &mut RosNode,
+    bag: &mut BagWriter,
+    name: &str,
+    kind: Recordable,
+    tx: &mpsc::UnboundedSender<Sample>,
+) -> Result<()> {
+    let topic = bag.add_topic(&kind.spec(name))?;
+    let (pkg, ty) = kind.parts();
+    let qos = match kind {
+        Recordable::Clock => convoy_ros::qos::clock(),
+        _ => convoy_ros::qos::recorder(),
+    };
+    match kind {
+        Recordable::Odometry => forward(subscription_with::<Odometry>(&mut ros.node, name, pkg, ty, qos)?, topic, tx),
+        Recordable::Twist => forward(subscription_with::<Twist>(&mut ros.node, name, pkg, ty, qos)?, topic, tx),
+        Recordable::TwistStamped => {
+            forward(subscription_with::<TwistStamped>(&mut ros.node, name, pkg, ty, qos)?, topic, tx)
+        }
+        Recordable::Clock => forward(subscription_with::<Clock>(&mut ros.node, name, pkg, ty, qos)?, topic, tx),
+    }
+    Ok(())
+}
+
+/// A task that turns each sample of `sub` into CDR and hands it to the writer.
+fn forward<M>(sub: Subscription<M>, topic: TopicId, tx: &mpsc::UnboundedSender<Sample>)
+where
+    M: Serialize + DeserializeOwned + 'static,
+{
+    let tx = tx.clone();
+    tokio::task::spawn_local(async move {
+        let stream = sub.async_stream();
+        futures::pin_mut!(stream);
+        while let Some(item) = stream.next().await {
+            let Ok((message, info)) = item else { continue };
+            let log_time_ns = wall_ns();
+            let publish_time_ns = info.source_timestamp().map_or(log_time_ns, |t| t.to_nanos().max(0) as u64);
+            match convoy_ros::cdr::encode(&message) {
+                Ok(data) => {
+                    if tx.send(Sample { topic, log_time_ns, publish_time_ns, data }).is_err() {
+                        break;
+                    }
+                }
+                Err(e) => warn!("dropping a sample that does not serialize: {e}"),
+            }
+        }
+    });
+}
