@@ -36,20 +36,21 @@ fn civil_from_days(days: i64) -> (i64, u32, u32) {
     (year, month, day)
 }
 
+/// A time in ns since the epoch as UTC (year, month, day, hour, minute, second).
+pub fn utc_datetime(ns: u64) -> (i64, u32, u32, u32, u32, u32) {
+    let secs = (ns / 1_000_000_000) as i64;
+    let (year, month, day) = civil_from_days(secs.div_euclid(86_400));
+    let sod = secs.rem_euclid(86_400) as u32;
+    (year, month, day, sod / 3600, sod % 3600 / 60, sod % 60)
+}
+
 /// A time in ns since the epoch as `ros2 bag info` prints it (in UTC).
 pub fn format_time(ns: u64) -> String {
-    let secs = (ns / 1_000_000_000) as i64;
+    let secs = ns / 1_000_000_000;
     let nanos = ns % 1_000_000_000;
-    let (year, month, day) = civil_from_days(secs.div_euclid(86_400));
-    let sod = secs.rem_euclid(86_400);
+    let (year, month, day, h, m, s) = utc_datetime(ns);
     let months = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
-    format!(
-        "{} {day:02} {year} {:02}:{:02}:{:02}.{nanos:09} ({secs}.{nanos:09})",
-        months[(month - 1) as usize],
-        sod / 3600,
-        sod % 3600 / 60,
-        sod % 60
-    )
+    format!("{} {day:02} {year} {h:02}:{m:02}:{s:02}.{nanos:09} ({secs}.{nanos:09})", months[(month - 1) as usize])
 }
 
 /// The text of `ros2 bag info` for a bag of `size_bytes` bytes on disk.
