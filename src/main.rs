@@ -3,6 +3,7 @@
 //! The binary is thin: it parses arguments, loads launch files through
 //! `convoy-config` and runs the core. Each subcommand lives in its own module.
 
+mod analyze;
 mod bag_cmd;
 mod bag_topics;
 mod bench;
@@ -39,6 +40,8 @@ enum Command {
     Record(record::RecordArgs),
     /// Republish a bag's messages with their recorded timing.
     Play(play::PlayArgs),
+    /// Analyse a bag or a trajectory.csv: metrics.json, the paper's figures and index.html.
+    Analyze(analyze::AnalyzeArgs),
     /// Inspect or repair a bag.
     #[command(subcommand)]
     Bag(bag_cmd::BagCommand),
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Check { configs } => sim_cmd::check(&configs),
         Command::Bench(args) => bench::run(&args),
         Command::Bag(command) => bag_cmd::run(&command),
+        Command::Analyze(args) => analyze::run(&args),
         Command::Record(args) => ros_node_local(&ros_args, record::run(args)),
         Command::Play(args) => ros_node(&ros_args, play::run(args)),
         Command::Launch(args) => launch_convoy(args),

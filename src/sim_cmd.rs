@@ -58,16 +58,24 @@ impl SimBag {
         Ok(Self { writer, odom, cmd })
     }
 
-    fn step(&mut self, t_secs: f64, samples: &[convoy_core::RobotSample]) -> Result<()> {
+    /// One step: each robot's requested command on cmd_vel (what a follower
+    /// would publish; the leader's is its script's), then its odometry.
+    fn step(
+        &mut self,
+        t_secs: f64,
+        samples: &[convoy_core::RobotSample],
+        outputs: &[Option<convoy_core::FollowerOutput>],
+    ) -> Result<()> {
         let ns = (t_secs * 1e9).round() as u64;
         let stamp = convoy_ros::msg::Time::from_nanos(ns as i64);
         for (i, s) in samples.iter().enumerate() {
-            let odom = convoy_ros::msg::Odometry::from_state(i, &s.pose, s.command, stamp);
-            self.writer.write(self.odom[i], ns, ns, &convoy_ros::cdr::encode(&odom)?)?;
+            let requested = outputs.get(i).copied().flatten().map_or(s.command, |o| o.law.command);
+            let twist = convoy_ros::msg::Twist::from_command(requested);
+            self.writer.write(self.cmd[i], ns, ns, &convoy_ros::cdr::encode(&twist)?)?;
         }
         for (i, s) in samples.iter().enumerate() {
-            let twist = convoy_ros::msg::Twist::from_command(s.command);
-            self.writer.write(self.cmd[i], ns, ns, &convoy_ros::cdr::encode(&twist)?)?;
+            let odom = convoy_ros::msg::Odometry::from_state(i, &s.pose, s.command, stamp);
+            self.writer.write(self.odom[i], ns, ns, &convoy_ros::cdr::encode(&odom)?)?;
         }
         Ok(())
     }
@@ -119,7 +127,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         }
         metrics.push(t, sim.samples());
         if let Some(bag) = &mut bag {
-            bag.step(t, sim.samples())?;
+            bag.step(t, sim.samples(), sim.outputs())?;
         }
         progress.tick(k);
     }

@@ -1,0 +1,207 @@
+//! Reports of convoy runs, in the spirit of the paper's section VI: from a
+//! [`Run`] (every robot's poses over time, however they were obtained: a bag,
+//! a trajectory.csv or the simulator) and its per-follower metrics,
+//! [`write_report`] writes
+//!
+//! - `metrics.json`: the metrics, the gaps in the data and the figure list;
+//! - figures as PNG and SVG: the paths with an enlarged region (Figs 5-16),
+//!   orientation against time (Fig. 10), spacing error against time, and,
+//!   when the sensor is noisy, the noise and the path under it (Figs 17-19);
+//! - `index.html`, one self-contained page with the table and every figure.
+//!
+//! ```
+//! use convoy_core::Pose;
+//! use convoy_report::{Run, write_report};
+//!
+//! let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.1).collect();
+//! let leader: Vec<Pose> = t.iter().map(|&t| Pose::new(t, 0.0, 0.0)).collect();
+//! let follower: Vec<Pose> = t.iter().map(|&t| Pose::new(t - 0.5, 0.0, 0.0)).collect();
+//! let run = Run::new("line", "doc example", 0.5, vec!["velocity pursuit".into()], t, vec![leader, follower]);
+//! let dir = tempfile::tempdir()?;
+//! let files = write_report(&run, &[], dir.path())?;
+//! assert!(files.iter().any(|f| f.ends_with("paths.png")));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+mod figures;
+mod html;
+
+use std::path::{Path, PathBuf};
+
+use convoy_core::{FollowerMetrics, Pose};
+use serde::Serialize;
+
+/// What can go wrong writing a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error("drawing {figure}: {reason}")]
+    Draw {
+        /// The figure's file name.
+        figure: String,
+        /// What plotters said.
+        reason: String,
+    },
+    /// The run holds nothing to analyse.
+    #[error("the run holds no samples (robots: {robots})")]
+    Empty {
+        /// Robots in the run.
+        robots: usize,
+    },
+}
+
+/// The report crate's result.
+pub type Result<T, E = ReportError> = std::result::Result<T, E>;
+
+/// A stretch of time in which a topic delivered nothing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Gap {
+    /// The topic (or source) that went quiet.
+    pub topic: String,
+    /// When the gap began, seconds from the start of the run.
+    pub start_secs: f64,
+    /// How long it lasted, seconds.
+    pub duration_secs: f64,
+}
+
+/// A convoy run as a report sees it.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// The run's name (the launch file's `name`).
+    pub name: String,
+    /// Where the data came from.
+    pub source: String,
+    /// d, metres.
+    pub spacing_m: f64,
+    /// Each follower's law, R₁ first.
+    pub laws: Vec<String>,
+    /// Sample times, seconds from the start.
+    pub t_secs: Vec<f64>,
+    /// `poses[robot][k]`: robot's pose at `t_secs[k]` (heading unwrapped).
+    pub poses: Vec<Vec<Pose>>,
+    /// Per follower (R₁ first), the line-of-sight noise n(t) in radians, as
+    /// `(t_secs, n)`; empty when the sensor is noise-free.
+    pub noise: Vec<Vec<(f64, f64)>>,
+    /// Gaps in the data.
+    pub gaps: Vec<Gap>,
+}
+
+impl Run {
+    /// A run without noise or gaps.
+    pub fn new(
+        name: &str,
+        source: &str,
+        spacing_m: f64,
+        laws: Vec<String>,
+        t_secs: Vec<f64>,
+        poses: Vec<Vec<Pose>>,
+    ) -> Self {
+        Run {
+            name: name.to_owned(),
+            source: source.to_owned(),
+            spacing_m,
+            laws,
+            t_secs,
+            poses,
+            noise: Vec::new(),
+            gaps: Vec::new(),
+        }
+    }
+
+    /// Number of robots.
+    pub fn robots(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// r_i(t) − d for follower `i` (1-based), per sample.
+    pub fn spacing_error_m(&self, i: usize) -> Vec<f64> {
+        self.poses[i].iter().zip(&self.poses[i - 1]).map(|(f, l)| f.distance_to(l) - self.spacing_m).collect()
+    }
+
+    /// Whether any follower's sensor is noisy.
+    pub fn has_noise(&self) -> bool {
+        self.noise.iter().any(|n| n.iter().any(|(_, v)| *v != 0.0))
+    }
+}
+
+/// One follower in metrics.json: its metrics and the gaps on its topics.
+#[derive(Debug, Serialize)]
+struct FollowerReport<'a> {
+    #[serde(flatten)]
+    metrics: &'a FollowerMetrics,
+    gaps: usize,
+    gap_secs: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct MetricsFile<'a> {
+    name: &'a str,
+    source: &'a str,
+    robots: usize,
+    spacing_m: f64,
+    duration_secs: f64,
+    samples: usize,
+    followers: Vec<FollowerReport<'a>>,
+    gaps: &'a [Gap],
+    figures: &'a [String],
+}
+
+/// Writes metrics.json, the figures (PNG and SVG) and index.html into `out`;
+/// returns every file written.
+pub fn write_report(run: &Run, metrics: &[FollowerMetrics], out: &Path) -> Result<Vec<PathBuf>> {
+    if run.t_secs.is_empty() || run.robots() == 0 {
+        return Err(ReportError::Empty { robots: run.robots() });
+    }
+    std::fs::create_dir_all(out).map_err(|source| ReportError::Io { path: out.to_owned(), source })?;
+    let figures = figures::draw_all(run, out)?;
+    let mut written: Vec<PathBuf> = Vec::new();
+    let names: Vec<String> = figures.iter().map(|f| f.stem.clone()).collect();
+    for f in &figures {
+        written.push(out.join(format!("{}.png", f.stem)));
+        written.push(out.join(format!("{}.svg", f.stem)));
+    }
+    let followers = metrics
+        .iter()
+        .map(|m| {
+            let mine: Vec<&Gap> = run.gaps.iter().filter(|g| topic_robot(&g.topic) == Some(m.robot)).collect();
+            FollowerReport { metrics: m, gaps: mine.len(), gap_secs: mine.iter().map(|g| g.duration_secs).sum() }
+        })
+        .collect();
+    let file = MetricsFile {
+        name: &run.name,
+        source: &run.source,
+        robots: run.robots(),
+        spacing_m: run.spacing_m,
+        duration_secs: run.t_secs.last().copied().unwrap_or(0.0) - run.t_secs[0],
+        samples: run.t_secs.len(),
+        followers,
+        gaps: &run.gaps,
+        figures: &names,
+    };
+    let path = out.join("metrics.json");
+    let mut json = serde_json::to_string_pretty(&file)
+        .map_err(|e| ReportError::Io { path: path.clone(), source: std::io::Error::other(e) })?;
+    json.push('\n');
+    std::fs::write(&path, json).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+    written.push(path);
+    let page = out.join("index.html");
+    std::fs::write(&page, html::page(run, metrics, &figures))
+        .map_err(|source| ReportError::Io { path: page.clone(), source })?;
+    written.push(page);
+    Ok(written)
+}
+
+/// The robot a topic such as `/robot3/odom` belongs to.
+fn topic_robot(topic: &str) -> Option<usize> {
+    topic.strip_prefix("/robot")?.split('/').next()?.parse().ok()
+}
