@@ -97,7 +97,10 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         .enumerate()
         .map(|(k, f)| (!f.noise.is_none()).then(|| NoiseSource::new(f.noise, robot_seed(cfg.seed, k + 1))))
         .collect();
-    for (t, set) in samples.t_secs.iter().zip(&samples.sets) {
+    // Time from the first sample: a recording is stamped on the wall clock.
+    let t0 = samples.t_secs[0];
+    let t_secs: Vec<f64> = samples.t_secs.iter().map(|t| t - t0).collect();
+    for (t, set) in t_secs.iter().zip(&samples.sets) {
         let mut set = set.clone();
         for (s, u) in set.iter_mut().zip(&mut unwrap) {
             s.pose.theta_rad = u.update(s.pose.theta_rad);
@@ -121,13 +124,12 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             m.saturated_commands = saturated[m.robot];
         }
     }
-    let t0 = samples.t_secs[0];
     let run = Run {
         name: cfg.name.clone(),
         source: samples.source.clone(),
         spacing_m: cfg.spacing_m,
         laws: cfg.followers.iter().map(|f| f.law.law.name().to_owned()).collect(),
-        t_secs: samples.t_secs.iter().map(|t| t - t0).collect(),
+        t_secs,
         poses,
         noise,
         gaps: samples.gaps.clone(),

@@ -24,7 +24,7 @@ pub struct PlayArgs {
     #[arg(long, short, default_value_t = 1.0)]
     pub rate: f64,
     /// Start again from the beginning when the bag ends.
-    #[arg(long = "loop", short)]
+    #[arg(long = "loop", short = 'l')]
     pub repeat: bool,
     /// Wait this long after creating the publishers before the first message, seconds
     /// (time for subscribers to be discovered).

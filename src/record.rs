@@ -127,18 +127,28 @@ pub async fn run(args: RecordArgs) -> Result<()> {
             _ = poll.tick() => {
                 bag.tick(wall_ns())?;
                 for t in ros.context().discovered_topics() {
-                    if subscribed.contains(&t.name) || !(args.all || wanted.contains(&t.name)) {
+                    // DDS names ROS topics "rt/robot0/odom"; services (rq/, rr/) are not recorded.
+                    let name = match t.name.strip_prefix("rt/") {
+                        Some(rest) => format!("/{rest}"),
+                        None if t.name.starts_with('/') => t.name.clone(),
+                        None => continue,
+                    };
+                    if subscribed.contains(&name) || !(args.all || wanted.contains(&name)) {
                         continue;
                     }
                     match Recordable::from_dds_name(&t.type_name) {
-                        Some(kind) => {
-                            subscribe(&mut ros, &mut bag, &t.name, kind, &tx)?;
-                            subscribed.insert(t.name.clone());
-                            info!("recording {} ({})", t.name, kind.type_name());
-                        }
+                        Some(kind) => match subscribe(&mut ros, &mut bag, &name, kind, &tx) {
+                            Ok(()) => {
+                                info!("recording {name} ({})", kind.type_name());
+                                subscribed.insert(name);
+                            }
+                            Err(e) => if skipped.insert(name.clone()) {
+                                warn!("cannot record {name}: {e:#}");
+                            },
+                        },
                         // --all skips foreign types quietly; a named topic says why once.
-                        None => if skipped.insert(t.name.clone()) && wanted.contains(&t.name) {
-                            warn!("topic {} has type {}, which convoy cannot record", t.name, t.type_name);
+                        None => if skipped.insert(name.clone()) && wanted.contains(&name) {
+                            warn!("topic {name} has type {}, which convoy cannot record", t.type_name);
                         },
                     }
                 }

@@ -18,7 +18,9 @@ fn f(v: &Value, key: &str) -> f64 {
 
 /// Tolerances: each launched radius within 2 % of sqrt(c0² − i d²) (the
 /// issue's bound) and within 0.5 % of the simulator's; spacing RMS under
-/// 5 mm; path and heading RMS within 10 % of the simulator's.
+/// 5 mm; path and heading RMS within 10 % of the simulator's. The same holds
+/// between `convoy analyze` of the run's recording (`--record`) and of
+/// `convoy sim --bag` on the same file.
 #[test]
 fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim() {
     let _serial = serial();
@@ -26,15 +28,35 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
     let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
     let cfg = cfg.to_str().expect("utf8");
     let live = ros.path("live");
-    let mut launch = ros.convoy("launch", &["launch", cfg, "--duration", "45", "--out", live.to_str().expect("utf8")]);
+    let live_bag = ros.path("live-bag");
+    let mut launch = ros.convoy(
+        "launch",
+        &[
+            "launch",
+            cfg,
+            "--duration",
+            "45",
+            "--out",
+            live.to_str().expect("utf8"),
+            "--record",
+            live_bag.to_str().expect("utf8"),
+        ],
+    );
     let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
     assert!(status.success(), "{}", launch.log_text());
     let sim = ros.path("sim");
+    let sim_bag = ros.path("sim-bag");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_convoy"))
         .args(["sim", cfg, "--duration", "45", "--quiet", "--out", sim.to_str().expect("utf8")])
+        .args(["--bag", sim_bag.to_str().expect("utf8")])
         .output()
         .expect("sim");
     assert!(out.status.success());
+    for (bag, report) in [(&live_bag, "live-report"), (&sim_bag, "sim-report")] {
+        let out = common::convoy(ros.dir.path(), &["analyze", bag.to_str().expect("utf8"), "--out", report, "-q"]);
+        assert!(out.status.success(), "analyze {}: {}", bag.display(), common::stderr(&out));
+    }
+    compare_reports(&metrics(&ros.path("live-report")), &metrics(&ros.path("sim-report")));
     let (live, sim) = (metrics(&live), metrics(&sim));
     assert!(f(&live, "samples") > 4000.0, "the monitor saw {} odometry sets", live["samples"]);
     let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
@@ -51,6 +73,25 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
         for key in ["path_error_rms_m", "heading_error_rms_rad"] {
             let (a, b) = (f(l, key), f(s, key));
             assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} launched {a} vs sim {b}");
+        }
+    }
+}
+
+/// The launched run's recording against the simulator's bag, both through `convoy analyze`.
+fn compare_reports(live: &Value, sim: &Value) {
+    let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
+    assert_eq!(lf.len(), 5, "{live}");
+    assert!(f(live, "samples") > 4000.0, "the recording holds {} odometry sets", live["samples"]);
+    for (l, s) in lf.iter().zip(sf) {
+        let robot = l["robot"].as_u64().expect("robot");
+        let closed = f(l, "closed_form_radius_m");
+        let radius = f(l, "steady_state_radius_m");
+        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: recorded radius {radius} vs closed form {closed}");
+        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: recorded vs sim --bag");
+        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: recorded spacing {}", l["spacing_error_rms_m"]);
+        for key in ["path_error_rms_m", "heading_error_rms_rad"] {
+            let (a, b) = (f(l, key), f(s, key));
+            assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} recorded {a} vs sim --bag {b}");
         }
     }
 }

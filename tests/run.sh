@@ -20,6 +20,16 @@ if [ -x tests/interop/setup.sh ]; then
   tests/interop/setup.sh
 fi
 
+if ! command -v chromium >/dev/null; then
+  step "headless Chromium for the report page test (Debian's chromium)"
+  if [ "$(id -u)" = 0 ]; then
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null \
+      || { apt-get update >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null; }
+  else
+    sudo DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null
+  fi
+fi
+
 step "cargo fmt --check"
 cargo fmt --all --check
 

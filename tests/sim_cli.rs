@@ -110,3 +110,28 @@ fn an_external_leader_cannot_be_simulated_offline() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("external"), "{}", stderr(&out));
 }
+
+#[test]
+fn every_subcommand_explains_itself() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let commands: &[&[&str]] = &[
+        &["sim"],
+        &["check"],
+        &["launch"],
+        &["plant"],
+        &["leader"],
+        &["follower"],
+        &["bench"],
+        &["record"],
+        &["play"],
+        &["analyze"],
+        &["bag", "info"],
+        &["bag", "reindex"],
+    ];
+    for cmd in commands {
+        let args: Vec<&str> = cmd.iter().copied().chain(["--help"]).collect();
+        let out = convoy(tmp.path(), &args);
+        assert!(out.status.success(), "{cmd:?} --help: {}", stderr(&out));
+        assert!(stdout(&out).contains("Usage:"), "{cmd:?} --help");
+    }
+}

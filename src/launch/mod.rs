@@ -35,6 +35,10 @@ pub struct LaunchArgs {
     /// offline simulator's format.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Record the run into this bag directory (rosbag2, MCAP): every robot's
+    /// odometry and command, and the launch file for `convoy analyze`.
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
     /// Run on simulated time: the plant publishes /clock and every node uses it.
     #[arg(long)]
     pub sim_time: bool,
@@ -51,6 +55,8 @@ const ESCALATION: Duration = Duration::from_secs(5);
 struct NodeSpec {
     name: String,
     args: Vec<String>,
+    /// Whether `respawn: true` restarts it (not the recorder: its bag is finished or lost).
+    respawn: bool,
 }
 
 /// A node that is running, and how to reach it.
@@ -67,27 +73,37 @@ enum Event {
     Exited { index: usize, generation: u32, status: std::io::Result<ExitStatus> },
 }
 
-fn node_specs(cfg: &LaunchConfig, config: &str, sim_time: bool) -> Vec<NodeSpec> {
+fn node_specs(cfg: &LaunchConfig, config: &str, sim_time: bool, record: Option<&str>) -> Vec<NodeSpec> {
     let sim = |mut v: Vec<String>| {
         if sim_time {
             v.push("--sim-time".into());
         }
         v
     };
-    let mut specs = vec![NodeSpec {
+    let mut specs = Vec::new();
+    // The recorder starts first, so that it is subscribed before the plant's first sample.
+    if let Some(dir) = record {
+        let mut args: Vec<String> = vec!["record".into(), "-o".into(), dir.into(), "--config".into(), config.into()];
+        args.extend(crate::bag_topics::convoy_topics(cfg.robots()).into_iter().map(|(name, _)| name));
+        specs.push(NodeSpec { name: "record".into(), args, respawn: false });
+    }
+    specs.push(NodeSpec {
         name: names::PLANT_NODE.into(),
         args: sim(vec!["plant".into(), "--config".into(), config.into()]),
-    }];
+        respawn: true,
+    });
     if cfg.leader.is_some() {
         specs.push(NodeSpec {
             name: names::LEADER_NODE.into(),
             args: vec!["leader".into(), "--config".into(), config.into()],
+            respawn: true,
         });
     }
     for i in 1..cfg.robots() {
         specs.push(NodeSpec {
             name: names::follower_node(i),
             args: sim(vec!["follower".into(), "--robot".into(), i.to_string(), "--config".into(), config.into()]),
+            respawn: true,
         });
     }
     specs
@@ -157,7 +173,14 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     }
     let console = Arc::new(Console::new());
     let (tx, mut rx) = mpsc::unbounded_channel();
-    let specs = node_specs(&cfg, &config, args.sim_time);
+    let record = match &args.record {
+        Some(dir) => {
+            anyhow::ensure!(!dir.exists(), "--record {}: the bag directory exists already", dir.display());
+            Some(dir.to_str().context("the --record path is not UTF-8")?.to_string())
+        }
+        None => None,
+    };
+    let specs = node_specs(&cfg, &config, args.sim_time, record.as_deref());
     let mut running = Vec::with_capacity(specs.len());
     let mut generations = vec![0u32; specs.len()];
     for (index, spec) in specs.iter().enumerate() {
@@ -213,7 +236,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
                 running[index].done = true;
                 running[index].pid = None;
                 let how = match &status { Ok(s) => s.to_string(), Err(e) => e.to_string() };
-                if cfg.respawn {
+                if cfg.respawn && running[index].spec.respawn {
                     console.line("launch", &format!("{name} died ({how}); respawning in {} s", cfg.respawn_delay_secs), true);
                     respawns.push((index, tokio::time::Instant::now() + Duration::from_secs_f64(cfg.respawn_delay_secs)));
                 } else {

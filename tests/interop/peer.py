@@ -363,6 +363,48 @@ def record(node, a):
     print(json.dumps({"ok": True, "samples": sum(len(v) for v in odoms.msgs.values()), "secs": time.monotonic() - t0}))
 
 
+def count_pub(node, a):
+    """Publishes Twist k (linear.x = k, angular.z = k / 1000) at --rate once a subscriber
+    is matched, writing "k,epoch_secs" to --out as each one goes, until --secs pass or a
+    signal stops it."""
+    pub = node.create_publisher(Twist, a.topic, QOS)
+    wait_for(node, lambda: pub.get_subscription_count() > 0, 30.0, f"a subscriber on {a.topic}")
+    time.sleep(0.5)  # let the reliable match settle both ways
+    k = 0
+    period = 1.0 / a.rate
+    end = time.monotonic() + a.secs
+    with open(a.out, "w") as out:
+        try:
+            next_at = time.monotonic()
+            while time.monotonic() < end:
+                msg = Twist()
+                msg.linear.x = float(k)
+                msg.angular.z = k / 1000.0
+                pub.publish(msg)
+                out.write(f"{k},{time.time():.6f}\n")
+                out.flush()
+                k += 1
+                next_at += period
+                rclpy.spin_once(node, timeout_sec=max(0.0, next_at - time.monotonic()))
+        except KeyboardInterrupt:
+            pass
+    print(json.dumps({"ok": True, "published": k}))
+
+
+def count_sub(node, a):
+    """Receives Twist messages on --topic until --expect arrive or --secs pass, and prints
+    their linear.x values in arrival order."""
+    got = []
+    node.create_subscription(Twist, a.topic, lambda m: got.append(m.linear.x), QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
+    print("subscribed", file=sys.stderr, flush=True)
+    end = time.monotonic() + a.secs
+    while len(got) < a.expect and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    spin_for(node, 0.5)
+    print(json.dumps({"ok": True, "values": got}))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -401,12 +443,22 @@ def main():
     p.add_argument("--robots", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
     p.add_argument("--out", required=True)
+    p = sub.add_parser("count-pub")
+    p.add_argument("--topic", required=True)
+    p.add_argument("--secs", type=float, required=True)
+    p.add_argument("--rate", type=float, default=100.0)
+    p.add_argument("--out", required=True)
+    p = sub.add_parser("count-sub")
+    p.add_argument("--topic", required=True)
+    p.add_argument("--expect", type=int, required=True)
+    p.add_argument("--secs", type=float, required=True)
     a = ap.parse_args()
     rclpy.init()
     node = Node(f"peer_{a.cmd.replace('-', '_')}")
     try:
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
-         "nan-cmd": nan_cmd, "clock": clock, "record": record}[a.cmd](node, a)
+         "nan-cmd": nan_cmd, "clock": clock, "record": record,
+         "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,4 +1,6 @@
-//! index.html: one page, no scripts, no external resources.
+//! index.html: one page, no external resources. Its one inline script checks,
+//! once the page has loaded, that every figure decoded, marks the result on
+//! `<body data-figures=…>` and reports a missing one on the console.
 
 use std::fmt::Write as _;
 
@@ -83,6 +85,9 @@ pub(crate) fn page(run: &Run, metrics: &[FollowerMetrics], figures: &[Figure]) -
             escape(&f.caption)
         );
     }
+    h.push_str(
+        "<script>\nwindow.addEventListener('load', () => {\n  const missing = [...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.getAttribute('src'));\n  document.body.dataset.figures = missing.length ? 'missing ' + missing.join(' ') : 'loaded ' + document.images.length;\n  for (const m of missing) console.error('figure did not load: ' + m);\n});\n</script>\n",
+    );
     h.push_str("</body>\n</html>\n");
     h
 }

@@ -1,0 +1,164 @@
+//! Bags across process boundaries: independent readers (Python `rosbags`, and
+//! `mcap` with `mcap-ros2-support`) open what convoy writes; a recorder killed
+//! with SIGKILL leaves a bag that `convoy bag reindex` repairs to an exact
+//! prefix of what an rclpy publisher sent; `convoy play` of that bag reaches an
+//! rclpy subscriber with the same count and order. DDS tests have their own
+//! ROS_DOMAIN_ID, confined to loopback.
+
+mod common;
+
+use common::{convoy, log_contains, serial, stderr, stdout, venv_python, Ros};
+use serde_json::Value;
+use std::path::Path;
+
+/// Both independent readers' view of a bag (tests/interop/bag_read.py).
+fn read_with_python(bag: &Path) -> Value {
+    let out = std::process::Command::new(venv_python("kilted"))
+        .arg(common::root().join("tests/interop/bag_read.py"))
+        .arg(bag)
+        .output()
+        .expect("python runs");
+    assert!(out.status.success(), "bag_read.py failed: {}", stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("json")
+}
+
+fn metadata(bag: &Path) -> convoy_bag::BagMetadata {
+    convoy_bag::Bag::open(bag).expect("bag opens").metadata().clone()
+}
+
+#[test]
+fn independent_readers_decode_every_message_of_a_simulated_bag_as_written() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
+    let out = convoy(
+        tmp.path(),
+        &["sim", cfg.to_str().expect("utf8"), "-q", "--duration", "5", "--out", "sim", "--bag", "bag"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bag = tmp.path().join("bag");
+    let meta = metadata(&bag);
+    let csv = std::fs::read_to_string(tmp.path().join("sim/trajectory.csv")).expect("csv");
+    // (t, robot) → (x, y, v, ω) as the simulator wrote them.
+    let rows: Vec<Vec<f64>> =
+        csv.lines().skip(1).map(|l| l.split(',').map(|f| f.parse().expect("number")).collect()).collect();
+    let read = read_with_python(&bag);
+    for reader in ["rosbags", "mcap"] {
+        let topics = read[reader].as_object().expect("topics");
+        assert_eq!(topics.len(), meta.topics_with_message_count.len(), "{reader}: topics");
+        for t in &meta.topics_with_message_count {
+            let got = &topics[&t.topic_metadata.name];
+            assert_eq!(got["count"].as_u64(), Some(t.message_count), "{reader}: {}", t.topic_metadata.name);
+            assert_eq!(
+                got["type"].as_str().map(|s| s.replace("/msg/", "/")),
+                Some(t.topic_metadata.type_name.replace("/msg/", "/"))
+            );
+        }
+        for robot in 0..6 {
+            let odom = topics[&format!("/robot{robot}/odom")]["values"].as_array().expect("values");
+            let expected: Vec<&Vec<f64>> = rows.iter().filter(|r| r[1] as usize == robot).collect();
+            assert_eq!(odom.len(), expected.len(), "{reader}: robot {robot}");
+            for (v, r) in odom.iter().zip(&expected) {
+                let v = v.as_array().expect("row");
+                let stamp_ns = v[1].as_f64().expect("stamp");
+                assert!((stamp_ns * 1e-9 - r[0]).abs() < 1e-9, "{reader}: stamp {stamp_ns} vs t {}", r[0]);
+                assert_eq!(v[0].as_f64(), Some(stamp_ns), "{reader}: log time is the sample time");
+                let (x, y) = (v[2].as_f64().expect("x"), v[3].as_f64().expect("y"));
+                assert!((x - r[2]).abs() < 1e-12 && (y - r[3]).abs() < 1e-12, "{reader}: robot {robot} at {}", r[0]);
+                assert!((v[6].as_f64().expect("v") - r[5]).abs() < 1e-12);
+                assert_eq!(v[8].as_str(), Some("odom"));
+                assert_eq!(v[9].as_str().map(str::to_owned), Some(format!("robot{robot}/base_link")));
+            }
+        }
+    }
+    assert_eq!(read["rosbags"], read["mcap"], "the two readers disagree");
+
+    let info = convoy(tmp.path(), &["bag", "info", "bag"]);
+    assert!(info.status.success(), "{}", stderr(&info));
+    let text = stdout(&info);
+    assert!(
+        text.contains("Storage id:        mcap")
+            && text.contains(&format!("Messages:          {}", meta.message_count))
+    );
+    assert!(
+        text.contains("Topic: /robot3/odom | Type: nav_msgs/msg/Odometry | Count: 501 | Serialization Format: cdr"),
+        "{text}"
+    );
+}
+
+/// Values of `topic` (Twist linear.x) as a reader decoded them, in log-time order.
+fn twist_values(read: &Value, reader: &str, topic: &str) -> Vec<f64> {
+    read[reader][topic]["values"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{reader}: no {topic} in {}", read[reader]))
+        .iter()
+        .map(|v| v[1].as_f64().expect("linear.x"))
+        .collect()
+}
+
+#[test]
+fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to_rclpy() {
+    let _serial = serial();
+    let ros = Ros::new(41);
+    let bag = ros.path("killed");
+    let topic = "/robot0/cmd_vel";
+    let mut recorder = ros.convoy("record", &["record", "--all", "-o", bag.to_str().expect("utf8")]);
+    assert!(log_contains(&recorder, "recording to", 15.0), "{}", recorder.log_text());
+    let sent = ros.path("sent.csv");
+    let publisher = ros
+        .peer_start("kilted", &["count-pub", "--topic", topic, "--secs", "10", "--out", sent.to_str().expect("utf8")]);
+    let published = |path: &Path| -> Vec<(u64, f64)> {
+        std::fs::read_to_string(path)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| l.split_once(','))
+            .filter_map(|(k, t)| Some((k.parse().ok()?, t.parse().ok()?)))
+            .collect()
+    };
+    assert!(common::eventually(30.0, || published(&sent).len() >= 400), "the rclpy publisher did not start");
+    recorder.signal("KILL");
+    let killed_at = common::epoch_secs();
+    assert!(recorder.wait_for(5.0).is_some());
+    let _ = ros.peer_finish(publisher, 30.0);
+    let sent = published(&sent);
+
+    // Unfinished: the bag says so and points at the repair.
+    let info = convoy(ros.dir.path(), &["bag", "info", "killed"]);
+    assert!(!info.status.success() && stderr(&info).contains("reindex"), "{}", stderr(&info));
+    let reindex = convoy(ros.dir.path(), &["bag", "reindex", "killed"]);
+    assert!(reindex.status.success(), "{}", stderr(&reindex));
+    assert!(stdout(&reindex).contains("recovered"), "{}", stdout(&reindex));
+
+    let read = read_with_python(&bag);
+    let values = twist_values(&read, "rosbags", topic);
+    assert_eq!(values, twist_values(&read, "mcap", topic), "the readers disagree");
+    let prefix: Vec<f64> = (0..values.len()).map(|k| k as f64).collect();
+    assert_eq!(values, prefix, "the recovered messages are not a prefix of 0, 1, 2, …");
+    let before = sent.iter().filter(|(_, t)| *t <= killed_at - 1.5).count();
+    assert!(
+        values.len() >= before,
+        "recovered {} messages; {before} were sent more than 1.5 s before the kill",
+        values.len()
+    );
+    assert!(values.len() <= sent.len());
+    let angular: Vec<f64> =
+        read["mcap"][topic]["values"].as_array().expect("values").iter().map(|v| v[3].as_f64().expect("z")).collect();
+    assert!(angular.iter().enumerate().all(|(k, z)| (z - k as f64 / 1000.0).abs() < 1e-12));
+    // Publish time is the rclpy source time of each message.
+    let mcap_rows = read["mcap"][topic]["values"].as_array().expect("values");
+    let meta = metadata(&bag);
+    assert_eq!(meta.topic(topic).expect("topic").message_count, values.len() as u64);
+    assert!(meta.topic(topic).expect("topic").topic_metadata.type_description_hash.starts_with("RIHS01_"));
+    let first_log = mcap_rows[0][0].as_f64().expect("log time") * 1e-9;
+    assert!((first_log - sent[0].1).abs() < 1.0, "log time {first_log} vs sent {}", sent[0].1);
+
+    // Play it back to rclpy (Jazzy this time), twice as fast: same count, same order.
+    let expect = values.len().to_string();
+    let subscriber = ros.peer_start("jazzy", &["count-sub", "--topic", topic, "--expect", &expect, "--secs", "40"]);
+    assert!(log_contains(&subscriber, "subscribed", 20.0), "{}", subscriber.log_text());
+    let mut player = ros.convoy("play", &["play", "killed", "--rate", "2", "--delay", "2"]);
+    let got = ros.peer_finish(subscriber, 60.0);
+    let status = player.wait_for(30.0).expect("play ends with the bag");
+    assert!(status.success(), "{}", player.log_text());
+    let received: Vec<f64> = got["values"].as_array().expect("values").iter().map(|v| v.as_f64().expect("x")).collect();
+    assert_eq!(received, values, "rclpy received a different sequence from convoy play");
+}
