@@ -20,14 +20,14 @@ if [ -x tests/interop/setup.sh ]; then
   tests/interop/setup.sh
 fi
 
+# Pinned to the bookworm build the report test was written against; if the
+# mirror has moved on (a security update), the current build is taken instead.
+CHROMIUM_VERSION="156.0.8078.149-1~deb12u1"
 if ! command -v chromium >/dev/null; then
-  step "headless Chromium for the report page test (Debian's chromium)"
-  if [ "$(id -u)" = 0 ]; then
-    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null \
-      || { apt-get update >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null; }
-  else
-    sudo DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium >/dev/null
-  fi
+  step "headless Chromium for the report page test (Debian's chromium $CHROMIUM_VERSION)"
+  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
+  apt_install() { $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$@" >/dev/null; }
+  apt_install "chromium=$CHROMIUM_VERSION" || { $sudo apt-get update >/dev/null; apt_install "chromium=$CHROMIUM_VERSION" || apt_install chromium; }
 fi
 
 step "cargo fmt --check"
