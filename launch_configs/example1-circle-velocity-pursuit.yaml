@@ -4,7 +4,7 @@
 # The circle is clockwise with radius c0 = d / (2 sin 0.13) = 1.9285 m, the one that
 # deviated pursuit with the paper's alpha = 0.13 rad corrects exactly (example1-circle-
 # deviated-pursuit.yaml). Under velocity pursuit follower i settles on the smaller
-# circle sqrt(c0^2 - i d^2) (notes, item 1): 1.8621, 1.7933, 1.7214, 1.6461, 1.5668 m.
+# circle sqrt(c0^2 - i d^2) (notes, item 1): 1.8626, 1.7942, 1.7231, 1.6490, 1.5714 m.
 name: circle-velocity-pursuit
 description: Example 1 (Fig. 5) - circle, velocity pursuit
 duration_secs: 60

@@ -30,6 +30,13 @@ if ! command -v chromium >/dev/null; then
   apt_install "chromium=$CHROMIUM_VERSION" || { $sudo apt-get update >/dev/null; apt_install "chromium=$CHROMIUM_VERSION" || apt_install chromium; }
 fi
 
+if ! command -v debootstrap >/dev/null; then
+  step "debootstrap, for the container tests' local base image (docker/base-image.sh)"
+  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends debootstrap >/dev/null \
+    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends debootstrap >/dev/null; }
+fi
+
 step "cargo fmt --check"
 cargo fmt --all --check
 

@@ -39,6 +39,10 @@ pub struct LaunchArgs {
     /// odometry and command, and the launch file for `convoy analyze`.
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
+    /// Start only these nodes (comma separated: plant, leader, follower_I,
+    /// record), for a convoy spread over several machines or containers.
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    pub nodes: Vec<String>,
     /// Run on simulated time: the plant publishes /clock and every node uses it.
     #[arg(long)]
     pub sim_time: bool,
@@ -180,7 +184,19 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let specs = node_specs(&cfg, &config, args.sim_time, record.as_deref());
+    let mut specs = node_specs(&cfg, &config, args.sim_time, record.as_deref());
+    if !args.nodes.is_empty() {
+        let known: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+        for name in &args.nodes {
+            anyhow::ensure!(
+                known.contains(name),
+                "--nodes: no node named {name:?} in {}; it has {}",
+                args.config.display(),
+                known.join(", ")
+            );
+        }
+        specs.retain(|s| args.nodes.contains(&s.name));
+    }
     let mut running = Vec::with_capacity(specs.len());
     let mut generations = vec![0u32; specs.len()];
     for (index, spec) in specs.iter().enumerate() {

@@ -20,9 +20,10 @@ pub struct PlantArgs {
     /// The launch file (robots, rate, initial convoy, limits).
     #[arg(long)]
     pub config: PathBuf,
-    /// A robot whose last cmd_vel is older than this stops, seconds
-    /// (ros2_control's diff_drive_controller uses 0.5).
-    #[arg(long, default_value_t = 0.5)]
+    /// A robot whose last cmd_vel is older than this stops, seconds. The
+    /// default is the followers' staleness timeout, so that a robot whose
+    /// follower is cut off stops as soon as one whose leader went quiet.
+    #[arg(long, default_value_t = convoy_ros::params::DEFAULT_STALE_TIMEOUT_SECS)]
     pub cmd_timeout: f64,
     /// Run on simulated time: stamp odometry with the plant's own time from 0
     /// and publish it on /clock.

@@ -262,3 +262,4 @@ pub fn read_odom_csv(path: &Path) -> Vec<OdomRow> {
         })
         .collect()
 }
+pub mod faults;

@@ -5,7 +5,13 @@
 //! | `ROS_DOMAIN_ID` | DDS domain, 0 to 232; default 0 |
 //! | `ROS_AUTOMATIC_DISCOVERY_RANGE` | `LOCALHOST` (loopback only), `SUBNET` (default), `OFF`, `SYSTEM_DEFAULT` |
 //! | `ROS_LOCALHOST_ONLY` | the older switch: `1` means `LOCALHOST` |
-//! | `CONVOY_NETWORK_ADDRESS` | with `SUBNET`: the one local IP address to use on a host with several networks |
+//! | `CONVOY_NETWORK_INTERFACE` | with `SUBNET`: the one network interface to use (`eth0`), on a host with several |
+//! | `CONVOY_NETWORK_ADDRESS` | with `SUBNET`: the one local IP address to use, instead of an interface |
+//!
+//! `OFF` means no automatic discovery. RustDDS cannot turn discovery off or
+//! take static peers (`ROS_STATIC_PEERS`), so convoy keeps such a node on
+//! this host's loopback, the nearest it can honour: it reaches no other
+//! machine. `ROS_STATIC_PEERS` is refused rather than ignored.
 //!
 //! ros2-client's `Context::new()` always joins domain 0, so the context is
 //! built from a RustDDS participant made here.
@@ -22,7 +28,7 @@ pub enum DiscoveryRange {
     Localhost,
     /// The local networks (optionally one chosen address).
     Subnet,
-    /// No automatic discovery beyond this host; treated as `Localhost`.
+    /// No automatic discovery: confined to loopback (see the module notes).
     Off,
     /// Whatever the middleware does by default (all interfaces).
     SystemDefault,
@@ -56,7 +62,7 @@ impl RosEnv {
             Some(v) => v.parse::<u16>().ok().filter(|d| *d <= MAX_DOMAIN_ID).ok_or(RosError::Env {
                 var: "ROS_DOMAIN_ID",
                 value: v,
-                allowed: "an integer from 0 to 232",
+                allowed: "an integer from 0 to 232".into(),
             })?,
         };
         let range = match get("ROS_AUTOMATIC_DISCOVERY_RANGE") {
@@ -69,25 +75,43 @@ impl RosEnv {
                     return Err(RosError::Env {
                         var: "ROS_AUTOMATIC_DISCOVERY_RANGE",
                         value: v,
-                        allowed: "LOCALHOST, SUBNET, OFF or SYSTEM_DEFAULT",
+                        allowed: "LOCALHOST, SUBNET, OFF or SYSTEM_DEFAULT".into(),
                     })
                 }
             },
             None if get("ROS_LOCALHOST_ONLY").as_deref() == Some("1") => DiscoveryRange::Localhost,
             None => DiscoveryRange::Subnet,
         };
-        let address = match get("CONVOY_NETWORK_ADDRESS") {
-            None => None,
-            Some(v) => Some(v.parse::<IpAddr>().map_err(|_| RosError::Env {
+        if let Some(v) = get("ROS_STATIC_PEERS") {
+            return Err(RosError::Env {
+                var: "ROS_STATIC_PEERS",
+                value: v,
+                allowed: "unset: RustDDS has no static peers; use SUBNET (with CONVOY_NETWORK_INTERFACE) instead"
+                    .into(),
+            });
+        }
+        let address = match (get("CONVOY_NETWORK_ADDRESS"), get("CONVOY_NETWORK_INTERFACE")) {
+            (Some(_), Some(_)) => {
+                return Err(RosError::Env {
+                    var: "CONVOY_NETWORK_INTERFACE",
+                    value: get("CONVOY_NETWORK_INTERFACE").unwrap_or_default(),
+                    allowed: "unset when CONVOY_NETWORK_ADDRESS is set (give one or the other)".into(),
+                })
+            }
+            (Some(v), None) => Some(v.parse::<IpAddr>().map_err(|_| RosError::Env {
                 var: "CONVOY_NETWORK_ADDRESS",
                 value: v,
-                allowed: "an IP address of this host",
+                allowed: "an IP address of this host".into(),
             })?),
+            (None, Some(name)) => Some(interface_address(&name)?),
+            (None, None) => None,
         };
         Ok(Self { domain_id, range, address })
     }
 
     /// The addresses DDS is confined to, or `None` for every interface.
+    ///
+    /// `LOCALHOST` and `OFF` ignore a chosen address: they never leave the host.
     pub fn only_networks(&self) -> Option<Vec<IpAddr>> {
         match self.range {
             DiscoveryRange::Localhost | DiscoveryRange::Off => Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]),
@@ -108,6 +132,21 @@ impl RosEnv {
         Context::from_domain_participant(participant)
             .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
     }
+}
+
+/// The IPv4 address of the network interface `name`.
+fn interface_address(name: &str) -> Result<IpAddr> {
+    let bad = |allowed: String| RosError::Env {
+        var: "CONVOY_NETWORK_INTERFACE",
+        value: name.to_owned(),
+        allowed: allowed.into(),
+    };
+    let interfaces = if_addrs::get_if_addrs().map_err(|e| bad(format!("an interface of this host ({e})")))?;
+    interfaces.iter().find(|i| i.name == name && i.ip().is_ipv4()).map(|i| i.ip()).ok_or_else(|| {
+        let mut names: Vec<&str> = interfaces.iter().filter(|i| i.ip().is_ipv4()).map(|i| i.name.as_str()).collect();
+        names.dedup();
+        bad(format!("an interface of this host with an IPv4 address: {}", names.join(", ")))
+    })
 }
 
 #[cfg(test)]
@@ -146,6 +185,20 @@ mod tests {
         assert!(err.contains("ROS_AUTOMATIC_DISCOVERY_RANGE"), "{err}");
         let err = env(&[("CONVOY_NETWORK_ADDRESS", "eth0")]).expect_err("bad").to_string();
         assert!(err.contains("CONVOY_NETWORK_ADDRESS"), "{err}");
+    }
+
+    #[test]
+    fn an_interface_names_its_address() {
+        let e = env(&[("CONVOY_NETWORK_INTERFACE", "lo")]).expect("lo exists");
+        assert_eq!(e.only_networks(), Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]));
+        let err = env(&[("CONVOY_NETWORK_INTERFACE", "nosuch0")]).expect_err("missing").to_string();
+        assert!(err.contains("CONVOY_NETWORK_INTERFACE") && err.contains("lo"), "{err}");
+        let both = env(&[("CONVOY_NETWORK_INTERFACE", "lo"), ("CONVOY_NETWORK_ADDRESS", "127.0.0.1")]);
+        assert!(both.is_err());
+        assert!(env(&[("ROS_STATIC_PEERS", "10.0.0.2")])
+            .expect_err("refused")
+            .to_string()
+            .contains("ROS_STATIC_PEERS"));
     }
 
     #[test]

@@ -44,7 +44,7 @@ pub enum RosError {
         /// Its value.
         value: String,
         /// What is allowed.
-        allowed: &'static str,
+        allowed: std::borrow::Cow<'static, str>,
     },
     /// ros2-client or RustDDS refused to create something.
     #[error("cannot create {what}: {reason}")]

@@ -1,0 +1,325 @@
+//! The convoy across containers, through faults: docker/docker-compose.yml on
+//! a real Docker engine (the plant and leader in one container, each of four
+//! followers in its own), an rclpy observer in a network namespace on the
+//! convoy's network, and the faults of tests/common/faults.rs: random UDP loss
+//! on every follower (10 %, then 30 %), a follower's link cut for 2 s, the
+//! plant's container killed and restarted, a follower that joins 10 s late.
+//! The test prints what it measured and writes it, with the observer's
+//! recording as a trajectory.csv, to $CONVOY_FAULT_REPORT if that is set.
+
+mod common;
+
+use common::faults::Deployment;
+use common::{epoch_secs, serial};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Duration;
+
+const D: f64 = 0.5;
+const C0: f64 = 1.0 / 0.518534;
+const TOLERANCE_M: f64 = 0.05;
+
+/// One odometry sample the observer recorded.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    stamp: f64,
+    robot: usize,
+    x: f64,
+    y: f64,
+    theta: f64,
+    v: f64,
+    omega: f64,
+}
+
+fn read_rows(path: &std::path::Path) -> Vec<Row> {
+    let text = std::fs::read_to_string(path).expect("the observer's recording");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            Row { stamp: f[0], robot: f[1] as usize, x: f[2], y: f[3], theta: f[4], v: f[5], omega: f[6] }
+        })
+        .collect()
+}
+
+/// Every plant step the observer saw whole: stamp → the five robots.
+fn steps(rows: &[Row]) -> BTreeMap<i64, Vec<Row>> {
+    let mut by: BTreeMap<i64, Vec<Option<Row>>> = BTreeMap::new();
+    for r in rows {
+        by.entry((r.stamp * 1e6).round() as i64).or_insert_with(|| vec![None; 5])[r.robot] = Some(*r);
+    }
+    by.into_iter()
+        .filter(|(_, v)| v.iter().all(Option::is_some))
+        .map(|(k, v)| (k, v.into_iter().flatten().collect()))
+        .collect()
+}
+
+fn window(steps: &BTreeMap<i64, Vec<Row>>, from: f64, to: f64) -> Vec<&Vec<Row>> {
+    steps.range((from * 1e6) as i64..(to * 1e6) as i64).map(|(_, v)| v).collect()
+}
+
+/// RMS of r_i − d over a window, follower i.
+fn spacing_rms(w: &[&Vec<Row>], i: usize) -> f64 {
+    let e: Vec<f64> = w.iter().map(|s| (s[i].x - s[i - 1].x).hypot(s[i].y - s[i - 1].y) - D).collect();
+    (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
+}
+
+/// Largest |r_i − d| over a window, all followers.
+fn spacing_max(w: &[&Vec<Row>]) -> f64 {
+    w.iter()
+        .flat_map(|s| (1..5).map(move |i| ((s[i].x - s[i - 1].x).hypot(s[i].y - s[i - 1].y) - D).abs()))
+        .fold(0.0, f64::max)
+}
+
+/// Radius of the least-squares circle through robot i's positions (Kåsa's fit).
+fn circle_radius(w: &[&Vec<Row>], i: usize) -> f64 {
+    let pts: Vec<(f64, f64)> = w.iter().map(|s| (s[i].x, s[i].y)).collect();
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mut suu, mut svv, mut suv, mut suuu, mut svvv, mut suvv, mut svuu) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (x, y) in &pts {
+        let (u, v) = (x - mx, y - my);
+        suu += u * u;
+        svv += v * v;
+        suv += u * v;
+        suuu += u * u * u;
+        svvv += v * v * v;
+        suvv += u * v * v;
+        svuu += v * u * u;
+    }
+    let (b1, b2) = (0.5 * (suuu + suvv), 0.5 * (svvv + svuu));
+    let det = suu * svv - suv * suv;
+    let (uc, vc) = ((b1 * svv - b2 * suv) / det, (suu * b2 - suv * b1) / det);
+    (uc * uc + vc * vc + (suu + svv) / n).sqrt()
+}
+
+/// First time after `from` from which every |r − d| of the listed followers stays under the tolerance.
+fn recovered_at(steps: &BTreeMap<i64, Vec<Row>>, from: f64, to: f64, followers: &[usize]) -> Option<f64> {
+    let w: Vec<(&i64, &Vec<Row>)> = steps.range((from * 1e6) as i64..(to * 1e6) as i64).collect();
+    let bad = |s: &Vec<Row>| {
+        followers.iter().any(|&i| ((s[i].x - s[i - 1].x).hypot(s[i].y - s[i - 1].y) - D).abs() > TOLERANCE_M)
+    };
+    let last_bad = w.iter().rposition(|(_, s)| bad(s));
+    match last_bad {
+        None => w.first().map(|(k, _)| **k as f64 * 1e-6),
+        Some(j) if j + 1 < w.len() => Some(*w[j + 1].0 as f64 * 1e-6),
+        Some(_) => None,
+    }
+}
+
+fn sleep_until(t: f64) {
+    let now = epoch_secs();
+    if t > now {
+        std::thread::sleep(Duration::from_secs_f64(t - now));
+    }
+}
+
+#[test]
+fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_restart_and_a_late_joiner() {
+    let _serial = serial();
+    let mut dep = Deployment::new("faults", 51, 51);
+    let work = tempfile::tempdir().expect("tmp");
+    let followers = ["follower1", "follower2", "follower3", "follower4"];
+    dep.create();
+    dep.observer_namespace();
+
+    // The observer records every robot's odometry from before the convoy starts.
+    let total_secs = 165.0;
+    let recording = work.path().join("observed.csv");
+    let recorder = dep.peer_start(
+        "kilted",
+        &["record", "--robots", "5", "--secs", &total_secs.to_string(), "--out", recording.to_str().expect("utf8")],
+        work.path(),
+    );
+    let t0 = epoch_secs();
+    dep.up(&["core", "follower1", "follower2", "follower3"]);
+    sleep_until(t0 + 10.0);
+    // The late joiner, 10 s after the others.
+    let late_at = epoch_secs();
+    dep.up(&["follower4"]);
+
+    // An rclpy observer outside the followers' containers sees every node and topic.
+    sleep_until(t0 + 14.0);
+    let observe = dep.peer_start(
+        "jazzy",
+        &[
+            "observe",
+            "--robots",
+            "5",
+            "--secs",
+            "3",
+            "--min-messages",
+            "150",
+            "--nodes",
+            "plant,leader,convoy_launch,follower_1,follower_2,follower_3,follower_4",
+        ],
+        work.path(),
+    );
+    let graph = common::Ros::new(51).peer_finish(observe, 60.0);
+    assert!(graph["ok"].as_bool() == Some(true), "{graph}");
+
+    // Packet loss on every follower: 10 %, then 30 %.
+    sleep_until(t0 + 45.0);
+    for f in followers {
+        dep.loss(f, 10);
+    }
+    sleep_until(t0 + 65.0);
+    let dropped_10: u64 = followers.iter().map(|f| dep.dropped(f)).sum();
+    for f in followers {
+        dep.loss(f, 30);
+    }
+    sleep_until(t0 + 85.0);
+    let dropped_30: u64 = followers.iter().map(|f| dep.dropped(f)).sum();
+    for f in followers {
+        dep.clear_loss(f);
+    }
+
+    // A link cut: follower 2's network for 2 s.
+    sleep_until(t0 + 100.0);
+    let cut_at = epoch_secs();
+    dep.cut("follower2");
+    // `docker exec` takes a moment: the link went down between these two instants.
+    let cut_done = epoch_secs();
+    sleep_until(cut_at + 2.0);
+    let restore_from = epoch_secs();
+    dep.restore("follower2");
+    let restored_at = epoch_secs();
+
+    // A plant restart: the core container killed and started again.
+    let started: Vec<String> = followers.iter().map(|f| dep.started_at(f)).collect();
+    sleep_until(t0 + 115.0);
+    let killed_at = epoch_secs();
+    dep.kill("core");
+    std::thread::sleep(Duration::from_secs(2));
+    dep.start("core");
+    let restarted_at = epoch_secs();
+
+    let _ = common::Ros::new(51).peer_finish(recorder, total_secs + 60.0);
+    let restarted: Vec<String> = followers.iter().map(|f| dep.started_at(f)).collect();
+    dep.teardown();
+    // core's launcher wrote its metrics when compose stopped it (SIGINT).
+    let metrics_written = dep.out.path().join("metrics.json").exists();
+    let leftovers = dep.leftovers();
+
+    // What the observer saw (kept for the README's figures when asked, before any check).
+    let rows = read_rows(&recording);
+    let steps = steps(&rows);
+    if let Ok(dir) = std::env::var("CONVOY_FAULT_REPORT") {
+        let dir = std::path::Path::new(&dir);
+        std::fs::create_dir_all(dir).expect("report dir");
+        let t_first = steps.keys().next().copied().unwrap_or(0) as f64 * 1e-6;
+        let mut csv = String::from("t,robot,x,y,theta,v,omega\n");
+        for set in steps.values() {
+            for r in set {
+                let _ = writeln!(
+                    csv,
+                    "{:.6},{},{},{},{},{},{}",
+                    r.stamp - t_first,
+                    r.robot,
+                    r.x,
+                    r.y,
+                    r.theta,
+                    r.v,
+                    r.omega
+                );
+            }
+        }
+        std::fs::write(dir.join("trajectory.csv"), csv).expect("write");
+        let rel = |t: f64| t - t_first;
+        let events = format!(
+            "{{\"loss_10\": [{:.2}, {:.2}], \"loss_30\": [{:.2}, {:.2}], \"cut\": [{:.2}, {:.2}], \"plant_killed\": {:.2}, \"plant_restarted\": {:.2}, \"late_joiner\": {:.2}}}\n",
+            rel(t0 + 45.0), rel(t0 + 65.0), rel(t0 + 65.0), rel(t0 + 85.0), rel(cut_at), rel(restored_at), rel(killed_at), rel(restarted_at), rel(late_at)
+        );
+        std::fs::write(dir.join("events.json"), events).expect("write");
+    }
+
+    let mut report = String::new();
+    let closed = |i: usize| (C0 * C0 - i as f64 * D * D).sqrt();
+    let settled = window(&steps, t0 + 30.0, t0 + 45.0);
+    assert!(settled.len() > 1000, "only {} whole steps observed while settled", settled.len());
+    let _ = writeln!(report, "| follower | radius (m) | closed form (m) |\n| --- | --- | --- |");
+    for i in 1..5 {
+        let r = circle_radius(&settled, i);
+        let _ = writeln!(report, "| R{i} | {r:.4} | {:.4} |", closed(i));
+        assert!((r - closed(i)).abs() < 0.02 * closed(i), "R{i}: radius {r} vs closed form {}", closed(i));
+    }
+    let _ = writeln!(report);
+    let phase = |from: f64, to: f64| window(&steps, t0 + from, t0 + to);
+    let (clean, l10, l30) = (phase(35.0, 45.0), phase(50.0, 65.0), phase(70.0, 85.0));
+    let _ = writeln!(report, "| UDP loss on every follower | spacing error RMS R1 / R2 / R3 / R4 (µm) | max (µm) | packets the followers dropped |\n| --- | --- | --- | --- |");
+    // (Each loss rule is made anew, so its counter counts that phase alone.)
+    for (name, w, dropped) in [("none", &clean, 0), ("10 %", &l10, dropped_10), ("30 %", &l30, dropped_30)] {
+        let rms: Vec<String> = (1..5).map(|i| format!("{:.2}", spacing_rms(w, i) * 1e6)).collect();
+        let _ = writeln!(report, "| {name} | {} | {:.2} | {dropped} |", rms.join(" / "), spacing_max(w) * 1e6);
+        assert!(w.len() > 500, "{name}: {} steps observed", w.len());
+        assert!(spacing_max(w) < TOLERANCE_M, "{name}: spacing error reached {} m", spacing_max(w));
+    }
+    assert!(dropped_10 > 1000 && dropped_30 > dropped_10, "the loss rules dropped {dropped_10} / {dropped_30} packets");
+    let _ = writeln!(report);
+
+    // The cut: robots 2, 3 and 4 stop within the staleness timeout (0.3 s, plus a step
+    // and the observer's delivery), then stay put until the link returns.
+    let stop_by = cut_done + 0.3 + 0.15;
+    for i in 2..5 {
+        let during: Vec<&Row> =
+            rows.iter().filter(|r| r.robot == i && r.stamp >= stop_by && r.stamp < restore_from).collect();
+        assert!(during.len() > 100, "R{i}: {} samples during the cut", during.len());
+        let moving: Vec<String> = during
+            .iter()
+            .filter(|r| r.v.abs() > 0.05)
+            .map(|r| format!("{:+.3} s: {:.3} m/s", r.stamp - cut_done, r.v))
+            .collect();
+        assert!(
+            moving.is_empty(),
+            "R{i}: samples faster than 5 cm/s more than 0.45 s after the cut: {moving:?} (exec took {:.3} s)",
+            cut_done - cut_at
+        );
+        let (first, last) = (during[0], during[during.len() - 1]);
+        let drift = (last.x - first.x).hypot(last.y - first.y);
+        assert!(drift < 0.02, "R{i} drifted {drift} m while its follower (or its leader's) was cut off");
+    }
+    let cut_rec = recovered_at(&steps, restored_at, killed_at, &[2, 3, 4])
+        .expect("the spacing error returns under 5 cm after the cut");
+    let _ = writeln!(
+        report,
+        "| fault | stop | back under {} cm after |\n| --- | --- | --- |\n| follower 2's link cut for 2 s | R2-R4 at rest within 0.45 s, drift < 2 cm | {:.1} s |",
+        TOLERANCE_M * 100.0,
+        cut_rec - restored_at
+    );
+    assert!(cut_rec - restored_at < 10.0, "recovery after the cut took {} s", cut_rec - restored_at);
+
+    // The plant restart: the convoy starts again from its initial line (as /reset does),
+    // and no follower was restarted.
+    assert_eq!(started, restarted, "a follower container was restarted");
+    let after = window(&steps, restarted_at, t0 + total_secs);
+    assert!(after.len() > 2000, "only {} steps after the plant restart", after.len());
+    // The leader starts again from the origin at 1 m/s: wherever the observer first sees
+    // it, it is no farther from the origin than it can have driven since the kill.
+    let first = after[0];
+    let since_kill = first[0].stamp - killed_at;
+    let from_origin = first[0].x.hypot(first[0].y);
+    assert!(
+        from_origin <= since_kill * 1.0 + 0.1,
+        "R0 {from_origin} m from the origin {since_kill} s after the kill: not reset"
+    );
+    let plant_rec = recovered_at(&steps, restarted_at, t0 + total_secs, &[1, 2, 3, 4])
+        .expect("the convoy comes back after the plant restart");
+    let _ = writeln!(report, "| core (plant, leader) killed, restarted 2 s later | robots reset to the initial line | {:.1} s after the restart |", plant_rec - restarted_at);
+    assert!(plant_rec - restarted_at < 30.0, "recovery after the plant restart took {} s", plant_rec - restarted_at);
+
+    // The late joiner found its leader and joined.
+    let joined = recovered_at(&steps, late_at, t0 + 45.0, &[4]).expect("the late follower joins");
+    let _ = writeln!(
+        report,
+        "| follower 4 started 10 s late | - | joined (spacing error under 5 cm) {:.1} s after its start |",
+        joined - late_at
+    );
+    assert!(joined - late_at < 30.0);
+
+    assert!(metrics_written, "core wrote no metrics.json on its way down");
+    assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
+    println!("{report}");
+    if let Ok(dir) = std::env::var("CONVOY_FAULT_REPORT") {
+        std::fs::write(std::path::Path::new(&dir).join("faults.md"), &report).expect("write");
+    }
+}
