@@ -20,7 +20,6 @@ use convoy_report::{Gap, Run};
 use convoy_ros::cdr;
 use convoy_ros::msg::{Odometry, Twist};
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `convoy analyze`.
@@ -220,7 +219,8 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
         }
     }
     let messages = bag.read_messages(|_, _| {})?;
-    let mut progress = Progress::new(messages.len(), !quiet && messages.len() > 200_000);
+    let mut progress =
+        crate::progress::Progress::new("decoding bag", messages.len() as u64, !quiet && messages.len() > 200_000);
     let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
     let dt = 1.0 / cfg.rate_hz;
     let mut pending: BTreeMap<i64, Vec<Option<RobotSample>>> = BTreeMap::new();
@@ -229,7 +229,7 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
     let mut log_times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
     let mut rejected = 0;
     for (k, m) in messages.iter().enumerate() {
-        progress.tick(k);
+        progress.tick(k as u64);
         let Some((i, leaf)) = robot_topic(&m.topic.name).filter(|(i, _)| *i < n) else { continue };
         log_times.entry(m.topic.name.clone()).or_default().push(m.log_time_ns);
         match leaf {
@@ -326,37 +326,4 @@ fn from_csv(path: &Path, cfg: &LaunchConfig) -> Result<Samples> {
     let stamps: Vec<u64> = t_secs.iter().map(|t| (t * 1e9) as u64).collect();
     let gaps = gaps_of("trajectory.csv", &stamps, stamps.first().copied().unwrap_or(0), cfg.rate_hz);
     Ok(Samples { source: format!("trajectory {}", path.display()), t_secs, sets, saturated: None, gaps, rejected })
-}
-
-/// Progress on stderr while a long bag is decoded: a live line on a terminal,
-/// a line per 10 % otherwise.
-struct Progress {
-    total: usize,
-    enabled: bool,
-    tty: bool,
-    shown: usize,
-}
-
-impl Progress {
-    fn new(total: usize, enabled: bool) -> Self {
-        Self { total: total.max(1), enabled, tty: std::io::stderr().is_terminal(), shown: 0 }
-    }
-
-    fn tick(&mut self, done: usize) {
-        let tenth = done * 10 / self.total;
-        if self.enabled && tenth > self.shown {
-            self.shown = tenth;
-            if self.tty {
-                eprint!("\rdecoding bag: {:>3}%", tenth * 10);
-            } else {
-                eprintln!("decoding bag: {:>3}%", tenth * 10);
-            }
-        }
-    }
-
-    fn done(&self) {
-        if self.enabled && self.tty {
-            eprintln!("\rdecoding bag: 100%");
-        }
-    }
 }

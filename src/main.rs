@@ -10,6 +10,7 @@ mod bench;
 mod launch;
 mod nodes;
 mod play;
+mod progress;
 mod record;
 mod sim_cmd;
 

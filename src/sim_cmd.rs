@@ -5,7 +5,7 @@ use convoy_config::LaunchConfig;
 use convoy_core::{FollowerMetrics, MetricsAccumulator, Simulation};
 use serde::Serialize;
 use std::fs::File;
-use std::io::{BufWriter, IsTerminal, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `convoy sim`.
@@ -114,7 +114,9 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let mut bag = args.bag.as_deref().map(|dir| SimBag::create(dir, &cfg)).transpose()?;
 
     let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
-    let mut progress = Progress::new(steps, cfg.robots(), args.quiet);
+    // Runs below two million robot-steps finish too fast to need progress.
+    let long = steps.saturating_mul(cfg.robots() as u64) >= 2_000_000;
+    let mut progress = crate::progress::Progress::new("simulating", steps, !args.quiet && long);
     for k in 0..=steps {
         sim.advance()?;
         let t = k as f64 / cfg.rate_hz;
@@ -235,49 +237,5 @@ pub fn print_table(followers: &[FollowerMetrics]) {
             opt(m.closed_form_radius_m),
             m.saturated_commands
         );
-    }
-}
-
-/// Progress on stderr for long runs: a live line on a terminal, a line per
-/// 10% otherwise.
-struct Progress {
-    steps: u64,
-    enabled: bool,
-    tty: bool,
-    next_tenth: u64,
-}
-
-impl Progress {
-    /// Runs below this many robot-steps finish too fast to need progress.
-    const LONG_RUN_ROBOT_STEPS: u64 = 2_000_000;
-
-    fn new(steps: u64, robots: usize, quiet: bool) -> Self {
-        Self {
-            steps: steps.max(1),
-            enabled: !quiet && steps.saturating_mul(robots as u64) >= Self::LONG_RUN_ROBOT_STEPS,
-            tty: std::io::stderr().is_terminal(),
-            next_tenth: 1,
-        }
-    }
-
-    fn tick(&mut self, k: u64) {
-        if !self.enabled {
-            return;
-        }
-        let tenth = k * 10 / self.steps;
-        if tenth >= self.next_tenth {
-            self.next_tenth = tenth + 1;
-            if self.tty {
-                eprint!("\rsimulating: {:>3}%", tenth * 10);
-            } else {
-                eprintln!("simulating: {:>3}%", tenth * 10);
-            }
-        }
-    }
-
-    fn done(&self) {
-        if self.enabled && self.tty {
-            eprintln!();
-        }
     }
 }

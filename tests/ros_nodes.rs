@@ -56,42 +56,31 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
         let out = common::convoy(ros.dir.path(), &["analyze", bag.to_str().expect("utf8"), "--out", report, "-q"]);
         assert!(out.status.success(), "analyze {}: {}", bag.display(), common::stderr(&out));
     }
-    compare_reports(&metrics(&ros.path("live-report")), &metrics(&ros.path("sim-report")));
-    let (live, sim) = (metrics(&live), metrics(&sim));
-    assert!(f(&live, "samples") > 4000.0, "the monitor saw {} odometry sets", live["samples"]);
-    let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
-    assert_eq!(lf.len(), 5);
-    for (l, s) in lf.iter().zip(sf) {
-        let robot = l["robot"].as_u64().expect("robot");
-        let closed = f(l, "closed_form_radius_m");
-        let c0 = 0.5 / (2.0 * 0.13_f64.sin());
-        assert!((closed - (c0 * c0 - robot as f64 * 0.25).sqrt()).abs() < 1e-4);
-        let radius = f(l, "steady_state_radius_m");
-        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: launched radius {radius} vs closed form {closed}");
-        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: radius vs sim");
-        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: spacing {}", l["spacing_error_rms_m"]);
-        for key in ["path_error_rms_m", "heading_error_rms_rad"] {
-            let (a, b) = (f(l, key), f(s, key));
-            assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} launched {a} vs sim {b}");
-        }
-    }
+    // The monitor's live metrics against the simulator's, and the recording's analysis
+    // against the simulator's bag: the same tolerances.
+    compare_metrics("launched", &metrics(&live), &metrics(&sim));
+    compare_metrics("recorded", &metrics(&ros.path("live-report")), &metrics(&ros.path("sim-report")));
 }
 
-/// The launched run's recording against the simulator's bag, both through `convoy analyze`.
-fn compare_reports(live: &Value, sim: &Value) {
+/// A launched run's metrics (`what`: from the monitor, or from its recording) against
+/// the simulator's: the radii of sqrt(c0² − i d²) within 2 %, and within 0.5 % of the
+/// simulator's; spacing RMS under 5 mm; path and heading RMS within 10 %.
+fn compare_metrics(what: &str, live: &Value, sim: &Value) {
     let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
     assert_eq!(lf.len(), 5, "{live}");
-    assert!(f(live, "samples") > 4000.0, "the recording holds {} odometry sets", live["samples"]);
+    assert!(f(live, "samples") > 4000.0, "{what}: {} odometry sets", live["samples"]);
+    let c0 = 0.5 / (2.0 * 0.13_f64.sin());
     for (l, s) in lf.iter().zip(sf) {
         let robot = l["robot"].as_u64().expect("robot");
         let closed = f(l, "closed_form_radius_m");
+        assert!((closed - (c0 * c0 - robot as f64 * 0.25).sqrt()).abs() < 1e-4);
         let radius = f(l, "steady_state_radius_m");
-        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: recorded radius {radius} vs closed form {closed}");
-        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: recorded vs sim --bag");
-        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: recorded spacing {}", l["spacing_error_rms_m"]);
+        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: {what} radius {radius} vs closed form {closed}");
+        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: {what} radius vs sim");
+        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: {what} spacing {}", l["spacing_error_rms_m"]);
         for key in ["path_error_rms_m", "heading_error_rms_rad"] {
             let (a, b) = (f(l, key), f(s, key));
-            assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} recorded {a} vs sim --bag {b}");
+            assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} {what} {a} vs sim {b}");
         }
     }
 }

@@ -194,6 +194,11 @@ fn plane<DB: DrawingBackend>(
     if let Some(((x0, x1), (y0, y1))) = mark {
         chart.draw_series(std::iter::once(Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1)))).s()?;
     }
+    legend(&mut chart)
+}
+
+/// The legend, upper right, on a translucent box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, DB, CT>) -> Drawn {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -201,8 +206,7 @@ fn plane<DB: DrawingBackend>(
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .s()?;
-    Ok(())
+        .s()
 }
 
 /// The region around the final positions of the leader and its first
@@ -261,15 +265,7 @@ fn time_chart<DB: DrawingBackend>(
             .label(label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color(c).stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .s()?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// A tick label with as many decimals as ticks `step` apart need.
