@@ -323,3 +323,54 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         std::fs::write(std::path::Path::new(&dir).join("faults.md"), &report).expect("write");
     }
 }
+
+/// The measurement behind the README's choice of control QoS (run by hand:
+/// `cargo test --test docker -- --ignored --nocapture`): Example 2's sinusoid
+/// (the spacing error never settles to zero there) with 30 % UDP loss on every
+/// follower, once per subscription QoS. It checks that every choice keeps the
+/// convoy stable and prints the spacing error each reached.
+#[test]
+#[ignore = "a measurement of several minutes; the README quotes its table"]
+fn control_qos_under_loss() {
+    let _serial = serial();
+    let mut table = String::from("| control subscription | spacing RMS, no loss (mm) | spacing RMS, 30 % loss (mm) | max, 30 % loss (mm) |\n| --- | --- | --- | --- |\n");
+    for qos in ["best_effort:10", "best_effort:1", "reliable:10", "reliable:100"] {
+        let mut dep = Deployment::new("qos", 52, 52);
+        dep.vars.push(("CONVOY_CONFIG".into(), "example2-sinusoid-velocity-pursuit.yaml".into()));
+        dep.vars.push(("CONVOY_CONTROL_QOS".into(), qos.into()));
+        dep.create();
+        dep.observer_namespace();
+        let work = tempfile::tempdir().expect("tmp");
+        let recording = work.path().join("observed.csv");
+        let recorder = dep.peer_start(
+            "kilted",
+            &["record", "--robots", "5", "--secs", "50", "--out", recording.to_str().expect("utf8")],
+            work.path(),
+        );
+        let t0 = epoch_secs();
+        dep.up(&["core", "follower1", "follower2", "follower3", "follower4"]);
+        sleep_until(t0 + 22.0);
+        for f in ["follower1", "follower2", "follower3", "follower4"] {
+            dep.loss(f, 30);
+        }
+        let _ = common::Ros::new(52).peer_finish(recorder, 120.0);
+        dep.teardown();
+        let steps = steps(&read_rows(&recording));
+        let rms = |w: &[&Vec<Row>]| ((1..5).map(|i| spacing_rms(w, i).powi(2)).sum::<f64>() / 4.0).sqrt();
+        let (clean, lossy) = (window(&steps, t0 + 12.0, t0 + 22.0), window(&steps, t0 + 25.0, t0 + 45.0));
+        assert!(clean.len() > 500 && lossy.len() > 1000, "{qos}: {} / {} steps observed", clean.len(), lossy.len());
+        assert!(
+            spacing_max(&lossy) < TOLERANCE_M,
+            "{qos}: the spacing error reached {} m under loss",
+            spacing_max(&lossy)
+        );
+        let _ = writeln!(
+            table,
+            "| `{qos}` | {:.3} | {:.3} | {:.3} |",
+            rms(&clean) * 1e3,
+            rms(&lossy) * 1e3,
+            spacing_max(&lossy) * 1e3
+        );
+    }
+    println!("{table}");
+}

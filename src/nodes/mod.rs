@@ -79,6 +79,12 @@ pub fn start_node(name: &str, options: NodeOptions) -> Result<RosNode> {
             tracing::error!("spinner stopped: {e:?}");
         }
     });
+    if env.range == convoy_ros::DiscoveryRange::Off {
+        tracing::warn!(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: RustDDS cannot turn discovery off; \
+             {name} is confined to this host's loopback instead"
+        );
+    }
     tracing::info!(
         "node {name} on ROS_DOMAIN_ID {} ({:?}{})",
         env.domain_id,
@@ -111,11 +117,13 @@ pub fn publisher<M: serde::Serialize>(node: &mut Node, name: &str, pkg: &str, ty
     node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on {name}: {e:?}"))
 }
 
-/// A subscription to `pkg/msg/Type` on `topic` with the control QoS.
+/// A subscription to `pkg/msg/Type` on `topic` with the control QoS
+/// (`CONVOY_CONTROL_QOS` overrides it, for experiments).
 pub fn subscription<M: 'static>(node: &mut Node, name: &str, pkg: &str, ty: &str) -> Result<Subscription<M>> {
     let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
-    node.create_subscription(&t, Some(convoy_ros::qos::control_subscription()))
-        .map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+    let qos = std::env::var(convoy_ros::qos::CONTROL_QOS_ENV).ok();
+    let qos = convoy_ros::qos::control_subscription_from(qos.as_deref())?;
+    node.create_subscription(&t, Some(qos)).map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
 }
 
 /// A subscription to `pkg/msg/Type` on `topic` with the given QoS (both the

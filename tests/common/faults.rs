@@ -44,6 +44,8 @@ pub struct Deployment {
     pub domain: u16,
     /// Where the core container writes trajectory.csv and metrics.json.
     pub out: tempfile::TempDir,
+    /// Further variables for docker-compose.yml (CONVOY_CONFIG, CONVOY_CONTROL_QOS).
+    pub vars: Vec<(String, String)>,
     netns: Option<String>,
 }
 
@@ -74,6 +76,7 @@ impl Deployment {
             image,
             domain,
             out,
+            vars: Vec::new(),
             netns: None,
         }
     }
@@ -89,6 +92,7 @@ impl Deployment {
             .env("CONVOY_SUBNET_PREFIX", &self.prefix)
             .env("CONVOY_BRIDGE", &self.bridge)
             .env("CONVOY_OUT", self.out.path())
+            .envs(self.vars.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null()))
     }
 

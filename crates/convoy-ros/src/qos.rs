@@ -28,6 +28,29 @@ pub fn control_subscription() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 10 })
 }
 
+/// The variable that overrides [`control_subscription`], for experiments:
+/// `best_effort:DEPTH` or `reliable:DEPTH` (DEPTH 1 to 1000).
+pub const CONTROL_QOS_ENV: &str = "CONVOY_CONTROL_QOS";
+
+/// [`control_subscription`], or what `spec` (the value of
+/// [`CONTROL_QOS_ENV`]) asks for instead.
+pub fn control_subscription_from(spec: Option<&str>) -> crate::Result<QosProfile> {
+    let Some(spec) = spec.map(str::trim).filter(|s| !s.is_empty()) else { return Ok(control_subscription()) };
+    let bad = || crate::RosError::Env {
+        var: CONTROL_QOS_ENV,
+        value: spec.to_owned(),
+        allowed: "best_effort:DEPTH or reliable:DEPTH, DEPTH from 1 to 1000".into(),
+    };
+    let (kind, depth) = spec.split_once(':').ok_or_else(bad)?;
+    let depth: usize = depth.parse().ok().filter(|d| (1..=1000).contains(d)).ok_or_else(bad)?;
+    let base = QosProfile::subscription_default().durability(Durability::Volatile).history(History::KeepLast { depth });
+    match kind {
+        "best_effort" => Ok(base),
+        "reliable" => Ok(base.reliability_reliable(WhenFull::Wait(Duration::from_millis(10)))),
+        _ => Err(bad()),
+    }
+}
+
 /// `/clock`: best effort, latest only, as rosgraph's clock publishers use.
 pub fn clock() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 1 })
@@ -39,6 +62,22 @@ pub fn service() -> QosProfile {
         .reliability_reliable(WhenFull::DEFAULT)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 10 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_control_qos_override_parses_or_names_the_variable() {
+        assert!(control_subscription_from(None).is_ok());
+        assert!(control_subscription_from(Some("reliable:100")).is_ok());
+        assert!(control_subscription_from(Some("best_effort:1")).is_ok());
+        for bad in ["reliable", "fast:10", "reliable:0", "best_effort:x"] {
+            let err = control_subscription_from(Some(bad)).expect_err(bad).to_string();
+            assert!(err.contains(CONTROL_QOS_ENV), "{err}");
+        }
+    }
 }
 
 /// What `convoy record` subscribes with: reliable (so that a recording holds
