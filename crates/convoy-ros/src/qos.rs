@@ -64,6 +64,16 @@ pub fn service() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// What `convoy record` subscribes with: reliable (so that a recording holds
+/// every sample a reliable publisher sent), keep-last 100 to ride out a slow
+/// disk. Best-effort topics (`/clock`) use [`clock`].
+pub fn recorder() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::Wait(Duration::from_millis(100)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 100 })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,14 +88,4 @@ mod tests {
             assert!(err.contains(CONTROL_QOS_ENV), "{err}");
         }
     }
-}
-
-/// What `convoy record` subscribes with: reliable (so that a recording holds
-/// every sample a reliable publisher sent), keep-last 100 to ride out a slow
-/// disk. Best-effort topics (`/clock`) use [`clock`].
-pub fn recorder() -> QosProfile {
-    QosProfile::subscription_default()
-        .reliability_reliable(WhenFull::Wait(Duration::from_millis(100)))
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 100 })
 }
