@@ -218,9 +218,8 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
             Some(_) => {}
         }
     }
-    let messages = bag.read_messages(|_, _| {})?;
-    let mut progress =
-        crate::progress::Progress::new("decoding bag", messages.len() as u64, !quiet && messages.len() > 200_000);
+    let total = bag.metadata().message_count;
+    let mut progress = crate::progress::Progress::new("decoding bag", total, !quiet && total > 200_000);
     let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
     let dt = 1.0 / cfg.rate_hz;
     let mut pending: BTreeMap<i64, Vec<Option<RobotSample>>> = BTreeMap::new();
@@ -228,33 +227,41 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
     let mut saturated = vec![0u64; n];
     let mut log_times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
     let mut rejected = 0;
-    for (k, m) in messages.iter().enumerate() {
-        progress.tick(k as u64);
-        let Some((i, leaf)) = robot_topic(&m.topic.name).filter(|(i, _)| *i < n) else { continue };
-        log_times.entry(m.topic.name.clone()).or_default().push(m.log_time_ns);
-        match leaf {
-            "odom" => {
-                let odom: Odometry = cdr::decode(&m.data)
-                    .with_context(|| format!("{}: a message on {}", bag.dir().display(), m.topic.name))?;
-                let Ok(state) = odom.to_state() else {
-                    rejected += 1;
-                    continue;
-                };
-                applied[i] = state.twist;
-                let slot = pending.entry(state.stamp_nanos).or_insert_with(|| vec![None; n]);
-                slot[i] = Some(RobotSample { pose: state.pose, command: state.twist, saturated: false });
-            }
-            "cmd_vel" if Recordable::from_type_name(&m.topic.type_name) == Some(Recordable::Twist) => {
-                let twist: Twist = cdr::decode(&m.data)
-                    .with_context(|| format!("{}: a message on {}", bag.dir().display(), m.topic.name))?;
-                match twist.to_command() {
-                    Ok(cmd) => saturated[i] += u64::from(limits[i].saturate(cmd, applied[i], dt).1),
-                    Err(_) => rejected += 1,
+    let dir = bag.dir().display().to_string();
+    // One file at a time, in the order it was written: a long bag is never held whole.
+    bag.for_each_message(
+        |done, _| progress.tick(done),
+        |m| {
+            let Some((i, leaf)) = robot_topic(&m.topic.name).filter(|(i, _)| *i < n) else { return Ok(()) };
+            log_times.entry(m.topic.name.clone()).or_default().push(m.log_time_ns);
+            let undecodable = |e: convoy_ros::RosError| convoy_bag::Error::BadMessage {
+                bag: dir.clone(),
+                topic: m.topic.name.clone(),
+                reason: e.to_string(),
+            };
+            match leaf {
+                "odom" => {
+                    let odom: Odometry = cdr::decode(m.data).map_err(undecodable)?;
+                    let Ok(state) = odom.to_state() else {
+                        rejected += 1;
+                        return Ok(());
+                    };
+                    applied[i] = state.twist;
+                    let slot = pending.entry(state.stamp_nanos).or_insert_with(|| vec![None; n]);
+                    slot[i] = Some(RobotSample { pose: state.pose, command: state.twist, saturated: false });
                 }
+                "cmd_vel" if Recordable::from_type_name(&m.topic.type_name) == Some(Recordable::Twist) => {
+                    let twist: Twist = cdr::decode(m.data).map_err(undecodable)?;
+                    match twist.to_command() {
+                        Ok(cmd) => saturated[i] += u64::from(limits[i].saturate(cmd, applied[i], dt).1),
+                        Err(_) => rejected += 1,
+                    }
+                }
+                _ => {}
             }
-            _ => {}
-        }
-    }
+            Ok(())
+        },
+    )?;
     progress.done();
     let mut t_secs = Vec::new();
     let mut sets = Vec::new();

@@ -83,6 +83,16 @@ pub enum Error {
         /// The offending line.
         line: String,
     },
+    /// A message that does not decode as its topic's type.
+    #[error("{bag}: a message on {topic} does not decode: {reason}")]
+    BadMessage {
+        /// The bag.
+        bag: String,
+        /// The topic.
+        topic: String,
+        /// What the decoder said.
+        reason: String,
+    },
     /// A topic written to before it was added.
     #[error("topic {topic:?} was not added to the bag")]
     UnknownTopic {

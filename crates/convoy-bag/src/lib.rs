@@ -40,5 +40,5 @@ pub mod writer;
 pub use error::{Error, Result};
 pub use metadata::{BagMetadata, FileInformation, TopicInformation, TopicMetadata};
 pub use qos::{Durability, History, QosProfile, Reliability, RmwTime};
-pub use reader::{reindex, Bag, BagMessage};
+pub use reader::{reindex, Bag, BagMessage, MessageRef};
 pub use writer::{BagWriter, McapFileWriter, TopicId, TopicSpec, WriterOptions};

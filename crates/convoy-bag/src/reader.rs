@@ -51,6 +51,44 @@ pub fn scan_file(path: &Path) -> Result<FileContents> {
 
 /// [`scan_file`] on bytes in memory; `path` names them in errors.
 pub fn scan_bytes(bytes: &[u8], path: &Path) -> Result<FileContents> {
+    let mut messages = Vec::new();
+    let mut out = visit(bytes, path, &mut |m| {
+        messages.push(m.to_owned());
+        Ok(())
+    })?;
+    out.messages = messages;
+    Ok(out)
+}
+
+/// A message as a scan meets it, borrowing the file's bytes.
+#[derive(Debug, Clone, Copy)]
+pub struct MessageRef<'a> {
+    /// The topic it was recorded on.
+    pub topic: &'a Arc<TopicMetadata>,
+    /// Receive time, ns since the epoch.
+    pub log_time_ns: u64,
+    /// Publish (source) time, ns since the epoch.
+    pub publish_time_ns: u64,
+    /// CDR bytes with the encapsulation header.
+    pub data: &'a [u8],
+}
+
+impl MessageRef<'_> {
+    /// An owned copy.
+    pub fn to_owned(&self) -> BagMessage {
+        BagMessage {
+            topic: Arc::clone(self.topic),
+            log_time_ns: self.log_time_ns,
+            publish_time_ns: self.publish_time_ns,
+            data: self.data.to_vec(),
+        }
+    }
+}
+
+/// Walks an MCAP file's records in order, handing each complete message to
+/// `on_message` as it is met (so a file is never held twice), and returns what
+/// else it found (`messages` left empty).
+fn visit(bytes: &[u8], path: &Path, on_message: &mut dyn FnMut(MessageRef<'_>) -> Result<()>) -> Result<FileContents> {
     let options = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
     let reader = mcap::read::ChunkFlattener::new_with_options(bytes, options)
         .map_err(|source| Error::Mcap { path: path.to_owned(), source })?;
@@ -98,12 +136,12 @@ pub fn scan_bytes(bytes: &[u8], path: &Path) -> Result<FileContents> {
                     out.damage = Some(format!("message on unknown channel {}", header.channel_id));
                     break;
                 };
-                out.messages.push(BagMessage {
-                    topic: Arc::clone(topic),
+                on_message(MessageRef {
+                    topic,
                     log_time_ns: header.log_time,
                     publish_time_ns: header.publish_time,
-                    data: data.into_owned(),
-                });
+                    data: &data,
+                })?;
             }
             Record::Metadata(m) => {
                 out.metadata_records.insert(m.name, m.metadata);
@@ -174,23 +212,46 @@ impl Bag {
         self.files().iter().filter_map(|f| std::fs::metadata(f).ok()).map(|m| m.len()).sum()
     }
 
-    /// Reads every message of every file, each file in turn, and calls `progress` with the
-    /// bytes read so far and in all. A damaged file is an error that says to reindex.
-    pub fn read_messages(&self, mut progress: impl FnMut(u64, u64)) -> Result<Vec<BagMessage>> {
-        let total = self.size_bytes();
-        let mut done = 0;
+    /// Every message of every file, in log-time order (see [`Bag::for_each_message`],
+    /// which does not hold them all).
+    pub fn read_messages(&self, progress: impl FnMut(u64, u64)) -> Result<Vec<BagMessage>> {
         let mut out = Vec::new();
-        for path in self.files() {
-            let contents = scan_file(&path)?;
-            if let Some(reason) = contents.damage {
-                return Err(Error::Truncated { path, messages: contents.messages.len() as u64, reason });
-            }
-            done += std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-            progress(done, total);
-            out.extend(contents.messages);
-        }
+        self.for_each_message(progress, |m| {
+            out.push(m.to_owned());
+            Ok(())
+        })?;
         out.sort_by_key(|m| m.log_time_ns);
         Ok(out)
+    }
+
+    /// Hands every message of every file to `f`, file by file in the order
+    /// each was written (log time), holding one file in memory at a time; calls
+    /// `progress` with the messages done and the bag's count. A damaged file is
+    /// an error that says to reindex (after `f` has seen what precedes the damage).
+    pub fn for_each_message(
+        &self,
+        mut progress: impl FnMut(u64, u64),
+        mut f: impl FnMut(MessageRef<'_>) -> Result<()>,
+    ) -> Result<()> {
+        let total = self.metadata.message_count;
+        let mut done = 0;
+        for path in self.files() {
+            let bytes = std::fs::read(&path).map_err(Error::io(&path))?;
+            let mut in_file = 0;
+            let contents = visit(&bytes, &path, &mut |m| {
+                in_file += 1;
+                done += 1;
+                if done % 4096 == 0 {
+                    progress(done, total);
+                }
+                f(m)
+            })?;
+            if let Some(reason) = contents.damage {
+                return Err(Error::Truncated { path, messages: in_file, reason });
+            }
+        }
+        progress(done, total);
+        Ok(())
     }
 
     /// The bag's MCAP metadata record of the given name, from the first file that has it.
