@@ -135,3 +135,14 @@ fn every_subcommand_explains_itself() {
         assert!(stdout(&out).contains("Usage:"), "{cmd:?} --help");
     }
 }
+
+#[test]
+fn launch_nodes_names_the_nodes_a_file_has() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = launch_config("compose-circle.yaml");
+    let out =
+        convoy(tmp.path(), &["launch", cfg.to_str().expect("utf8"), "--nodes", "plant,nosuch", "--duration", "1"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(err.contains("\"nosuch\"") && err.contains("follower_4"), "{err}");
+}

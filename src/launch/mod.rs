@@ -195,7 +195,8 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
                 known.join(", ")
             );
         }
-        specs.retain(|s| args.nodes.contains(&s.name));
+        // --record asks for the recorder by itself.
+        specs.retain(|s| args.nodes.contains(&s.name) || (s.name == "record" && args.record.is_some()));
     }
     let mut running = Vec::with_capacity(specs.len());
     let mut generations = vec![0u32; specs.len()];
