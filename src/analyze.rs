@@ -174,6 +174,19 @@ fn config_beside_csv(csv: &Path) -> Result<LaunchConfig> {
     Ok(LaunchConfig::load(Path::new(path))?)
 }
 
+/// The sample sets in which every robot has a sample, in time order, with their times
+/// (the key times `secs_per_key`); a set missing a robot (a lost sample) is left out.
+fn complete_sets(
+    by_key: BTreeMap<i64, Vec<Option<RobotSample>>>,
+    secs_per_key: f64,
+) -> (Vec<f64>, Vec<Vec<RobotSample>>) {
+    by_key
+        .into_iter()
+        .filter(|(_, set)| set.iter().all(Option::is_some))
+        .map(|(key, set)| (key as f64 * secs_per_key, set.into_iter().flatten().collect()))
+        .unzip()
+}
+
 /// `/robotI/leaf` → (I, leaf).
 fn robot_topic(name: &str) -> Option<(usize, &str)> {
     let rest = name.strip_prefix("/robot")?;
@@ -263,14 +276,7 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
         },
     )?;
     progress.done();
-    let mut t_secs = Vec::new();
-    let mut sets = Vec::new();
-    for (stamp, set) in pending {
-        if set.iter().all(Option::is_some) {
-            t_secs.push(stamp as f64 * 1e-9);
-            sets.push(set.into_iter().flatten().collect());
-        }
-    }
+    let (t_secs, sets) = complete_sets(pending, 1e-9);
     let start_ns = meta.starting_time_ns;
     let gaps = log_times.iter().flat_map(|(topic, times)| gaps_of(topic, times, start_ns, cfg.rate_hz)).collect();
     Ok(Samples {
@@ -322,14 +328,7 @@ fn from_csv(path: &Path, cfg: &LaunchConfig) -> Result<Samples> {
             saturated: false,
         });
     }
-    let mut t_secs = Vec::new();
-    let mut sets = Vec::new();
-    for (key, set) in by_time {
-        if set.iter().all(Option::is_some) {
-            t_secs.push(key as f64 * 1e-6);
-            sets.push(set.into_iter().flatten().collect());
-        }
-    }
+    let (t_secs, sets) = complete_sets(by_time, 1e-6);
     let stamps: Vec<u64> = t_secs.iter().map(|t| (t * 1e9) as u64).collect();
     let gaps = gaps_of("trajectory.csv", &stamps, stamps.first().copied().unwrap_or(0), cfg.rate_hz);
     Ok(Samples { source: format!("trajectory {}", path.display()), t_secs, sets, saturated: None, gaps, rejected })
