@@ -257,7 +257,9 @@ impl Bag {
     /// The bag's MCAP metadata record of the given name, from the first file that has it.
     pub fn metadata_record(&self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
         for path in self.files() {
-            let mut contents = scan_file(&path)?;
+            // The records only: the messages are walked past, not copied.
+            let bytes = std::fs::read(&path).map_err(Error::io(&path))?;
+            let mut contents = visit(&bytes, &path, &mut |_| Ok(()))?;
             if let Some(found) = contents.metadata_records.remove(name) {
                 return Ok(Some(found));
             }

@@ -168,10 +168,10 @@ impl<W: Write + Seek> McapFileWriter<W> {
         Ok(file)
     }
 
+    /// The MCAP writer; an error once the file is finished.
     fn writer(&mut self) -> Result<&mut mcap::Writer<Counting<W>>> {
-        self.inner
-            .as_mut()
-            .ok_or_else(|| Error::Write { path: self.label.clone(), source: mcap::McapError::UnexpectedEof })
+        let label = &self.label;
+        self.inner.as_mut().ok_or_else(|| Error::Write { path: label.clone(), source: mcap::McapError::UnexpectedEof })
     }
 
     fn mcap_err(&self) -> impl FnOnce(mcap::McapError) -> Error + '_ {
@@ -271,8 +271,10 @@ impl<W: Write + Seek> McapFileWriter<W> {
         map.insert("serialized_metadata".to_owned(), bag.to_serialized());
         map.insert("ROS_DISTRO".to_owned(), bag.ros_distro.clone());
         self.write_metadata("rosbag2", map)?;
-        let mut inner = self.inner.take().ok_or_else(|| Error::UnknownTopic { topic: String::new() })?;
-        inner.finish().map_err(|source| Error::Write { path: self.label.clone(), source })?;
+        let path = self.label.clone();
+        let mut inner =
+            self.inner.take().ok_or(Error::Write { path: path.clone(), source: mcap::McapError::UnexpectedEof })?;
+        inner.finish().map_err(|source| Error::Write { path, source })?;
         let mut counting = inner.into_inner();
         counting.flush().map_err(Error::io(&self.label))?;
         Ok(counting.inner)
