@@ -113,8 +113,7 @@ fn topic(
 
 /// A publisher of `pkg/msg/Type` on `topic` with the control QoS.
 pub fn publisher<M: serde::Serialize>(node: &mut Node, name: &str, pkg: &str, ty: &str) -> Result<Publisher<M>> {
-    let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
-    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on {name}: {e:?}"))
+    publisher_with(node, name, pkg, ty, convoy_ros::qos::control())
 }
 
 /// A subscription to `pkg/msg/Type` on `topic` with the control QoS
@@ -153,14 +152,12 @@ pub fn publisher_with<M: serde::Serialize>(
 
 /// The plant's `/clock` publisher (rosgraph_msgs/Clock), on simulated time.
 pub fn clock_publisher(node: &mut Node) -> Result<Publisher<convoy_ros::msg::Clock>> {
-    let t = topic(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", &convoy_ros::qos::clock())?;
-    node.create_publisher(&t, None).map_err(|e| anyhow::anyhow!("publisher on /clock: {e:?}"))
+    publisher_with(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", convoy_ros::qos::clock())
 }
 
 /// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.
 pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::msg::Clock>> {
-    let t = topic(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", &convoy_ros::qos::clock())?;
-    node.create_subscription(&t, None).map_err(|e| anyhow::anyhow!("subscription to /clock: {e:?}"))
+    subscription_with(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", convoy_ros::qos::clock())
 }
 
 /// Resolves when the process should stop: SIGINT, SIGTERM, or (under
