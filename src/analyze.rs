@@ -12,14 +12,10 @@ use crate::bag_topics::{Recordable, CONFIG_RECORD};
 use anyhow::{bail, Context as _, Result};
 use convoy_bag::Bag;
 use convoy_config::LaunchConfig;
-use convoy_core::{
-    metrics_config, noise::robot_seed, Command, FollowerMetrics, MetricsAccumulator, NoiseSource, Pose, Relative,
-    RobotSample, Unwrapper,
-};
-use convoy_report::{Gap, Run};
+use convoy_core::{metrics_config, noise::robot_seed, Command, NoiseSource, Pipeline, Pose, Relative, RobotSample};
+use convoy_report::Run;
 use convoy_ros::cdr;
 use convoy_ros::msg::{Odometry, Twist};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `convoy analyze`.
@@ -39,114 +35,112 @@ pub struct AnalyzeArgs {
     pub quiet: bool,
 }
 
-/// Everything read from the input, before the metrics.
-struct Samples {
-    source: String,
+/// How many newer stamps a sample set may wait behind for its last robot
+/// (10 s at 100 Hz): a bag's messages are in receive order, which differs
+/// from stamp order by a few milliseconds.
+const SET_WINDOW: usize = 1000;
+
+/// What the report needs beyond the metrics, collected set by set.
+struct Collected {
     t_secs: Vec<f64>,
-    sets: Vec<Vec<RobotSample>>,
-    saturated: Option<Vec<u64>>,
-    gaps: Vec<Gap>,
-    rejected: u64,
+    poses: Vec<Vec<Pose>>,
+    noise: Vec<Vec<(f64, f64)>>,
+    sensors: Vec<Option<NoiseSource>>,
+}
+
+impl Collected {
+    fn new(cfg: &LaunchConfig) -> Self {
+        let n = cfg.robots();
+        Self {
+            t_secs: Vec::new(),
+            poses: vec![Vec::new(); n],
+            noise: vec![Vec::new(); n - 1],
+            sensors: cfg
+                .followers
+                .iter()
+                .enumerate()
+                .map(|(k, f)| (!f.noise.is_none()).then(|| NoiseSource::new(f.noise, robot_seed(cfg.seed, k + 1))))
+                .collect(),
+        }
+    }
+
+    fn take(&mut self, t: f64, set: &[RobotSample]) {
+        self.t_secs.push(t);
+        for (k, sensor) in self.sensors.iter_mut().enumerate() {
+            if let Some(sensor) = sensor {
+                let (leader, me) = (&set[k], &set[k + 1]);
+                let rel = Relative::between(&me.pose, &leader.pose);
+                let reading = sensor.read(rel.los_rad, leader.command.v_mps, leader.pose.theta_rad);
+                self.noise[k].push((t, reading.los_noise_rad));
+            }
+        }
+        for (p, s) in self.poses.iter_mut().zip(set) {
+            p.push(s.pose);
+        }
+    }
 }
 
 pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let input = &args.input;
-    let (cfg, samples) = if input.is_dir() {
+    let (cfg, bag) = if input.is_dir() {
         let bag = Bag::open(input)?;
         let cfg = match &args.config {
             Some(path) => LaunchConfig::load(path)?,
             None => config_from_bag(&bag)?,
         };
-        let samples = from_bag(&bag, &cfg, args.quiet)?;
-        (cfg, samples)
+        (cfg, Some(bag))
     } else if input.extension().is_some_and(|e| e == "csv") {
         let cfg = match &args.config {
             Some(path) => LaunchConfig::load(path)?,
             None => config_beside_csv(input)?,
         };
-        let samples = from_csv(input, &cfg)?;
-        (cfg, samples)
+        (cfg, None)
     } else if !input.exists() {
         bail!("{}: no such bag directory or trajectory.csv", input.display());
     } else {
         bail!("{}: neither a bag directory nor a .csv file", input.display());
     };
+    let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+    let mc = metrics_config(cfg.leader.as_ref(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+    let mut pipeline = Pipeline::new(mc, limits, cfg.rate_hz, SET_WINDOW);
+    let mut collected = Collected::new(&cfg);
+    let (source, rejected) = match &bag {
+        Some(bag) => {
+            (format!("bag {}", bag.dir().display()), from_bag(bag, &cfg, args.quiet, &mut pipeline, &mut collected)?)
+        }
+        None => (format!("trajectory {}", input.display()), from_csv(input, &cfg, &mut pipeline, &mut collected)?),
+    };
     anyhow::ensure!(
-        samples.sets.len() >= 2,
+        pipeline.sets() >= 2,
         "{}: only {} complete sample sets of the {} robots (is this the right launch file?)",
         input.display(),
-        samples.sets.len(),
+        pipeline.sets(),
         cfg.robots()
     );
-
-    let n = cfg.robots();
-    let mut metrics = MetricsAccumulator::new(metrics_config(
-        cfg.leader.as_ref(),
-        &cfg.followers,
-        &cfg.initial,
-        cfg.spacing_m,
-        cfg.transient_secs,
-    ));
-    let mut unwrap = vec![Unwrapper::new(); n];
-    let mut poses: Vec<Vec<Pose>> = vec![Vec::with_capacity(samples.sets.len()); n];
-    let mut noise: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n - 1];
-    let mut sensors: Vec<Option<NoiseSource>> = cfg
-        .followers
-        .iter()
-        .enumerate()
-        .map(|(k, f)| (!f.noise.is_none()).then(|| NoiseSource::new(f.noise, robot_seed(cfg.seed, k + 1))))
-        .collect();
-    // Time from the first sample: a recording is stamped on the wall clock.
-    let t0 = samples.t_secs[0];
-    let t_secs: Vec<f64> = samples.t_secs.iter().map(|t| t - t0).collect();
-    for (t, set) in t_secs.iter().zip(&samples.sets) {
-        let mut set = set.clone();
-        for (s, u) in set.iter_mut().zip(&mut unwrap) {
-            s.pose.theta_rad = u.update(s.pose.theta_rad);
-        }
-        metrics.push(*t, &set);
-        for (k, sensor) in sensors.iter_mut().enumerate() {
-            if let Some(sensor) = sensor {
-                let (leader, me) = (&set[k], &set[k + 1]);
-                let rel = Relative::between(&me.pose, &leader.pose);
-                let reading = sensor.read(rel.los_rad, leader.command.v_mps, leader.pose.theta_rad);
-                noise[k].push((*t, reading.los_noise_rad));
-            }
-        }
-        for (p, s) in poses.iter_mut().zip(&set) {
-            p.push(s.pose);
-        }
-    }
-    let mut followers: Vec<FollowerMetrics> = metrics.finish();
-    if let Some(saturated) = &samples.saturated {
-        for m in &mut followers {
-            m.saturated_commands = saturated[m.robot];
-        }
-    }
+    let result = pipeline.finish();
+    let file =
+        crate::sim_cmd::metrics_file(&cfg, &source, result.span_secs, result.sets, result.followers, result.gaps);
     let run = Run {
         name: cfg.name.clone(),
-        source: samples.source.clone(),
+        source: source.clone(),
         spacing_m: cfg.spacing_m,
         laws: cfg.followers.iter().map(|f| f.law.law.name().to_owned()).collect(),
-        t_secs,
-        poses,
-        noise,
-        gaps: samples.gaps.clone(),
+        t_secs: collected.t_secs,
+        poses: collected.poses,
+        noise: collected.noise,
+        gaps: file.gaps.clone(),
     };
-    let files = convoy_report::write_report(&run, &followers, &args.out)?;
+    let followers = file.followers.clone();
+    let files = convoy_report::write_report(&run, file, &args.out)?;
     if !args.quiet {
         println!(
             "convoy analyze: {} | {} | {} sample sets over {:.1} s, {} gaps{}",
             cfg.name,
-            samples.source,
-            samples.sets.len(),
-            run.t_secs.last().copied().unwrap_or(0.0),
-            samples.gaps.len(),
-            if samples.rejected > 0 {
-                format!(", {} non-finite samples rejected", samples.rejected)
-            } else {
-                String::new()
-            }
+            source,
+            result.sets,
+            result.span_secs,
+            run.gaps.len(),
+            if rejected > 0 { format!(", {rejected} non-finite samples rejected") } else { String::new() }
         );
         crate::sim_cmd::print_table(&followers);
         println!("wrote {} files to {} (open {}/index.html)", files.len(), args.out.display(), args.out.display());
@@ -174,19 +168,6 @@ fn config_beside_csv(csv: &Path) -> Result<LaunchConfig> {
     Ok(LaunchConfig::load(Path::new(path))?)
 }
 
-/// The sample sets in which every robot has a sample, in time order, with their times
-/// (the key times `secs_per_key`); a set missing a robot (a lost sample) is left out.
-fn complete_sets(
-    by_key: BTreeMap<i64, Vec<Option<RobotSample>>>,
-    secs_per_key: f64,
-) -> (Vec<f64>, Vec<Vec<RobotSample>>) {
-    by_key
-        .into_iter()
-        .filter(|(_, set)| set.iter().all(Option::is_some))
-        .map(|(key, set)| (key as f64 * secs_per_key, set.into_iter().flatten().collect()))
-        .unzip()
-}
-
 /// `/robotI/leaf` → (I, leaf).
 fn robot_topic(name: &str) -> Option<(usize, &str)> {
     let rest = name.strip_prefix("/robot")?;
@@ -194,21 +175,9 @@ fn robot_topic(name: &str) -> Option<(usize, &str)> {
     Some((i.parse().ok()?, leaf))
 }
 
-/// Gaps longer than five periods of the plant in a topic's log times.
-fn gaps_of(topic: &str, times_ns: &[u64], start_ns: u64, rate_hz: f64) -> Vec<Gap> {
-    let limit_ns = (5.0 / rate_hz * 1e9) as u64;
-    times_ns
-        .windows(2)
-        .filter(|w| w[1] - w[0] > limit_ns)
-        .map(|w| Gap {
-            topic: topic.to_owned(),
-            start_secs: (w[0] - start_ns) as f64 * 1e-9,
-            duration_secs: (w[1] - w[0]) as f64 * 1e-9,
-        })
-        .collect()
-}
-
-fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
+/// Feeds a bag's odometry and commands through the pipeline; returns the
+/// non-finite samples rejected.
+fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool, pipeline: &mut Pipeline, out: &mut Collected) -> Result<u64> {
     let n = cfg.robots();
     let meta = bag.metadata();
     for i in 0..n {
@@ -233,12 +202,6 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
     }
     let total = bag.metadata().message_count;
     let mut progress = crate::progress::Progress::new("decoding bag", total, !quiet && total > 200_000);
-    let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let dt = 1.0 / cfg.rate_hz;
-    let mut pending: BTreeMap<i64, Vec<Option<RobotSample>>> = BTreeMap::new();
-    let mut applied = vec![Command::STOP; n];
-    let mut saturated = vec![0u64; n];
-    let mut log_times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
     let mut rejected = 0;
     let dir = bag.dir().display().to_string();
     // One file at a time, in the order it was written: a long bag is never held whole.
@@ -246,7 +209,7 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
         |done, _| progress.tick(done),
         |m| {
             let Some((i, leaf)) = robot_topic(&m.topic.name).filter(|(i, _)| *i < n) else { return Ok(()) };
-            log_times.entry(m.topic.name.clone()).or_default().push(m.log_time_ns);
+            pipeline.heard(&m.topic.name, m.log_time_ns as i64);
             let undecodable = |e: convoy_ros::RosError| convoy_bag::Error::BadMessage {
                 bag: dir.clone(),
                 topic: m.topic.name.clone(),
@@ -259,14 +222,13 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
                         rejected += 1;
                         return Ok(());
                     };
-                    applied[i] = state.twist;
-                    let slot = pending.entry(state.stamp_nanos).or_insert_with(|| vec![None; n]);
-                    slot[i] = Some(RobotSample { pose: state.pose, command: state.twist, saturated: false });
+                    let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
+                    pipeline.odometry(i, state.stamp_nanos, sample, |t, set| out.take(t, set));
                 }
                 "cmd_vel" if Recordable::from_type_name(&m.topic.type_name) == Some(Recordable::Twist) => {
                     let twist: Twist = cdr::decode(m.data).map_err(undecodable)?;
                     match twist.to_command() {
-                        Ok(cmd) => saturated[i] += u64::from(limits[i].saturate(cmd, applied[i], dt).1),
+                        Ok(cmd) => pipeline.command(i, cmd),
                         Err(_) => rejected += 1,
                     }
                 }
@@ -276,20 +238,12 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool) -> Result<Samples> {
         },
     )?;
     progress.done();
-    let (t_secs, sets) = complete_sets(pending, 1e-9);
-    let start_ns = meta.starting_time_ns;
-    let gaps = log_times.iter().flat_map(|(topic, times)| gaps_of(topic, times, start_ns, cfg.rate_hz)).collect();
-    Ok(Samples {
-        source: format!("bag {}", bag.dir().display()),
-        t_secs,
-        sets,
-        saturated: Some(saturated),
-        gaps,
-        rejected,
-    })
+    Ok(rejected)
 }
 
-fn from_csv(path: &Path, cfg: &LaunchConfig) -> Result<Samples> {
+/// Feeds a trajectory.csv's rows through the pipeline; returns the
+/// non-finite rows rejected.
+fn from_csv(path: &Path, cfg: &LaunchConfig, pipeline: &mut Pipeline, out: &mut Collected) -> Result<u64> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
@@ -299,7 +253,6 @@ fn from_csv(path: &Path, cfg: &LaunchConfig) -> Result<Samples> {
         path.display()
     );
     let n = cfg.robots();
-    let mut by_time: BTreeMap<i64, Vec<Option<RobotSample>>> = BTreeMap::new();
     let mut rejected = 0;
     for (k, line) in lines.enumerate() {
         let fields: Vec<&str> = line.split(',').collect();
@@ -320,16 +273,12 @@ fn from_csv(path: &Path, cfg: &LaunchConfig) -> Result<Samples> {
             rejected += 1;
             continue;
         }
-        let key = (v[0] * 1e6).round() as i64;
-        let slot = by_time.entry(key).or_insert_with(|| vec![None; n]);
-        slot[robot] = Some(RobotSample {
-            pose: Pose::new(v[2], v[3], v[4]),
-            command: Command::new(v[5], v[6]),
-            saturated: false,
-        });
+        // The file's times have microsecond resolution.
+        let stamp_nanos = (v[0] * 1e6).round() as i64 * 1000;
+        pipeline.heard("trajectory.csv", stamp_nanos);
+        let sample =
+            RobotSample { pose: Pose::new(v[2], v[3], v[4]), command: Command::new(v[5], v[6]), saturated: false };
+        pipeline.odometry(robot, stamp_nanos, sample, |t, set| out.take(t, set));
     }
-    let (t_secs, sets) = complete_sets(by_time, 1e-6);
-    let stamps: Vec<u64> = t_secs.iter().map(|t| (t * 1e9) as u64).collect();
-    let gaps = gaps_of("trajectory.csv", &stamps, stamps.first().copied().unwrap_or(0), cfg.rate_hz);
-    Ok(Samples { source: format!("trajectory {}", path.display()), t_secs, sets, saturated: None, gaps, rejected })
+    Ok(rejected)
 }

@@ -2,8 +2,7 @@
 
 use anyhow::{Context, Result};
 use convoy_config::LaunchConfig;
-use convoy_core::{FollowerMetrics, MetricsAccumulator, Simulation};
-use serde::Serialize;
+use convoy_core::{Event, FollowerMetrics, MetricsAccumulator, MetricsFile, Simulation, StringStability};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -58,19 +57,20 @@ impl SimBag {
         Ok(Self { writer, odom, cmd })
     }
 
-    /// One step: each robot's requested command on cmd_vel (what a follower
-    /// would publish; the leader's is its script's), then its odometry.
+    /// One step: each command published on cmd_vel this step (what the
+    /// leader's script and each follower that ran a cycle sent), then every
+    /// robot's odometry.
     fn step(
         &mut self,
         t_secs: f64,
         samples: &[convoy_core::RobotSample],
-        outputs: &[Option<convoy_core::FollowerOutput>],
+        commands: &[Option<convoy_core::Command>],
     ) -> Result<()> {
         let ns = (t_secs * 1e9).round() as u64;
         let stamp = convoy_ros::msg::Time::from_nanos(ns as i64);
-        for (i, s) in samples.iter().enumerate() {
-            let requested = outputs.get(i).copied().flatten().map_or(s.command, |o| o.law.command);
-            let twist = convoy_ros::msg::Twist::from_command(requested);
+        for (i, c) in commands.iter().enumerate() {
+            let Some(c) = c else { continue };
+            let twist = convoy_ros::msg::Twist::from_command(*c);
             self.writer.write(self.cmd[i], ns, ns, &convoy_ros::cdr::encode(&twist)?)?;
         }
         for (i, s) in samples.iter().enumerate() {
@@ -79,21 +79,6 @@ impl SimBag {
         }
         Ok(())
     }
-}
-
-/// What metrics.json holds.
-#[derive(Debug, Serialize)]
-struct MetricsFile<'a> {
-    name: &'a str,
-    config: String,
-    robots: usize,
-    duration_secs: f64,
-    rate_hz: f64,
-    transient_secs: f64,
-    spacing_m: f64,
-    seed: u64,
-    leader: &'static str,
-    followers: &'a [FollowerMetrics],
 }
 
 pub fn run(args: &SimArgs) -> Result<()> {
@@ -105,7 +90,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
         cfg.override_duration(d)?;
     }
     let spec = cfg.convoy_spec()?;
-    let mut sim = Simulation::new(spec, cfg.rate_hz).with_context(|| format!("{}", cfg.file.display()))?;
+    let mut sim = Simulation::with_options(spec, cfg.rate_hz, cfg.sim_options())
+        .with_context(|| format!("{}", cfg.file.display()))?;
     let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(cfg.transient_secs));
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("trajectory.csv");
@@ -129,7 +115,10 @@ pub fn run(args: &SimArgs) -> Result<()> {
         }
         metrics.push(t, sim.samples());
         if let Some(bag) = &mut bag {
-            bag.step(t, sim.samples(), sim.outputs())?;
+            bag.step(t, sim.samples(), sim.commands())?;
+        }
+        if !args.quiet {
+            report_events(t, sim.events());
         }
         progress.tick(k);
     }
@@ -148,26 +137,62 @@ pub fn run(args: &SimArgs) -> Result<()> {
     progress.done();
 
     let followers = metrics.finish();
-    let file = MetricsFile {
-        name: &cfg.name,
-        config: cfg.file.display().to_string(),
-        robots: cfg.robots(),
-        duration_secs: cfg.duration_secs,
-        rate_hz: cfg.rate_hz,
-        transient_secs: cfg.transient_secs,
-        spacing_m: cfg.spacing_m,
-        seed: cfg.seed,
-        leader: sim.spec().leader.name(),
-        followers: &followers,
-    };
-    let json_path = args.out.join("metrics.json");
-    let mut json = serde_json::to_string_pretty(&file)?;
-    json.push('\n');
-    std::fs::write(&json_path, json).with_context(|| format!("writing {}", json_path.display()))?;
+    let file = metrics_file(&cfg, "convoy sim", cfg.duration_secs, steps + 1, followers, Vec::new());
+    write_metrics_file(&args.out, &file)?;
+    let followers = file.followers;
     if !args.quiet {
         print_summary(&cfg, &followers, &args.out);
     }
     Ok(())
+}
+
+/// Says what the followers' loops reported, as the follower nodes log it.
+fn report_events(t_secs: f64, events: &[(usize, Event)]) {
+    for (robot, e) in events {
+        match e {
+            Event::LawRefused(why) => eprintln!("warning: R{robot} at t = {t_secs:.3} s: law refused: {why}; commanding zero while it refuses"),
+            Event::LawResumed => eprintln!("R{robot} at t = {t_secs:.3} s: the law computes again"),
+            Event::Stale { timeout_secs } => eprintln!("warning: R{robot} at t = {t_secs:.3} s: leader odometry stale (none for {timeout_secs} s); commanding zero"),
+            Event::Following { first: false } => eprintln!("R{robot} at t = {t_secs:.3} s: leader odometry back; following"),
+            Event::Following { first: true } | Event::Rejected { .. } => {}
+        }
+    }
+}
+
+/// metrics.json of a run of `cfg`, in the one schema every command writes.
+pub fn metrics_file(
+    cfg: &LaunchConfig,
+    source: &str,
+    duration_secs: f64,
+    samples: u64,
+    followers: Vec<FollowerMetrics>,
+    gaps: Vec<convoy_core::Gap>,
+) -> MetricsFile {
+    MetricsFile {
+        name: cfg.name.clone(),
+        config: cfg.file.display().to_string(),
+        source: source.to_owned(),
+        robots: cfg.robots(),
+        rate_hz: cfg.rate_hz,
+        duration_secs,
+        transient_secs: cfg.transient_secs,
+        spacing_m: cfg.spacing_m,
+        seed: cfg.seed,
+        leader: cfg.leader.as_ref().map_or("external", |t| t.name()).to_owned(),
+        samples,
+        string_stability: StringStability::of(&followers),
+        followers,
+        gaps,
+        figures: Vec::new(),
+    }
+}
+
+/// Writes `file` as `dir/metrics.json`.
+pub fn write_metrics_file(dir: &Path, file: &MetricsFile) -> Result<()> {
+    let path = dir.join("metrics.json");
+    let mut json = serde_json::to_string_pretty(file)?;
+    json.push('\n');
+    std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))
 }
 
 pub fn check(configs: &[PathBuf]) -> Result<()> {

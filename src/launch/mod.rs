@@ -211,6 +211,10 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref())?;
     let subs = std::mem::take(&mut monitor.subs);
+    let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
+    let mut cmds = futures::stream::select_all(
+        cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
+    );
     let mut odoms = futures::stream::select_all(
         subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
@@ -229,6 +233,9 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
             () = &mut deadline => break format!("{} s elapsed", cfg.duration_secs),
             Some((i, msg)) = odoms.next() => if let Ok((odom, _)) = msg {
                 monitor.take(i, &odom)?;
+            },
+            Some((i, msg)) = cmds.next() => if let Ok((twist, _)) = msg {
+                monitor.command(i, &twist);
             },
             _ = status_tick.tick() => if !args.quiet {
                 console.status(monitor::status_line(monitor.latest.as_ref()));
@@ -268,13 +275,18 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     shutdown_children(&mut running, &mut rx, &generations, &console).await;
     drop(odoms);
     drop(subs);
-    let metrics = monitor.finish()?;
+    drop(cmds);
+    drop(cmd_subs);
+    let result = monitor.finish()?;
     monitor.ros.stop().await;
+    let samples = result.sets;
+    let file =
+        crate::sim_cmd::metrics_file(&cfg, "convoy launch", result.span_secs, samples, result.followers, result.gaps);
     if let Some(out) = &args.out {
-        write_metrics(out, &cfg, &metrics, monitor.samples)?;
+        crate::sim_cmd::write_metrics_file(out, &file)?;
     }
     if !args.quiet {
-        print_summary(&cfg, &metrics, monitor.samples);
+        print_summary(&cfg, &file.followers, samples);
     }
     match failed {
         Some(why) => {
@@ -318,39 +330,6 @@ async fn shutdown_children(
             }
         }
     }
-}
-
-#[derive(serde::Serialize)]
-struct LiveMetrics<'a> {
-    name: &'a str,
-    config: String,
-    source: &'static str,
-    robots: usize,
-    duration_secs: f64,
-    rate_hz: f64,
-    transient_secs: f64,
-    spacing_m: f64,
-    samples: u64,
-    followers: &'a [FollowerMetrics],
-}
-
-fn write_metrics(out: &std::path::Path, cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) -> Result<()> {
-    let file = LiveMetrics {
-        name: &cfg.name,
-        config: cfg.file.display().to_string(),
-        source: "convoy launch",
-        robots: cfg.robots(),
-        duration_secs: cfg.duration_secs,
-        rate_hz: cfg.rate_hz,
-        transient_secs: cfg.transient_secs,
-        spacing_m: cfg.spacing_m,
-        samples,
-        followers: metrics,
-    };
-    let mut json = serde_json::to_string_pretty(&file)?;
-    json.push('\n');
-    let path = out.join("metrics.json");
-    std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))
 }
 
 fn print_summary(cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) {

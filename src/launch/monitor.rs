@@ -1,33 +1,31 @@
 //! The launcher's monitor: a ROS node that subscribes to every robot's
-//! odometry, groups the samples the plant stamped together, and feeds the
-//! core's metrics, the live status line and, with `--out`, a trajectory.csv
-//! in the offline simulator's format.
+//! odometry and cmd_vel and feeds them to the core's [`Pipeline`] (the one
+//! `convoy analyze` runs): sample sets by stamp, metrics with saturated
+//! commands and gaps, the live status line and, with `--out`, a
+//! trajectory.csv in the offline simulator's format.
 
 use crate::nodes::{start_node, subscription, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
-use convoy_core::{metrics_config, FollowerMetrics, MetricsAccumulator, RobotSample, Unwrapper};
-use convoy_ros::msg::Odometry;
+use convoy_core::{metrics_config, Pipeline, PipelineResult, RobotSample};
+use convoy_ros::msg::{Odometry, Twist};
 use convoy_ros::names;
 use ros2_client::{NodeOptions, Subscription};
-use std::collections::BTreeMap;
 use std::io::Write;
 
 /// The monitor's state.
 pub struct Monitor {
     pub ros: RosNode,
     pub subs: Vec<Subscription<Odometry>>,
-    n: usize,
+    pub cmd_subs: Vec<Subscription<Twist>>,
     spacing_m: f64,
-    pending: BTreeMap<i64, Vec<Option<RobotSample>>>,
-    first_stamp: Option<i64>,
-    unwrap: Vec<Unwrapper>,
-    metrics: MetricsAccumulator,
+    pipeline: Pipeline,
+    odom_topics: Vec<String>,
+    cmd_topics: Vec<String>,
+    epoch: std::time::Instant,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     /// The last complete sample: time since the first, and r − d per follower.
     pub latest: Option<(f64, Vec<f64>)>,
-    /// Complete samples seen.
-    pub samples: u64,
 }
 
 impl Monitor {
@@ -35,8 +33,10 @@ impl Monitor {
         let n = cfg.robots();
         let mut ros = start_node(names::MONITOR_NODE, NodeOptions::new().start_parameter_services(false))?;
         let mut subs = Vec::with_capacity(n);
+        let mut cmd_subs = Vec::with_capacity(n);
         for i in 0..n {
             subs.push(subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
+            cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
         }
         let csv = match csv_path {
             None => None,
@@ -47,68 +47,66 @@ impl Monitor {
             }
         };
         let mc = metrics_config(cfg.leader.as_ref(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+        let limits = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
         Ok(Self {
             ros,
             subs,
-            n,
+            cmd_subs,
             spacing_m: cfg.spacing_m,
-            pending: BTreeMap::new(),
-            first_stamp: None,
-            unwrap: vec![Unwrapper::new(); n],
-            metrics: MetricsAccumulator::new(mc),
+            // A set whose last sample is 50 stamps late was lost.
+            pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
+            odom_topics: (0..n).map(names::odom_topic).collect(),
+            cmd_topics: (0..n).map(names::cmd_vel_topic).collect(),
+            epoch: std::time::Instant::now(),
             csv,
             latest: None,
-            samples: 0,
         })
+    }
+
+    fn received_nanos(&self) -> i64 {
+        self.epoch.elapsed().as_nanos() as i64
     }
 
     /// Takes robot `i`'s odometry; emits every sample set that is complete.
     pub fn take(&mut self, i: usize, odom: &Odometry) -> Result<()> {
+        let at = self.received_nanos();
+        self.pipeline.heard(&self.odom_topics[i], at);
         let Ok(state) = odom.to_state() else { return Ok(()) };
-        let slot = self.pending.entry(state.stamp_nanos).or_insert_with(|| vec![None; self.n]);
-        slot[i] = Some(RobotSample { pose: state.pose, command: state.twist, saturated: false });
-        while let Some(entry) = self.pending.first_entry() {
-            if entry.get().iter().all(Option::is_some) {
-                let (stamp, set) = entry.remove_entry();
-                self.emit(stamp, set.into_iter().flatten().collect())?;
-            } else if self.pending.len() > 50 {
-                // A set that never completes (a lost sample) is dropped.
-                self.pending.pop_first();
-            } else {
-                break;
+        let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
+        let (csv, latest, spacing_m) = (&mut self.csv, &mut self.latest, self.spacing_m);
+        let mut written = Ok(());
+        self.pipeline.odometry(i, state.stamp_nanos, sample, |t, set| {
+            if let Some(w) = csv {
+                for (i, s) in set.iter().enumerate() {
+                    if written.is_ok() {
+                        written = writeln!(
+                            w,
+                            "{t:.6},{i},{},{},{},{},{}",
+                            s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
+                        );
+                    }
+                }
             }
-        }
-        Ok(())
+            *latest = Some((t, set.windows(2).map(|w| w[1].pose.distance_to(&w[0].pose) - spacing_m).collect()));
+        });
+        Ok(written?)
     }
 
-    fn emit(&mut self, stamp: i64, mut set: Vec<RobotSample>) -> Result<()> {
-        let t0 = *self.first_stamp.get_or_insert(stamp);
-        let t = (stamp - t0) as f64 * 1e-9;
-        for (s, u) in set.iter_mut().zip(&mut self.unwrap) {
-            s.pose.theta_rad = u.update(s.pose.theta_rad);
+    /// Takes a command sent to robot `i` (for the saturation count).
+    pub fn command(&mut self, i: usize, twist: &Twist) {
+        let at = self.received_nanos();
+        self.pipeline.heard(&self.cmd_topics[i], at);
+        if let Ok(c) = twist.to_command() {
+            self.pipeline.command(i, c);
         }
-        if let Some(w) = &mut self.csv {
-            for (i, s) in set.iter().enumerate() {
-                writeln!(
-                    w,
-                    "{t:.6},{i},{},{},{},{},{}",
-                    s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
-                )?;
-            }
-        }
-        self.metrics.push(t, &set);
-        let errors = set.windows(2).map(|w| w[1].pose.distance_to(&w[0].pose) - self.spacing_m).collect();
-        self.latest = Some((t, errors));
-        self.samples += 1;
-        Ok(())
     }
 
-    /// The per-follower metrics so far.
-    pub fn finish(&mut self) -> Result<Vec<FollowerMetrics>> {
+    /// The metrics, string stability and gaps so far.
+    pub fn finish(&mut self) -> Result<PipelineResult> {
         if let Some(w) = &mut self.csv {
             w.flush()?;
         }
-        Ok(self.metrics.finish())
+        Ok(self.pipeline.finish())
     }
 }
 

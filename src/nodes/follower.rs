@@ -1,19 +1,25 @@
 //! `convoy follower --robot I`: one follower robot, in its own process. It
-//! subscribes to its leader's odometry (R_{I−1}) and its own, runs the core's
-//! [`Follower`] on every odometry sample of its own robot, and publishes its
+//! subscribes to its leader's odometry (R_{I−1}) and its own, feeds every
+//! sample with its receive time to the core's [`FollowerLoop`] (the loop the
+//! offline simulator runs), and publishes the command it returns on its
 //! `cmd_vel`. Its law, spacing, gains, noise and filter are ROS parameters.
 
 use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
-use convoy_core::{exact_step, Command, Follower, FollowerParams, Gains, Law, LawParams, LeaderObservation};
+use convoy_core::{
+    ClockParams, Command, Event, FollowerLoop, FollowerParams, Gains, Law, LawParams, Link, LinkKind, LoopSettings,
+    OdomSample, Rejection,
+};
 use convoy_ros::args::RosArgs;
-use convoy_ros::msg::{OdomState, Odometry, Twist, TwistStamped};
+use convoy_ros::msg::{Odometry, Twist, TwistStamped};
 use convoy_ros::names;
 use convoy_ros::params::FollowerSettings;
 use futures::{FutureExt, StreamExt};
 use ros2_client::NodeOptions;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -51,37 +57,77 @@ fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, FollowerSettings> {
     shared.settings.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// The follower's last accepted sample of a robot's odometry.
-#[derive(Debug, Default)]
-struct Track {
-    last: Option<OdomState>,
-    non_finite: u64,
-    backwards: u64,
-}
-
-impl Track {
-    /// Takes a sample unless it is non-finite or older than the last one.
-    fn accept(&mut self, what: &str, msg: &Odometry) -> bool {
-        match msg.to_state() {
-            Err(e) => {
-                self.non_finite += 1;
-                if self.non_finite == 1 || self.non_finite % 100 == 0 {
-                    warn!("{what}: ignored non-finite odometry ({e}); {} so far", self.non_finite);
-                }
-                false
-            }
-            Ok(s) if self.last.is_some_and(|l| s.stamp_nanos < l.stamp_nanos) => {
-                self.backwards += 1;
-                if self.backwards == 1 || self.backwards % 100 == 0 {
-                    warn!("{what}: ignored odometry whose stamp goes backwards; {} so far", self.backwards);
-                }
-                false
-            }
-            Ok(s) => {
-                self.last = Some(s);
-                true
+/// Logs what the loop reports, as a ROS user expects: each change of state
+/// once, rejections the first time and every hundredth.
+fn log_event(event: &Event) {
+    match event {
+        Event::Rejected { source, why, count } => {
+            if *count == 1 || count % 100 == 0 {
+                let what = match why {
+                    Rejection::NonFinite => "non-finite odometry",
+                    Rejection::Backwards => "odometry whose stamp goes backwards",
+                };
+                warn!("{} odometry: ignored {what}; {count} so far", source.name());
             }
         }
+        Event::Following { first } => info!("leader odometry {}; following", if *first { "received" } else { "back" }),
+        Event::Stale { timeout_secs } => {
+            warn!("leader odometry stale (none for {timeout_secs} s); commanding zero")
+        }
+        Event::LawRefused(e) => error!("law refused: {e}; commanding zero while it refuses"),
+        Event::LawResumed => info!("law computes again; following"),
+    }
+}
+
+/// The launch file's network model applied at this follower's receive side,
+/// as an emulation: each sample that DDS delivers is dropped or held back as
+/// the model says, and the follower's clock is shifted by its offset and drift.
+struct Emulation {
+    leader: Link,
+    own: Link,
+    clock: ClockParams,
+    start_nanos: i64,
+    held: BinaryHeap<Reverse<(tokio::time::Instant, u64, bool, OdomKey)>>,
+    seq: u64,
+}
+
+/// A held sample; the heap orders by delivery time only.
+#[derive(Debug, Clone, Copy)]
+struct OdomKey(OdomSample);
+impl PartialEq for OdomKey {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+impl Eq for OdomKey {}
+impl PartialOrd for OdomKey {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for OdomKey {
+    fn cmp(&self, _: &Self) -> std::cmp::Ordering {
+        std::cmp::Ordering::Equal
+    }
+}
+
+impl Emulation {
+    fn local_nanos(&self, wall_nanos: i64) -> i64 {
+        self.start_nanos + self.clock.local_nanos(wall_nanos - self.start_nanos)
+    }
+
+    /// Holds a received sample for its emulated delay; false when it is lost.
+    fn hold(&mut self, leader: bool, sample: OdomSample, now_nanos: i64) -> bool {
+        let link = if leader { &mut self.leader } else { &mut self.own };
+        let Some(arrival) = link.transmit(now_nanos) else { return false };
+        let at = tokio::time::Instant::now() + std::time::Duration::from_nanos((arrival - now_nanos).max(0) as u64);
+        self.seq += 1;
+        self.held.push(Reverse((at, self.seq, leader, OdomKey(sample))));
+        true
+    }
+
+    fn next_due(&self) -> Option<tokio::time::Instant> {
+        self.held.peek().map(|Reverse((at, ..))| *at)
     }
 }
 
@@ -91,14 +137,14 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",
         args.robot
     );
-    let (params, seed) = match &args.config {
-        Some(path) => {
-            let cfg = LaunchConfig::load(path)?;
+    let cfg = args.config.as_deref().map(LaunchConfig::load).transpose()?;
+    let (params, seed) = match &cfg {
+        Some(cfg) => {
             let p = cfg.followers.get(args.robot - 1).copied().with_context(|| {
                 format!(
                     "--robot {}: {} has robots 1 to {} as followers",
                     args.robot,
-                    path.display(),
+                    cfg.file.display(),
                     cfg.followers.len()
                 )
             })?;
@@ -107,6 +153,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         None => (FollowerParams::new(LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT)?), 0),
     };
     let mut settings = FollowerSettings::from_params(&params);
+    if let Some(cfg) = &cfg {
+        settings.stale_timeout_secs = cfg.stale_timeout_secs;
+    }
     for (name, value) in &ros_args.params {
         settings.set(name, value).map_err(|reason| anyhow::anyhow!("--ros-args -p {name}: {reason}"))?;
     }
@@ -153,14 +202,39 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut sim_now: Option<i64> = None;
     info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m);
 
-    let mut follower = Follower::new(params, robot_seed(seed, i));
+    let loop_settings = |s: &FollowerSettings| LoopSettings {
+        stale_timeout_secs: s.stale_timeout_secs,
+        predict: cfg.as_ref().is_none_or(|c| c.predict),
+        nominal_period_secs: 1.0 / cfg.as_ref().map_or(100.0, |c| c.rate_hz),
+    };
+    let mut control = FollowerLoop::new(params, loop_settings(&settings), robot_seed(seed, i));
+    if !control.settings().predict {
+        info!("prediction to now is off (followers.predict: false)");
+    }
+    let mut emulation = cfg.as_ref().and_then(|c| c.network.as_ref()).map(|net| {
+        let (link, clock) = net.followers[i - 1];
+        info!(
+            "emulating the launch file's network at this receive side: latency {} s, jitter {} s ({:?}), loss {}, \
+             bursts {}, odometry at {}, clock offset {} s, drift {} ppm",
+            link.latency_secs,
+            link.jitter_secs,
+            link.jitter,
+            link.loss,
+            link.burst.map_or("off".to_string(), |b| format!("{b:?}")),
+            link.odom_rate_hz.map_or("every sample".to_string(), |r| format!("{r} Hz")),
+            clock.offset_secs,
+            clock.drift_ppm
+        );
+        Emulation {
+            leader: Link::new(link, seed, i, LinkKind::Leader),
+            own: Link::new(link, seed, i, LinkKind::Own),
+            clock,
+            start_nanos: now_nanos(&ros.node),
+            held: BinaryHeap::new(),
+            seq: 0,
+        }
+    });
     let mut seen_version = 0;
-    let mut stale_timeout_secs = settings.stale_timeout_secs;
-    let mut leader = Track::default();
-    let mut own = Track::default();
-    let mut last_compute: Option<i64> = None;
-    let mut stale = true;
-    let mut law_failed = false;
     let leader_stream = leader_sub.async_stream();
     let own_stream = own_sub.async_stream();
     let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
@@ -168,73 +242,83 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
 
+    // Feeds one delivered sample to the loop and publishes the command due.
+    let mut deliver = |control: &mut FollowerLoop, leader: bool, sample: OdomSample, now: i64| {
+        if leader {
+            if let Some(e) = control.on_leader(sample, now) {
+                log_event(&e);
+            }
+            return;
+        }
+        let version = shared.version.load(Ordering::SeqCst);
+        if version != seen_version {
+            seen_version = version;
+            let s = lock(&shared).clone();
+            // Valid by construction: every change passed the validator.
+            if let Ok(p) = s.to_params() {
+                control.set_params(p, loop_settings(&s));
+            }
+        }
+        match control.on_own(sample, now) {
+            Err(e) => log_event(&e),
+            Ok(cycle) => {
+                cycle.events.iter().for_each(log_event);
+                let twist = Twist::from_command(cycle.command);
+                let _ = cmd_pub.publish(twist);
+                if let Some(p) = &stamped_pub {
+                    let stamp = convoy_ros::msg::Time::from_nanos(sample.stamp_nanos);
+                    let header = convoy_ros::msg::Header { stamp, frame_id: convoy_ros::names::ODOM_FRAME.into() };
+                    let _ = p.publish(TwistStamped { header, twist });
+                }
+            }
+        }
+    };
+
     let reason = loop {
+        let due = emulation.as_ref().and_then(Emulation::next_due);
         tokio::select! {
             why = &mut shutdown => break why?,
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
             Some(msg) = leader_stream.next() => if let Ok((odom, _)) = msg {
-                leader.accept("leader odometry", &odom);
+                let sample = odom.to_sample();
+                let now = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
+                match &mut emulation {
+                    None => deliver(&mut control, true, sample, now),
+                    Some(em) => { em.hold(true, sample, now); }
+                }
             },
-            Some(msg) = own_stream.next() => {
-                let Ok((odom, _)) = msg else { continue };
-                if !own.accept("own odometry", &odom) {
-                    continue;
+            Some(msg) = own_stream.next() => if let Ok((odom, _)) = msg {
+                let sample = odom.to_sample();
+                let now = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
+                match &mut emulation {
+                    None => deliver(&mut control, false, sample, now),
+                    Some(em) => { em.hold(false, sample, now); }
                 }
-                let version = shared.version.load(Ordering::SeqCst);
-                if version != seen_version {
-                    seen_version = version;
-                    let s = lock(&shared).clone();
-                    stale_timeout_secs = s.stale_timeout_secs;
-                    // Valid by construction: every change passed the validator.
-                    if let Ok(p) = s.to_params() {
-                        follower.set_params(p);
-                        law_failed = false;
+            },
+            () = async { match due { Some(at) => tokio::time::sleep_until(at).await, None => std::future::pending().await } } => {
+                if let Some(em) = &mut emulation {
+                    while em.next_due().is_some_and(|at| at <= tokio::time::Instant::now()) {
+                        let Some(Reverse((_, _, leader, OdomKey(sample)))) = em.held.pop() else { break };
+                        let wall = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
+                        let now = em.local_nanos(wall);
+                        deliver(&mut control, leader, sample, now);
                     }
-                }
-                let now = if args.sim_time { sim_now.unwrap_or(odom.header.stamp.to_nanos()) } else { now_nanos(&ros.node) };
-                let me = own.last.expect("just accepted");
-                let command = match leader.last {
-                    Some(l) if (now - l.stamp_nanos) as f64 * 1e-9 <= stale_timeout_secs => {
-                        if stale {
-                            info!("leader odometry {}; following", if last_compute.is_some() { "back" } else { "received" });
-                            stale = false;
-                        }
-                        // Predict both robots from their stamps to now, so DDS
-                        // latency does not become lag.
-                        let ahead = |s: &OdomState| exact_step(&s.pose, s.twist, ((now - s.stamp_nanos).max(0)) as f64 * 1e-9);
-                        let observed = LeaderObservation { pose: ahead(&l), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
-                        let dt = last_compute.map_or(0.0, |t| ((now - t).max(0)) as f64 * 1e-9).min(1.0);
-                        last_compute = Some(now);
-                        match follower.command(&ahead(&me), &observed, dt) {
-                            Ok(out) => out.law.command,
-                            Err(e) => {
-                                if !law_failed {
-                                    error!("law refused: {e}; commanding zero until a parameter changes");
-                                    law_failed = true;
-                                }
-                                Command::STOP
-                            }
-                        }
-                    }
-                    _ => {
-                        if !stale {
-                            warn!("leader odometry stale (older than {stale_timeout_secs} s); commanding zero");
-                            stale = true;
-                        }
-                        Command::STOP
-                    }
-                };
-                let _ = cmd_pub.publish(Twist::from_command(command));
-                if let Some(p) = &stamped_pub {
-                    let _ = p.publish(TwistStamped { header: odom.header.clone(), twist: Twist::from_command(command) });
                 }
             },
         }
     };
     let _ = cmd_pub.publish(Twist::from_command(Command::STOP));
+    let r = control.rejections();
+    let lost = emulation.as_ref().map_or(String::new(), |em| {
+        format!(
+            "; emulated network lost {} and thinned {} samples",
+            em.leader.lost + em.own.lost,
+            em.leader.thinned + em.own.thinned
+        )
+    });
     info!(
-        "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards",
-        leader.non_finite, leader.backwards, own.non_finite, own.backwards
+        "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{lost}",
+        r.leader_non_finite, r.leader_backwards, r.own_non_finite, r.own_backwards
     );
     ros.stop().await;
     Ok(())

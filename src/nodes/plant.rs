@@ -1,11 +1,12 @@
-//! `convoy plant`: integrates every robot of the convoy with the core's exact
-//! step at the launch file's rate, applies each robot's limits, publishes
-//! every robot's odometry each step, and serves `/reset`.
+//! `convoy plant`: runs the core's [`Plant`] (limits, command timeout,
+//! non-finite rejection, exact integration; the plant the offline simulator
+//! runs) at the launch file's rate, publishes every robot's odometry each
+//! step, and serves `/reset`.
 
 use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
-use convoy_core::{exact_step, initial_line, Command, Limits, Pose};
+use convoy_core::{initial_line, Limits, Plant, PlantEvent, Rejected};
 use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist, TwistStamped};
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
@@ -77,19 +78,6 @@ impl Published {
     }
 }
 
-/// One robot as the plant holds it.
-#[derive(Debug, Clone)]
-struct Robot {
-    pose: Pose,
-    applied: Command,
-    requested: Command,
-    received: Option<Instant>,
-    timed_out: bool,
-    limits: Limits,
-    rejected: u64,
-    saturated: u64,
-}
-
 pub async fn run(args: PlantArgs) -> Result<()> {
     anyhow::ensure!(
         args.cmd_timeout.is_finite() && args.cmd_timeout > 0.0,
@@ -102,17 +90,10 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let initial = initial_line(&cfg.initial, cfg.spacing_m, n);
     let limits: Vec<Limits> =
         std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let fresh = |i: usize| Robot {
-        pose: initial[i],
-        applied: Command::STOP,
-        requested: Command::STOP,
-        received: None,
-        timed_out: true,
-        limits: limits[i],
-        rejected: 0,
-        saturated: 0,
-    };
-    let mut robots: Vec<Robot> = (0..n).map(fresh).collect();
+    let mut plant = Plant::new(initial, &limits, cfg.rate_hz, args.cmd_timeout)?;
+    // The command timeout runs on this process's monotonic clock.
+    let epoch = Instant::now();
+    let mono_nanos = || epoch.elapsed().as_nanos() as i64;
 
     let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
     let mut ros = start_node(names::PLANT_NODE, options)?;
@@ -155,7 +136,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         args.cmd_timeout,
         if args.sim_time { "simulated" } else { "wall-clock" }
     );
-    let timeout = Duration::from_secs_f64(args.cmd_timeout);
     let mut cmds = futures::stream::select_all(
         cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
@@ -179,33 +159,25 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             _ = ticker.tick() => {
                 let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
                 let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
-                for (i, r) in robots.iter_mut().enumerate() {
-                    let fresh = r.received.is_some_and(|at| at.elapsed() <= timeout);
-                    if !fresh && !r.timed_out && r.received.is_some() {
-                        warn!("robot {i}: no cmd_vel for {} s; stopping it", args.cmd_timeout);
-                    } else if fresh && r.timed_out && step > 0 {
-                        info!("robot {i}: cmd_vel received; moving");
+                plant.tick(mono_nanos(), |i, r, event| {
+                    match event {
+                        Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {} s; stopping it", args.cmd_timeout),
+                        Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
+                        None => {}
                     }
-                    r.timed_out = !fresh;
-                    let requested = if fresh { r.requested } else { Command::STOP };
-                    let (applied, saturated) = r.limits.saturate(requested, r.applied, dt);
-                    r.saturated += u64::from(saturated);
-                    r.applied = applied;
-                    if step > 0 {
-                        r.pose = exact_step(&r.pose, applied, dt);
-                    }
-                    let odom = Odometry::from_state(i, &r.pose, applied, Time::from_nanos(stamp));
+                    let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
                     if bench {
                         at.push(Instant::now());
                     }
                     if let Err(e) = odom_pubs[i].publish(odom) {
                         warn!("robot {i}: odometry not published: {e:?}");
                     }
-                }
+                });
                 if bench {
                     published.push(stamp, at);
                     if n >= 2 {
-                        let e = robots[n - 1].pose.distance_to(&robots[n - 2].pose) - cfg.spacing_m;
+                        let r = plant.robots();
+                        let e = r[n - 1].pose.distance_to(&r[n - 2].pose) - cfg.spacing_m;
                         report.last_spacing_error.push((epoch_secs(), e));
                     }
                 }
@@ -215,10 +187,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 step += 1;
             }
             Some((i, msg)) = cmds.next() => match msg {
-                Ok((twist, _info)) => match twist.to_command() {
-                    Ok(cmd) => {
-                        robots[i].requested = cmd;
-                        robots[i].received = Some(Instant::now());
+                Ok((twist, _info)) => match plant.command(i, twist.to_raw_command(), mono_nanos()) {
+                    Ok(()) => {
                         if bench && report.first_cmd_epoch_secs[i].is_none() {
                             report.first_cmd_epoch_secs[i] = Some(epoch_secs());
                             if !all_commanding && report.first_cmd_epoch_secs[1..].iter().all(Option::is_some) {
@@ -227,10 +197,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                             }
                         }
                     }
-                    Err(e) => {
-                        robots[i].rejected += 1;
-                        if robots[i].rejected == 1 || robots[i].rejected % 100 == 0 {
-                            warn!("robot {i}: rejected non-finite cmd_vel ({e}); {} rejected so far, keeping the last good command", robots[i].rejected);
+                    Err(Rejected { count, .. }) => {
+                        if count == 1 || count % 100 == 0 {
+                            warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
                         }
                     }
                 },
@@ -245,11 +214,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             },
             Some(req) = resets.next() => match req {
                 Ok((id, _)) => {
-                    for (i, r) in robots.iter_mut().enumerate() {
-                        let rejected = r.rejected;
-                        *r = fresh(i);
-                        r.rejected = rejected;
-                    }
+                    plant.reset();
                     info!("reset: every robot back in its initial convoy");
                     if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
                         warn!("reset response not sent: {e:?}");
@@ -259,7 +224,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             },
         }
     };
-    let rejected: Vec<String> = robots
+    let rejected: Vec<String> = plant
+        .robots()
         .iter()
         .enumerate()
         .filter(|(_, r)| r.rejected > 0)

@@ -24,7 +24,7 @@
 pub mod raw;
 pub mod validate;
 
-use convoy_core::{ConvoySpec, FollowerParams, Limits, Pose, Trajectory};
+use convoy_core::{ConvoySpec, FollowerParams, Limits, NetworkParams, Pose, SimOptions, Trajectory};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -93,6 +93,12 @@ pub struct LaunchConfig {
     pub leader_limits: Limits,
     /// R₁ … R_{N−1}.
     pub followers: Vec<FollowerParams>,
+    /// The followers predict their odometry to now (`followers.predict`).
+    pub predict: bool,
+    /// The followers' staleness timeout, seconds (`followers.stale_timeout_secs`).
+    pub stale_timeout_secs: f64,
+    /// The network model (`network:`); `None`: a perfect network.
+    pub network: Option<NetworkParams>,
 }
 
 impl LaunchConfig {
@@ -127,6 +133,18 @@ impl LaunchConfig {
     /// Robots in the convoy, leader included.
     pub fn robots(&self) -> usize {
         self.followers.len() + 1
+    }
+
+    /// How the offline simulator runs the followers and the network; the
+    /// plant's command timeout is the followers' staleness timeout, as in
+    /// `convoy launch`.
+    pub fn sim_options(&self) -> SimOptions {
+        SimOptions {
+            network: self.network.clone(),
+            predict: self.predict,
+            stale_timeout_secs: self.stale_timeout_secs,
+            cmd_timeout_secs: self.stale_timeout_secs,
+        }
     }
 
     /// The convoy for the offline simulator; refused for an external leader,

@@ -39,6 +39,90 @@ pub struct RawConfig {
     pub leader: RawLeader,
     /// How the followers steer.
     pub followers: RawFollowers,
+    /// The network between the plant and the followers; absent: perfect.
+    #[serde(default)]
+    pub network: Option<RawNetwork>,
+}
+
+/// How jitter is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawJitter {
+    /// Normal; `jitter_secs` is its standard deviation.
+    Normal,
+    /// Uniform; `jitter_secs` is its half-width.
+    Uniform,
+}
+
+/// Gilbert-Elliott loss bursts.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBurst {
+    /// Good → bad probability per sample.
+    pub enter: f64,
+    /// Bad → good probability per sample.
+    pub leave: f64,
+    /// Loss probability in the bad state.
+    pub loss: f64,
+}
+
+/// The network model, shared by every follower, with per-robot overrides.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNetwork {
+    /// Fixed one-way delay, seconds.
+    #[serde(default)]
+    pub latency_secs: Option<f64>,
+    /// Jitter's size, seconds.
+    #[serde(default)]
+    pub jitter_secs: Option<f64>,
+    /// Jitter's distribution.
+    #[serde(default)]
+    pub jitter: Option<RawJitter>,
+    /// Independent loss probability per sample.
+    #[serde(default)]
+    pub loss: Option<f64>,
+    /// Loss bursts on top.
+    #[serde(default)]
+    pub burst: Option<RawBurst>,
+    /// Samples reach the followers at this rate, Hz.
+    #[serde(default)]
+    pub odom_rate_hz: Option<f64>,
+    /// Per-follower changes.
+    #[serde(default)]
+    pub overrides: Vec<RawNetworkOverride>,
+}
+
+/// One follower's network, key by key over the shared one, plus its clock.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNetworkOverride {
+    /// Which follower, 1 to robots − 1.
+    pub robot: i64,
+    /// Its fixed delay, seconds.
+    #[serde(default)]
+    pub latency_secs: Option<f64>,
+    /// Its jitter, seconds.
+    #[serde(default)]
+    pub jitter_secs: Option<f64>,
+    /// Its jitter's distribution.
+    #[serde(default)]
+    pub jitter: Option<RawJitter>,
+    /// Its loss probability.
+    #[serde(default)]
+    pub loss: Option<f64>,
+    /// Its bursts.
+    #[serde(default)]
+    pub burst: Option<RawBurst>,
+    /// Its odometry rate, Hz.
+    #[serde(default)]
+    pub odom_rate_hz: Option<f64>,
+    /// Its clock's offset from the plant's, seconds.
+    #[serde(default)]
+    pub clock_offset_secs: Option<f64>,
+    /// Its clock's drift against the plant's, ppm.
+    #[serde(default)]
+    pub clock_drift_ppm: Option<f64>,
 }
 
 /// A pose.
@@ -234,6 +318,12 @@ pub struct RawFollowers {
     /// Robot limits.
     #[serde(default)]
     pub limits: Option<RawLimits>,
+    /// Predict the leader's and the own odometry to now (default true).
+    #[serde(default)]
+    pub predict: Option<bool>,
+    /// A leader whose odometry has not arrived for this long is stale, seconds.
+    #[serde(default)]
+    pub stale_timeout_secs: Option<f64>,
     /// Per-follower changes.
     #[serde(default)]
     pub overrides: Vec<RawOverride>,

@@ -1,11 +1,14 @@
 //! Stage two: from the raw launch file to the core's validated parameters.
 //! Every check names the key it refuses and the allowed range.
 
-use crate::raw::{RawConfig, RawFilter, RawGains, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNoise, RawTrajectory};
+use crate::raw::{
+    RawConfig, RawFilter, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork, RawNoise,
+    RawTrajectory,
+};
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
-    CoreError, FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, Pose, Segment,
-    Trajectory,
+    Burst, ClockParams, CoreError, FilterParams, FollowerParams, Gains, Jitter, Law, LawParams, Limits, LinkParams,
+    LosNoise, NetworkParams, NoiseParams, Pose, Segment, Trajectory, DEFAULT_STALE_TIMEOUT_SECS,
 };
 use std::path::Path;
 
@@ -153,6 +156,15 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         followers.push(FollowerParams { law: law_params, noise, filter, limits });
     }
 
+    let stale_timeout_secs = match f.stale_timeout_secs {
+        Some(t) => c.range("followers.stale_timeout_secs", t, 0.0, 60.0, true, "(0, 60] s")?,
+        None => DEFAULT_STALE_TIMEOUT_SECS,
+    };
+    let network = match &raw.network {
+        None => None,
+        Some(n) => Some(network(&c, n, follower_count, rate_hz)?),
+    };
+
     Ok(LaunchConfig {
         file: file.into(),
         name: raw.name.clone(),
@@ -171,7 +183,102 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         leader,
         leader_limits,
         followers,
+        predict: f.predict.unwrap_or(true),
+        stale_timeout_secs,
+        network,
     })
+}
+
+/// The network model, resolved to one link and clock per follower.
+fn network(c: &Checker, n: &RawNetwork, followers: usize, rate_hz: f64) -> Result<NetworkParams> {
+    let mut seen = vec![false; followers + 1];
+    for (k, o) in n.overrides.iter().enumerate() {
+        let key = format!("network.overrides[{k}].robot");
+        if o.robot < 1 || o.robot as usize > followers {
+            return Err(c.err(key, format!("{} is out of range; allowed 1 to {followers} (a follower)", o.robot)));
+        }
+        if std::mem::replace(&mut seen[o.robot as usize], true) {
+            return Err(c.err(key, format!("robot {} is overridden twice", o.robot)));
+        }
+    }
+    let mut out = Vec::with_capacity(followers);
+    for robot in 1..=followers {
+        let found = n.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
+        let pick = |shared: Option<f64>, over: Option<f64>| over.or(shared);
+        let (prefix, latency, jitter_secs, jitter, loss, burst, rate, offset, drift) = match found {
+            None => (
+                "network.".to_string(),
+                n.latency_secs,
+                n.jitter_secs,
+                n.jitter,
+                n.loss,
+                n.burst,
+                n.odom_rate_hz,
+                None,
+                None,
+            ),
+            Some((k, o)) => (
+                format!("network.overrides[{k}]."),
+                pick(n.latency_secs, o.latency_secs),
+                pick(n.jitter_secs, o.jitter_secs),
+                o.jitter.or(n.jitter),
+                pick(n.loss, o.loss),
+                o.burst.or(n.burst),
+                pick(n.odom_rate_hz, o.odom_rate_hz),
+                o.clock_offset_secs,
+                o.clock_drift_ppm,
+            ),
+        };
+        let key = |k: &str| format!("{prefix}{k}");
+        let link = LinkParams {
+            latency_secs: c.range(&key("latency_secs"), latency.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
+            jitter_secs: c.range(&key("jitter_secs"), jitter_secs.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
+            jitter: match jitter.unwrap_or(RawJitter::Normal) {
+                RawJitter::Normal => Jitter::Normal,
+                RawJitter::Uniform => Jitter::Uniform,
+            },
+            loss: c.range(&key("loss"), loss.unwrap_or(0.0), 0.0, 1.0, false, "[0, 1]")?,
+            burst: match burst {
+                None => None,
+                Some(b) => Some(Burst {
+                    enter: c.range(&key("burst.enter"), b.enter, 0.0, 1.0, false, "[0, 1]")?,
+                    leave: c.range(&key("burst.leave"), b.leave, 0.0, 1.0, true, "(0, 1]")?,
+                    loss: c.range(&key("burst.loss"), b.loss, 0.0, 1.0, false, "[0, 1]")?,
+                }),
+            },
+            odom_rate_hz: match rate {
+                None => None,
+                Some(r) => Some(c.range(
+                    &key("odom_rate_hz"),
+                    r,
+                    0.0,
+                    rate_hz,
+                    true,
+                    &format!("(0, {rate_hz}] Hz (rate_hz)"),
+                )?),
+            },
+        };
+        let clock = ClockParams {
+            offset_secs: c.range(
+                &key("clock_offset_secs"),
+                offset.unwrap_or(0.0),
+                -1.0e6,
+                1.0e6,
+                false,
+                "[-1e6, 1e6] s",
+            )?,
+            drift_ppm: c.range(
+                &key("clock_drift_ppm"),
+                drift.unwrap_or(0.0),
+                -1.0e5,
+                1.0e5,
+                false,
+                "[-100000, 100000] ppm",
+            )?,
+        };
+        out.push((link, clock));
+    }
+    Ok(NetworkParams { followers: out })
 }
 
 /// Gains live one level down in the file.

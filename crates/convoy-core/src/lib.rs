@@ -1,7 +1,9 @@
 //! The pure core of convoy: the unicycle model, the relative kinematics, the
 //! paper's three guidance laws with feedback, the lead robot's trajectories,
-//! sensor noise, a Kalman filter on the leader, per-follower metrics and a
-//! deterministic offline simulator.
+//! sensor noise, a Kalman filter on the leader, per-follower metrics, the
+//! sans-io cores of the follower and plant nodes ([`FollowerLoop`],
+//! [`Plant`]), a network model, and a deterministic offline simulator that
+//! drives those very cores.
 //!
 //! Nothing here touches ROS, DDS, async, files or a clock: every step is a
 //! function of its inputs and the time step it is given. The ROS nodes and
@@ -36,10 +38,14 @@ pub mod angle;
 pub mod error;
 pub mod filter;
 pub mod follower;
+pub mod follower_loop;
 pub mod kinematics;
 pub mod law;
 pub mod metrics;
+pub mod network;
 pub mod noise;
+pub mod pipeline;
+pub mod plant;
 pub mod sim;
 pub mod trajectory;
 pub mod unicycle;
@@ -48,10 +54,20 @@ pub use angle::{wrap_to_pi, Unwrapper};
 pub use error::{CoreError, Result};
 pub use filter::{FilterParams, LeaderFilter, LeaderMeasurement};
 pub use follower::{Follower, FollowerOutput, FollowerParams};
+pub use follower_loop::{
+    Cycle, Event, FollowerLoop, LoopSettings, LoopState, OdomSample, Rejection, Rejections, Source,
+    DEFAULT_STALE_TIMEOUT_SECS,
+};
 pub use kinematics::Relative;
 pub use law::{Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, ALPHA_MAX_RAD, K_MAX};
-pub use metrics::{pursuit_circle_radius_m, FollowerMetrics, MetricsAccumulator, MetricsConfig, RobotSample};
+pub use metrics::{
+    pursuit_circle_radius_m, FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig, MetricsFile, RobotSample,
+    StringStability,
+};
+pub use network::{Burst, ClockParams, Jitter, Link, LinkKind, LinkParams, NetworkParams};
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
-pub use sim::{initial_line, metrics_config, ConvoySpec, Simulation};
+pub use pipeline::{Pipeline, PipelineResult};
+pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
+pub use sim::{initial_line, metrics_config, ConvoySpec, LinkCounts, SimOptions, Simulation};
 pub use trajectory::{Segment, Trajectory};
 pub use unicycle::{exact_step, Command, Limits, Pose};

@@ -48,8 +48,12 @@ pub struct FollowerMetrics {
     pub law: &'static str,
     /// RMS of r − d after the transient, metres.
     pub spacing_error_rms_m: f64,
-    /// Largest |r − d| after the transient, metres.
+    /// Largest |r − d| after the transient, metres: the L∞ norm of the
+    /// spacing error.
     pub spacing_error_max_m: f64,
+    /// The L2 norm of r − d after the transient, √Σ(r − d)² over every
+    /// sample, metres (the string-stability measure).
+    pub spacing_error_l2_m: f64,
     /// RMS of wrap(θ_i − θ_{i−1}) after the transient, radians.
     pub heading_error_rms_rad: f64,
     /// Largest |wrap(θ_i − θ_{i−1})| after the transient, radians.
@@ -67,6 +71,105 @@ pub struct FollowerMetrics {
     pub saturated_commands: u64,
     /// Samples counted after the transient.
     pub samples: u64,
+    /// Gaps in this follower's data (a recording's topics going quiet).
+    pub gaps: u64,
+    /// Their total length, seconds.
+    pub gap_secs: f64,
+}
+
+/// A stretch of time in which a topic delivered nothing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Gap {
+    /// The topic (or source) that went quiet.
+    pub topic: String,
+    /// When the gap began, seconds from the start of the run.
+    pub start_secs: f64,
+    /// How long it lasted, seconds.
+    pub duration_secs: f64,
+}
+
+/// Strict L2 and L∞ string stability of the spacing error (Ploeg, van de
+/// Wouw and Nijmeijer, IEEE TCST 22(2), 2014): ‖e_i‖ ≤ ‖e_{i−1}‖ for every
+/// follower, the error shrinking down the convoy.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StringStability {
+    /// ‖e_i‖₂ / ‖e_{i−1}‖₂ for followers 2 … N−1, in order; `null` where
+    /// both norms are zero.
+    pub l2_ratios: Vec<Option<f64>>,
+    /// ‖e_i‖∞ / ‖e_{i−1}‖∞ likewise.
+    pub linf_ratios: Vec<Option<f64>>,
+    /// ‖e_{N−1}‖₂ / ‖e_1‖₂; `null` where both are zero.
+    pub head_to_tail_l2: Option<f64>,
+    /// Every ratio of both norms is at most 1 (and no error appears behind
+    /// a follower whose error is zero).
+    pub strictly_stable: bool,
+}
+
+impl StringStability {
+    /// The measure over `followers` (R₁ first).
+    pub fn of(followers: &[FollowerMetrics]) -> Self {
+        let mut stable = true;
+        let mut ratio = |a: f64, b: f64| -> Option<f64> {
+            if b > 0.0 {
+                let r = a / b;
+                stable &= r <= 1.0;
+                Some(r)
+            } else {
+                // Nothing ahead to amplify: stable only if nothing appears.
+                stable &= a == 0.0;
+                None
+            }
+        };
+        let l2_ratios = followers.windows(2).map(|w| ratio(w[1].spacing_error_l2_m, w[0].spacing_error_l2_m)).collect();
+        let linf_ratios =
+            followers.windows(2).map(|w| ratio(w[1].spacing_error_max_m, w[0].spacing_error_max_m)).collect();
+        let head_to_tail_l2 = match (followers.first(), followers.last()) {
+            (Some(h), Some(t)) if h.spacing_error_l2_m > 0.0 => Some(t.spacing_error_l2_m / h.spacing_error_l2_m),
+            _ => None,
+        };
+        Self { l2_ratios, linf_ratios, head_to_tail_l2, strictly_stable: stable }
+    }
+
+    /// The largest L2 ratio, if any is defined.
+    pub fn worst_l2_ratio(&self) -> Option<f64> {
+        self.l2_ratios.iter().flatten().copied().reduce(f64::max)
+    }
+}
+
+/// metrics.json: the one schema that `convoy sim`, `convoy launch --out` and
+/// `convoy analyze` write.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MetricsFile {
+    /// The launch file's `name`.
+    pub name: String,
+    /// The launch file's path.
+    pub config: String,
+    /// Where the data came from (`convoy sim`, `convoy launch`, `bag DIR`, `trajectory FILE`).
+    pub source: String,
+    /// Robots, leader included.
+    pub robots: usize,
+    /// The plant's rate, Hz.
+    pub rate_hz: f64,
+    /// The time the sample sets span, seconds.
+    pub duration_secs: f64,
+    /// Samples before this are not counted, seconds.
+    pub transient_secs: f64,
+    /// d, metres.
+    pub spacing_m: f64,
+    /// The noise seed.
+    pub seed: u64,
+    /// The leader's trajectory.
+    pub leader: String,
+    /// Complete sample sets (every robot at one stamp).
+    pub samples: u64,
+    /// Per follower, R₁ first.
+    pub followers: Vec<FollowerMetrics>,
+    /// String stability over the metrics window.
+    pub string_stability: StringStability,
+    /// Gaps in the data.
+    pub gaps: Vec<Gap>,
+    /// The report's figures (empty outside `convoy analyze`).
+    pub figures: Vec<String>,
 }
 
 /// The closed-form steady radius of a pursuer whose leader circles at
@@ -92,6 +195,9 @@ impl Sums {
         self.sq += e * e;
         self.max = self.max.max(e.abs());
         self.n += 1;
+    }
+    fn l2(&self) -> f64 {
+        self.sq.sqrt()
     }
     fn rms(&self) -> f64 {
         if self.n == 0 {
@@ -244,6 +350,7 @@ impl MetricsAccumulator {
                     law: cfg.law_names.get(i).copied().unwrap_or("unknown"),
                     spacing_error_rms_m: acc.spacing.rms(),
                     spacing_error_max_m: acc.spacing.max,
+                    spacing_error_l2_m: acc.spacing.l2(),
                     heading_error_rms_rad: acc.heading.rms(),
                     heading_error_max_rad: acc.heading.max,
                     path_error_rms_m: acc.path.rms(),
@@ -252,6 +359,8 @@ impl MetricsAccumulator {
                     closed_form_radius_m: closed,
                     saturated_commands: acc.saturated,
                     samples: acc.spacing.n,
+                    gaps: 0,
+                    gap_secs: 0.0,
                 }
             })
             .collect()

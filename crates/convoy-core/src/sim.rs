@@ -1,18 +1,30 @@
 //! The deterministic offline simulator: a whole convoy in one process, the
-//! leader on its script and every follower running its [`Follower`].
+//! leader on its script and every follower running its [`FollowerLoop`] on
+//! the [`Plant`], the very cores the ROS nodes run, joined by a simulated
+//! network.
 //!
-//! All followers compute from the states at t, then the plant applies each
-//! robot's limits and integrates exactly to t + dt; this is the order in
-//! which the ROS plant publishes odometry and the followers answer.
+//! Each step at time t: every follower's own odometry at t is sent; the
+//! leader applies its script's command; then, robot by robot, the follower
+//! takes what its network delivered by t (its leader's odometry at t, which
+//! carries the command its leader applies from t, and its own), computes,
+//! and the plant applies the command through the robot's limits. Last, the
+//! plant integrates every robot exactly to t + dt. On a perfect network this
+//! is the order in which the ROS plant publishes odometry and the followers
+//! answer, with no delay.
 
-use crate::error::{CoreError, Result};
-use crate::follower::{Follower, FollowerOutput, FollowerParams};
-use crate::law::{Law, LeaderObservation};
+use crate::error::Result;
+use crate::follower::{FollowerOutput, FollowerParams};
+use crate::follower_loop::{Event, FollowerLoop, LoopSettings, OdomSample, DEFAULT_STALE_TIMEOUT_SECS};
+use crate::law::Law;
 use crate::metrics::{MetricsConfig, RobotSample};
+use crate::network::{ClockParams, Link, LinkKind, NetworkParams};
 use crate::noise::robot_seed;
+use crate::plant::Plant;
 use crate::trajectory::Trajectory;
-use crate::unicycle::{exact_step, Command, Limits, Pose};
+use crate::unicycle::{Command, Limits, Pose};
 use serde::Serialize;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 
 /// A whole convoy, validated.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -89,39 +101,175 @@ pub fn initial_line(leader: &Pose, spacing_m: f64, robots: usize) -> Vec<Pose> {
         .collect()
 }
 
+/// How the simulated followers and network behave; the default is a perfect
+/// network and the ROS nodes' defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOptions {
+    /// The network between the plant and each follower; `None`: perfect.
+    pub network: Option<NetworkParams>,
+    /// The followers predict their samples to now.
+    pub predict: bool,
+    /// The followers' staleness timeout, seconds.
+    pub stale_timeout_secs: f64,
+    /// The plant stops a robot whose last command is older than this, seconds.
+    pub cmd_timeout_secs: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            network: None,
+            predict: true,
+            stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
+            cmd_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
+        }
+    }
+}
+
+/// A sample on its way to a follower, ordered by arrival; at the same instant
+/// the leader's sample comes before the follower's own.
+#[derive(Debug, Clone, Copy)]
+struct InFlight {
+    arrival_nanos: i64,
+    kind: LinkKind,
+    seq: u64,
+    sample: OdomSample,
+}
+
+impl InFlight {
+    fn key(&self) -> (i64, u8, u64) {
+        (self.arrival_nanos, self.kind as u8, self.seq)
+    }
+}
+
+impl PartialEq for InFlight {
+    fn eq(&self, other: &Self) -> bool {
+        self.key() == other.key()
+    }
+}
+impl Eq for InFlight {}
+impl PartialOrd for InFlight {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for InFlight {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.key().cmp(&other.key())
+    }
+}
+
+/// One follower's inbound network.
+#[derive(Debug, Clone)]
+struct Inbound {
+    leader: Link,
+    own: Link,
+    clock: ClockParams,
+    queue: BinaryHeap<Reverse<InFlight>>,
+}
+
+impl Inbound {
+    fn send(&mut self, kind: LinkKind, sample: OdomSample, seq: &mut u64) {
+        let link = match kind {
+            LinkKind::Leader => &mut self.leader,
+            LinkKind::Own => &mut self.own,
+        };
+        if let Some(arrival_nanos) = link.transmit(sample.stamp_nanos) {
+            *seq += 1;
+            self.queue.push(Reverse(InFlight { arrival_nanos, kind, seq: *seq, sample }));
+        }
+    }
+}
+
+/// What the network did to one follower's samples so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct LinkCounts {
+    /// Samples lost (loss and bursts), both streams.
+    pub lost: u64,
+    /// Samples held back by the lower odometry rate, both streams.
+    pub thinned: u64,
+}
+
 /// The convoy in motion.
 #[derive(Debug, Clone)]
 pub struct Simulation {
     spec: ConvoySpec,
     dt_secs: f64,
     step: u64,
-    poses: Vec<Pose>,
-    applied: Vec<Command>,
-    followers: Vec<Follower>,
+    plant: Plant,
+    loops: Vec<FollowerLoop>,
+    network: Option<Vec<Inbound>>,
+    seq: u64,
     samples: Vec<RobotSample>,
     outputs: Vec<Option<FollowerOutput>>,
+    commands: Vec<Option<Command>>,
+    events: Vec<(usize, Event)>,
 }
 
 impl Simulation {
-    /// A convoy at t = 0 that advances `1 / rate_hz` per step.
+    /// A convoy at t = 0 on a perfect network that advances `1 / rate_hz` per step.
     pub fn new(spec: ConvoySpec, rate_hz: f64) -> Result<Self> {
+        Self::with_options(spec, rate_hz, SimOptions::default())
+    }
+
+    /// A convoy at t = 0 that advances `1 / rate_hz` per step, with `options`.
+    pub fn with_options(spec: ConvoySpec, rate_hz: f64, options: SimOptions) -> Result<Self> {
         crate::error::check_range("rate_hz", rate_hz, 0.0, 1.0e5, true, "(0, 100000] Hz")?;
+        crate::error::check_range("stale_timeout_secs", options.stale_timeout_secs, 0.0, 1.0e6, true, "(0, 1e6] s")?;
         spec.leader.validate()?;
         for f in &spec.followers {
             f.validate()?;
         }
         let poses = spec.initial_poses();
         let n = poses.len();
-        let followers =
-            spec.followers.iter().enumerate().map(|(i, p)| Follower::new(*p, robot_seed(spec.seed, i + 1))).collect();
+        let limits: Vec<Limits> =
+            std::iter::once(spec.leader_limits).chain(spec.followers.iter().map(|f| f.limits)).collect();
+        let plant = Plant::new(poses, &limits, rate_hz, options.cmd_timeout_secs)?;
+        let settings = LoopSettings {
+            stale_timeout_secs: options.stale_timeout_secs,
+            predict: options.predict,
+            nominal_period_secs: 1.0 / rate_hz,
+        };
+        let loops = spec
+            .followers
+            .iter()
+            .enumerate()
+            .map(|(i, p)| FollowerLoop::new(*p, settings, robot_seed(spec.seed, i + 1)))
+            .collect();
+        let network = match options.network {
+            None => None,
+            Some(net) => {
+                let mut inbound = Vec::with_capacity(n - 1);
+                for i in 1..n {
+                    let (link, clock) =
+                        net.followers.get(i - 1).copied().ok_or(crate::error::CoreError::OutOfRange {
+                            name: "network.followers",
+                            value: net.followers.len() as f64,
+                            allowed: "one entry per follower",
+                        })?;
+                    link.validate()?;
+                    clock.validate()?;
+                    inbound.push(Inbound {
+                        leader: Link::new(link, spec.seed, i, LinkKind::Leader),
+                        own: Link::new(link, spec.seed, i, LinkKind::Own),
+                        clock,
+                        queue: BinaryHeap::new(),
+                    });
+                }
+                Some(inbound)
+            }
+        };
         Ok(Self {
             dt_secs: 1.0 / rate_hz,
             step: 0,
-            applied: vec![Command::STOP; n],
+            plant,
+            loops,
+            network,
+            seq: 0,
             samples: vec![RobotSample::default(); n],
             outputs: vec![None; n],
-            followers,
-            poses,
+            commands: vec![None; n],
+            events: Vec::new(),
             spec,
         })
     }
@@ -141,14 +289,24 @@ impl Simulation {
         &self.spec
     }
 
-    /// Every robot's pose now.
-    pub fn poses(&self) -> &[Pose] {
-        &self.poses
+    /// The plant, with every robot's state and counts.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
     }
 
-    /// Moves robots by hand (a test's initial errors, a plant's reset).
-    pub fn poses_mut(&mut self) -> &mut [Pose] {
-        &mut self.poses
+    /// Every follower's loop, R₁ first.
+    pub fn loops(&self) -> &[FollowerLoop] {
+        &self.loops
+    }
+
+    /// Every robot's pose now, leader first.
+    pub fn poses(&self) -> Vec<Pose> {
+        self.plant.robots().iter().map(|r| r.pose).collect()
+    }
+
+    /// Moves a robot by hand (a test's initial error).
+    pub fn set_pose(&mut self, robot: usize, pose: Pose) {
+        self.plant.set_pose(robot, pose);
     }
 
     /// The samples of the last [`Simulation::advance`]: the state it started
@@ -158,44 +316,116 @@ impl Simulation {
     }
 
     /// What each follower's controller computed on the last step (index 0,
-    /// the leader, is always `None`).
+    /// the leader, is always `None`; so is a follower that did not compute,
+    /// or commanded zero for staleness or a refusing law).
     pub fn outputs(&self) -> &[Option<FollowerOutput>] {
         &self.outputs
     }
 
-    /// Computes every robot's command at the current time, applies its limits
-    /// and integrates one step.
-    pub fn advance(&mut self) -> Result<()> {
-        let t = self.time_secs();
-        let dt = self.dt_secs;
-        let leader_cmd = self.spec.leader.command_over(t, dt);
-        let leader_limits = self.spec.leader_limits;
-        self.apply(0, leader_cmd, &leader_limits);
-        for i in 1..self.poses.len() {
-            let leader = LeaderObservation {
-                pose: self.poses[i - 1],
-                v_mps: self.samples[i - 1].command.v_mps,
-                omega_radps: self.samples[i - 1].command.omega_radps,
-            };
-            // The leader's sample this step holds its command from t; its pose
-            // in `poses` is still the one at t (integration comes last).
-            let out = self.followers[i - 1]
-                .command(&self.poses[i], &leader, dt)
-                .map_err(|e| CoreError::InFollower { robot: i, time_secs: t, source: Box::new(e) })?;
-            self.outputs[i] = Some(out);
-            let limits = self.spec.followers[i - 1].limits;
-            self.apply(i, out.law.command, &limits);
-        }
-        for (pose, cmd) in self.poses.iter_mut().zip(&self.applied) {
-            *pose = exact_step(pose, *cmd, dt);
-        }
-        self.step += 1;
-        Ok(())
+    /// The commands published on the last step: the leader's script, and
+    /// each follower's last command if it ran a cycle.
+    pub fn commands(&self) -> &[Option<Command>] {
+        &self.commands
     }
 
-    fn apply(&mut self, i: usize, requested: Command, limits: &Limits) {
-        let (cmd, saturated) = limits.saturate(requested, self.applied[i], self.dt_secs);
-        self.applied[i] = cmd;
-        self.samples[i] = RobotSample { pose: self.poses[i], command: cmd, saturated };
+    /// What the followers' loops reported on the last step, by robot.
+    pub fn events(&self) -> &[(usize, Event)] {
+        &self.events
+    }
+
+    /// What the network did to each follower's samples so far, R₁ first.
+    pub fn link_counts(&self) -> Vec<LinkCounts> {
+        match &self.network {
+            None => vec![LinkCounts::default(); self.loops.len()],
+            Some(net) => net
+                .iter()
+                .map(|b| LinkCounts { lost: b.leader.lost + b.own.lost, thinned: b.leader.thinned + b.own.thinned })
+                .collect(),
+        }
+    }
+
+    fn now_nanos(&self) -> i64 {
+        (self.step as f64 * self.dt_secs * 1e9).round() as i64
+    }
+
+    /// One step: every robot's command at the current time, through its
+    /// limits, then the exact integration.
+    pub fn advance(&mut self) -> Result<()> {
+        let t = self.time_secs();
+        let now = self.now_nanos();
+        let dt = self.dt_secs;
+        self.events.clear();
+        self.outputs.iter_mut().for_each(|o| *o = None);
+        self.commands.iter_mut().for_each(|c| *c = None);
+        if let Some(net) = &mut self.network {
+            for (k, inbound) in net.iter_mut().enumerate() {
+                let r = &self.plant.robots()[k + 1];
+                inbound.send(
+                    LinkKind::Own,
+                    OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied },
+                    &mut self.seq,
+                );
+            }
+        }
+        let leader_cmd = self.spec.leader.command_over(t, dt);
+        self.commands[0] = Some(leader_cmd);
+        // A finite script's command is never refused.
+        let _ = self.plant.command(0, leader_cmd, now);
+        self.samples[0] = self.plant.apply(0, now).0;
+        for i in 1..self.samples.len() {
+            let leader = &self.samples[i - 1];
+            let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
+            let lp = &mut self.loops[i - 1];
+            match &mut self.network {
+                None => {
+                    if let Some(e) = lp.on_leader(sent, now) {
+                        self.events.push((i, e));
+                    }
+                    let r = &self.plant.robots()[i];
+                    let own = OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
+                    match lp.on_own(own, now) {
+                        Ok(cycle) => {
+                            self.outputs[i] = cycle.output;
+                            self.commands[i] = Some(cycle.command);
+                            self.events.extend(cycle.events.into_iter().map(|e| (i, e)));
+                            let _ = self.plant.command(i, cycle.command, now);
+                        }
+                        Err(e) => self.events.push((i, e)),
+                    }
+                }
+                Some(net) => {
+                    let inbound = &mut net[i - 1];
+                    inbound.send(LinkKind::Leader, sent, &mut self.seq);
+                    while inbound.queue.peek().is_some_and(|Reverse(m)| m.arrival_nanos <= now) {
+                        let Some(Reverse(m)) = inbound.queue.pop() else { break };
+                        let local = inbound.clock.local_nanos(m.arrival_nanos);
+                        match m.kind {
+                            LinkKind::Leader => {
+                                if let Some(e) = lp.on_leader(m.sample, local) {
+                                    self.events.push((i, e));
+                                }
+                            }
+                            LinkKind::Own => match lp.on_own(m.sample, local) {
+                                Ok(cycle) => {
+                                    self.outputs[i] = cycle.output;
+                                    self.commands[i] = Some(cycle.command);
+                                    self.events.extend(cycle.events.into_iter().map(|e| (i, e)));
+                                    // cmd_vel reaches the plant at once.
+                                    let _ = self.plant.command(i, cycle.command, m.arrival_nanos);
+                                }
+                                Err(e) => self.events.push((i, e)),
+                            },
+                        }
+                    }
+                }
+            }
+            self.samples[i] = self.plant.apply(i, now).0;
+        }
+        for i in 0..self.samples.len() {
+            self.plant.integrate(i);
+        }
+        self.plant.end_tick();
+        self.step += 1;
+        Ok(())
     }
 }

@@ -12,7 +12,7 @@ fn straight_with_initial_errors(gains: Gains) -> (f64, f64) {
     let d = 0.5;
     let leader = Trajectory::Circle { v_mps: 1.0, omega_radps: 0.0 };
     let mut sim = Simulation::new(convoy(2, d, leader, Law::VelocityPursuit, gains), 100.0).expect("valid");
-    sim.poses_mut()[1] = Pose::new(-1.5 * d, 0.0, 0.3);
+    sim.set_pose(1, Pose::new(-1.5 * d, 0.0, 0.3));
     for _ in 0..2000 {
         sim.advance().expect("runs");
     }

@@ -138,8 +138,8 @@ fn props_2_3_5_6_8_9_heading_and_speed_track_the_leader() {
             // Put the follower d behind on the x axis, on the law's manifold
             // (θ = σ + deviation, which is σ = 0 at the start): (30) holds, and
             // the leader's heading differs by δ₀.
-            sim.poses_mut()[1] = Pose::new(-d, 0.0, deviation_and_k(law, 0.0).0);
-            sim.poses_mut()[0] = Pose::new(0.0, 0.0, delta0);
+            sim.set_pose(1, Pose::new(-d, 0.0, deviation_and_k(law, 0.0).0));
+            sim.set_pose(0, Pose::new(0.0, 0.0, delta0));
             let (_, k) = deviation_and_k(law, 0.0);
             let psi_max = match law {
                 Law::DeviatedPursuit { alpha_rad } => alpha_rad.abs(),

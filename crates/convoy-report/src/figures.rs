@@ -7,6 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::{ReportError, Result, Run};
+use convoy_core::MetricsFile;
 
 /// A figure written as `stem.png` and `stem.svg`.
 #[derive(Debug, Clone)]
@@ -66,7 +67,7 @@ macro_rules! render {
     }};
 }
 
-pub(crate) fn draw_all(run: &Run, out: &Path) -> Result<Vec<Figure>> {
+pub(crate) fn draw_all(run: &Run, metrics: &MetricsFile, out: &Path) -> Result<Vec<Figure>> {
     register_font();
     let mut figures = Vec::new();
     render!(out, "paths", (1400, 760), |a| paths(a, run));
@@ -89,6 +90,17 @@ pub(crate) fn draw_all(run: &Run, out: &Path) -> Result<Vec<Figure>> {
         title: "Spacing error against time".into(),
         caption: "r_i(t) − d for each follower: the distance to its leader minus the desired spacing.".into(),
     });
+    if metrics.followers.len() >= 2 {
+        render!(out, "string_stability", (1200, 600), |a| string_stability(a, run, metrics));
+        figures.push(Figure {
+            stem: "string_stability".into(),
+            title: "String stability".into(),
+            caption: "The L2 norm √Σ(r_i − d)² and the L∞ norm max|r_i − d| of each follower's spacing error over \
+                      the metrics window, against its index i. Strict string stability asks that neither norm grows \
+                      down the convoy."
+                .into(),
+        });
+    }
     if run.has_noise() {
         render!(out, "noise", (1400, 640), |a| noise(a, run));
         figures.push(Figure {
@@ -293,6 +305,42 @@ fn spacing<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> Draw
         })
         .collect();
     time_chart(root, &format!("{}: spacing error", run.name), "r − d (m)", &series)
+}
+
+fn string_stability<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run, m: &MetricsFile) -> Drawn {
+    let l2: Vec<(f64, f64)> = m.followers.iter().map(|f| (f.robot as f64, f.spacing_error_l2_m)).collect();
+    let linf: Vec<(f64, f64)> = m.followers.iter().map(|f| (f.robot as f64, f.spacing_error_max_m)).collect();
+    let xs = (0.5, m.followers.len() as f64 + 0.5);
+    let ys = span(l2.iter().chain(&linf).map(|p| p.1).chain([0.0]), 0.08);
+    let mut chart = ChartBuilder::on(root)
+        .caption(format!("{}: spacing-error norms down the convoy", run.name), (FONT, 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+        .s()?;
+    let tick = (ys.1 - ys.0) / 10.0;
+    let y_fmt = move |v: &f64| tick_label(*v, tick);
+    let x_fmt = |v: &f64| format!("R{}", v.round());
+    chart
+        .configure_mesh()
+        .x_desc("follower i")
+        .y_desc("‖r_i − d‖ (m)")
+        .x_labels(m.followers.len().min(20))
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 14))
+        .draw()
+        .s()?;
+    for (label, c, pts) in [("L2 norm √Σe²", 0usize, l2), ("L∞ norm max|e|", 1, linf)] {
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color(c).stroke_width(2)))
+            .s()?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color(c).stroke_width(3)));
+        chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, color(c).filled()))).s()?;
+    }
+    legend(&mut chart)
 }
 
 fn noise<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> Drawn {

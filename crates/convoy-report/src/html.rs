@@ -4,7 +4,7 @@
 
 use std::fmt::Write as _;
 
-use convoy_core::FollowerMetrics;
+use convoy_core::MetricsFile;
 
 use crate::figures::Figure;
 use crate::Run;
@@ -17,7 +17,8 @@ fn opt(v: Option<f64>) -> String {
     v.map_or_else(|| "–".to_owned(), |r| format!("{r:.4}"))
 }
 
-pub(crate) fn page(run: &Run, metrics: &[FollowerMetrics], figures: &[Figure]) -> String {
+pub(crate) fn page(run: &Run, file: &MetricsFile, figures: &[Figure]) -> String {
+    let metrics = &file.followers;
     let mut h = String::new();
     let title = escape(&run.name);
     let _ = write!(
@@ -62,6 +63,18 @@ pub(crate) fn page(run: &Run, metrics: &[FollowerMetrics], figures: &[Figure]) -
         );
     }
     h.push_str("</table>\n");
+    let ss = &file.string_stability;
+    let ratios = |r: &[Option<f64>]| r.iter().map(|v| opt(*v)).collect::<Vec<_>>().join(", ");
+    let _ = writeln!(
+        h,
+        "<h2>String stability</h2>\n<p id=\"string-stability\">‖e_i‖/‖e_(i−1)‖ for R2 … R{}: L2 {}; L∞ {}. \
+         Head to tail (L2): {}. Strictly string stable: {}.</p>",
+        metrics.len(),
+        ratios(&ss.l2_ratios),
+        ratios(&ss.linf_ratios),
+        opt(ss.head_to_tail_l2),
+        if ss.strictly_stable { "yes" } else { "no" }
+    );
     if !run.gaps.is_empty() {
         h.push_str("<h2>Gaps in the data</h2>\n<table id=\"gaps\">\n<tr><th>topic</th><th>from (s)</th><th>for (s)</th></tr>\n");
         for g in &run.gaps {

@@ -1,16 +1,18 @@
 //! Reports of convoy runs, in the spirit of the paper's section VI: from a
 //! [`Run`] (every robot's poses over time, however they were obtained: a bag,
-//! a trajectory.csv or the simulator) and its per-follower metrics,
-//! [`write_report`] writes
+//! a trajectory.csv or the simulator) and its metrics (the one metrics.json
+//! schema, [`MetricsFile`]), [`write_report`] writes
 //!
-//! - `metrics.json`: the metrics, the gaps in the data and the figure list;
+//! - `metrics.json`: the metrics, string stability, the gaps in the data and
+//!   the figure list;
 //! - figures as PNG and SVG: the paths with an enlarged region (Figs 5-16),
-//!   orientation against time (Fig. 10), spacing error against time, and,
+//!   orientation against time (Fig. 10), spacing error against time, the
+//!   spacing-error norms against follower index (string stability), and,
 //!   when the sensor is noisy, the noise and the path under it (Figs 17-19);
 //! - `index.html`, one self-contained page with the table and every figure.
 //!
 //! ```
-//! use convoy_core::Pose;
+//! use convoy_core::{MetricsFile, Pose};
 //! use convoy_report::{Run, write_report};
 //!
 //! let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.1).collect();
@@ -18,7 +20,7 @@
 //! let follower: Vec<Pose> = t.iter().map(|&t| Pose::new(t - 0.5, 0.0, 0.0)).collect();
 //! let run = Run::new("line", "doc example", 0.5, vec!["velocity pursuit".into()], t, vec![leader, follower]);
 //! let dir = tempfile::tempdir()?;
-//! let files = write_report(&run, &[], dir.path())?;
+//! let files = write_report(&run, MetricsFile::default(), dir.path())?;
 //! assert!(files.iter().any(|f| f.ends_with("paths.png")));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -29,8 +31,7 @@ mod html;
 
 use std::path::{Path, PathBuf};
 
-use convoy_core::{FollowerMetrics, Pose};
-use serde::Serialize;
+use convoy_core::{MetricsFile, Pose};
 
 /// What can go wrong writing a report.
 #[derive(Debug, thiserror::Error)]
@@ -63,16 +64,7 @@ pub enum ReportError {
 /// The report crate's result.
 pub type Result<T, E = ReportError> = std::result::Result<T, E>;
 
-/// A stretch of time in which a topic delivered nothing.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Gap {
-    /// The topic (or source) that went quiet.
-    pub topic: String,
-    /// When the gap began, seconds from the start of the run.
-    pub start_secs: f64,
-    /// How long it lasted, seconds.
-    pub duration_secs: f64,
-}
+pub use convoy_core::Gap;
 
 /// A convoy run as a report sees it.
 #[derive(Debug, Clone)]
@@ -134,60 +126,20 @@ impl Run {
     }
 }
 
-/// One follower in metrics.json: its metrics and the gaps on its topics.
-#[derive(Debug, Serialize)]
-struct FollowerReport<'a> {
-    #[serde(flatten)]
-    metrics: &'a FollowerMetrics,
-    gaps: usize,
-    gap_secs: f64,
-}
-
-#[derive(Debug, Serialize)]
-struct MetricsFile<'a> {
-    name: &'a str,
-    source: &'a str,
-    robots: usize,
-    spacing_m: f64,
-    duration_secs: f64,
-    samples: usize,
-    followers: Vec<FollowerReport<'a>>,
-    gaps: &'a [Gap],
-    figures: &'a [String],
-}
-
-/// Writes metrics.json, the figures (PNG and SVG) and index.html into `out`;
-/// returns every file written.
-pub fn write_report(run: &Run, metrics: &[FollowerMetrics], out: &Path) -> Result<Vec<PathBuf>> {
+/// Writes metrics.json (`file`, with the figure list filled in), the figures
+/// (PNG and SVG) and index.html into `out`; returns every file written.
+pub fn write_report(run: &Run, mut file: MetricsFile, out: &Path) -> Result<Vec<PathBuf>> {
     if run.t_secs.is_empty() || run.robots() == 0 {
         return Err(ReportError::Empty { robots: run.robots() });
     }
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io { path: out.to_owned(), source })?;
-    let figures = figures::draw_all(run, out)?;
+    let figures = figures::draw_all(run, &file, out)?;
     let mut written: Vec<PathBuf> = Vec::new();
-    let names: Vec<String> = figures.iter().map(|f| f.stem.clone()).collect();
+    file.figures = figures.iter().map(|f| f.stem.clone()).collect();
     for f in &figures {
         written.push(out.join(format!("{}.png", f.stem)));
         written.push(out.join(format!("{}.svg", f.stem)));
     }
-    let followers = metrics
-        .iter()
-        .map(|m| {
-            let mine: Vec<&Gap> = run.gaps.iter().filter(|g| topic_robot(&g.topic) == Some(m.robot)).collect();
-            FollowerReport { metrics: m, gaps: mine.len(), gap_secs: mine.iter().map(|g| g.duration_secs).sum() }
-        })
-        .collect();
-    let file = MetricsFile {
-        name: &run.name,
-        source: &run.source,
-        robots: run.robots(),
-        spacing_m: run.spacing_m,
-        duration_secs: run.t_secs.last().copied().unwrap_or(0.0) - run.t_secs[0],
-        samples: run.t_secs.len(),
-        followers,
-        gaps: &run.gaps,
-        figures: &names,
-    };
     let path = out.join("metrics.json");
     let mut json = serde_json::to_string_pretty(&file)
         .map_err(|e| ReportError::Io { path: path.clone(), source: std::io::Error::other(e) })?;
@@ -195,13 +147,8 @@ pub fn write_report(run: &Run, metrics: &[FollowerMetrics], out: &Path) -> Resul
     std::fs::write(&path, json).map_err(|source| ReportError::Io { path: path.clone(), source })?;
     written.push(path);
     let page = out.join("index.html");
-    std::fs::write(&page, html::page(run, metrics, &figures))
+    std::fs::write(&page, html::page(run, &file, &figures))
         .map_err(|source| ReportError::Io { path: page.clone(), source })?;
     written.push(page);
     Ok(written)
-}
-
-/// The robot a topic such as `/robot3/odom` belongs to.
-fn topic_robot(topic: &str) -> Option<usize> {
-    topic.strip_prefix("/robot")?.split('/').next()?.parse().ok()
 }

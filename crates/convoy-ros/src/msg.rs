@@ -129,6 +129,16 @@ impl Twist {
         }
     }
 
+    /// The planar command as sent, non-finite values included (the plant
+    /// refuses and counts those); a non-finite value in a field the plant
+    /// does not use makes the command non-finite too.
+    pub fn to_raw_command(&self) -> Command {
+        match self.to_command() {
+            Ok(c) => c,
+            Err(_) => Command::new(f64::NAN, f64::NAN),
+        }
+    }
+
     /// The unicycle command it carries; every field must be finite, since a
     /// NaN must never reach a robot's state. A unicycle ignores the other axes.
     pub fn to_command(&self) -> Result<Command> {
@@ -258,6 +268,19 @@ impl Odometry {
                 covariance: Covariance::default(),
             },
             twist: TwistWithCovariance { twist: Twist::from_command(twist), covariance: Covariance::default() },
+        }
+    }
+
+    /// The sample a follower's loop takes: the planar state, or, when any
+    /// field is non-finite, a sample the loop refuses and counts itself.
+    pub fn to_sample(&self) -> convoy_core::OdomSample {
+        match self.to_state() {
+            Ok(s) => convoy_core::OdomSample { stamp_nanos: s.stamp_nanos, pose: s.pose, twist: s.twist },
+            Err(_) => convoy_core::OdomSample {
+                stamp_nanos: self.header.stamp.to_nanos(),
+                pose: Pose::new(f64::NAN, f64::NAN, f64::NAN),
+                twist: Command::STOP,
+            },
         }
     }
 

@@ -45,8 +45,7 @@ pub const FOLLOWER_PARAMETERS: &[&str] = &[
     "stale_timeout_secs",
 ];
 
-/// The default staleness timeout of a leader's odometry, seconds.
-pub const DEFAULT_STALE_TIMEOUT_SECS: f64 = 0.3;
+pub use convoy_core::DEFAULT_STALE_TIMEOUT_SECS;
 
 /// A follower's settings as flat parameters.
 #[derive(Debug, Clone, PartialEq)]

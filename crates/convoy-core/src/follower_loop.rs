@@ -1,0 +1,423 @@
+//! A follower's control loop, sans-io: it takes each odometry sample with the
+//! local time it was received and returns the command to publish. Staleness,
+//! stamp checks, prediction to now, parameter changes and law refusal live
+//! here, so the ROS follower node and the offline simulator run the same loop.
+//!
+//! Times are integer nanoseconds. Stamps are in the clock of whoever stamped
+//! the odometry (the plant); receive times and "now" are in the follower's
+//! own clock. Staleness compares only the follower's own times (how long ago
+//! the last leader sample arrived), so it holds whatever the offset between
+//! the two clocks. Prediction to now takes `now − stamp`, which assumes the
+//! clocks agree; with an offset it predicts too far or not at all (clamped
+//! at zero).
+
+use crate::error::CoreError;
+use crate::follower::{Follower, FollowerOutput, FollowerParams};
+use crate::law::LeaderObservation;
+use crate::unicycle::{exact_step, Command, Pose};
+
+/// The default staleness timeout of a leader's odometry, seconds.
+pub const DEFAULT_STALE_TIMEOUT_SECS: f64 = 0.3;
+
+/// One robot's odometry as a follower receives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdomSample {
+    /// When the plant took it, nanoseconds in the plant's clock.
+    pub stamp_nanos: i64,
+    /// The pose.
+    pub pose: Pose,
+    /// The velocity.
+    pub twist: Command,
+}
+
+impl OdomSample {
+    fn is_finite(&self) -> bool {
+        self.pose.is_finite() && self.twist.is_finite()
+    }
+}
+
+/// How the loop treats time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopSettings {
+    /// A leader whose last sample arrived longer ago than this is stale, and
+    /// the follower commands zero, seconds.
+    pub stale_timeout_secs: f64,
+    /// Predict both robots from their stamps to now before the law runs.
+    pub predict: bool,
+    /// The time step given to the first cycle (the filter's prediction),
+    /// seconds: the plant's period.
+    pub nominal_period_secs: f64,
+}
+
+impl LoopSettings {
+    /// The defaults for a plant at `rate_hz`: 0.3 s staleness, prediction on.
+    pub fn new(rate_hz: f64) -> Self {
+        Self { stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS, predict: true, nominal_period_secs: 1.0 / rate_hz }
+    }
+}
+
+/// Whose odometry a sample is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// The leader's, R_{i−1}.
+    Leader,
+    /// The follower's own robot's, R_i.
+    Own,
+}
+
+impl Source {
+    /// "leader" or "own".
+    pub fn name(self) -> &'static str {
+        match self {
+            Source::Leader => "leader",
+            Source::Own => "own",
+        }
+    }
+}
+
+/// Why a sample was not taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    /// A field is NaN or infinite.
+    NonFinite,
+    /// Its stamp is older than the last accepted one.
+    Backwards,
+}
+
+/// Something the node should tell its user about. The loop reports each
+/// change of state once, and rejections as they come (with their count, so a
+/// node can log the first and every hundredth).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A sample was ignored.
+    Rejected {
+        /// Whose.
+        source: Source,
+        /// Why.
+        why: Rejection,
+        /// How many of that source and kind so far.
+        count: u64,
+    },
+    /// The leader's odometry arrived (first time) or came back after being stale.
+    Following {
+        /// The first time.
+        first: bool,
+    },
+    /// The leader's odometry went stale; the follower commands zero.
+    Stale {
+        /// The timeout that passed, seconds.
+        timeout_secs: f64,
+    },
+    /// The law refused to compute; the follower commands zero while it refuses.
+    LawRefused(CoreError),
+    /// The law computes again after refusing.
+    LawResumed,
+}
+
+/// The rejection counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejections {
+    /// Leader samples with a non-finite field.
+    pub leader_non_finite: u64,
+    /// Leader samples whose stamp went backwards.
+    pub leader_backwards: u64,
+    /// Own samples with a non-finite field.
+    pub own_non_finite: u64,
+    /// Own samples whose stamp went backwards.
+    pub own_backwards: u64,
+}
+
+impl Rejections {
+    fn count(&mut self, source: Source, why: Rejection) -> u64 {
+        let c = match (source, why) {
+            (Source::Leader, Rejection::NonFinite) => &mut self.leader_non_finite,
+            (Source::Leader, Rejection::Backwards) => &mut self.leader_backwards,
+            (Source::Own, Rejection::NonFinite) => &mut self.own_non_finite,
+            (Source::Own, Rejection::Backwards) => &mut self.own_backwards,
+        };
+        *c += 1;
+        *c
+    }
+}
+
+/// What the loop is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopState {
+    /// No leader sample yet.
+    Waiting,
+    /// Computing commands from the leader's odometry.
+    Following,
+    /// The leader's odometry is stale; commanding zero.
+    Stale,
+    /// The law refuses; commanding zero while it does.
+    LawRefused,
+}
+
+/// One cycle: the command to publish, what the controller computed (absent
+/// when it commanded zero for staleness or refusal), and news for the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cycle {
+    /// The command to publish on cmd_vel.
+    pub command: Command,
+    /// The controller's output, when the law ran.
+    pub output: Option<FollowerOutput>,
+    /// What changed, if anything.
+    pub events: Vec<Event>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    sample: OdomSample,
+    received_nanos: i64,
+}
+
+/// A follower's control loop with its state.
+#[derive(Debug, Clone)]
+pub struct FollowerLoop {
+    follower: Follower,
+    settings: LoopSettings,
+    leader: Option<Track>,
+    own: Option<Track>,
+    last_cycle_nanos: Option<i64>,
+    state: LoopState,
+    rejections: Rejections,
+}
+
+fn secs(nanos: i64) -> f64 {
+    // A division, not a product with 1e-9, so whole periods come out as
+    // exactly 1/rate (both are the correctly rounded quotient).
+    nanos as f64 / 1e9
+}
+
+impl FollowerLoop {
+    /// A loop for a follower with `params`, whose noise starts from `seed`.
+    pub fn new(params: FollowerParams, settings: LoopSettings, seed: u64) -> Self {
+        Self {
+            follower: Follower::new(params, seed),
+            settings,
+            leader: None,
+            own: None,
+            last_cycle_nanos: None,
+            state: LoopState::Waiting,
+            rejections: Rejections::default(),
+        }
+    }
+
+    /// The controller's parameters.
+    pub fn params(&self) -> &FollowerParams {
+        self.follower.params()
+    }
+
+    /// The time settings.
+    pub fn settings(&self) -> &LoopSettings {
+        &self.settings
+    }
+
+    /// What the loop is doing.
+    pub fn state(&self) -> LoopState {
+        self.state
+    }
+
+    /// The rejected samples so far.
+    pub fn rejections(&self) -> &Rejections {
+        &self.rejections
+    }
+
+    /// New parameters (a ROS parameter change); they take effect on the next
+    /// cycle.
+    pub fn set_params(&mut self, params: FollowerParams, settings: LoopSettings) {
+        self.follower.set_params(params);
+        self.settings = settings;
+    }
+
+    fn accept(&mut self, source: Source, sample: OdomSample, received_nanos: i64) -> Option<Event> {
+        let slot = match source {
+            Source::Leader => &mut self.leader,
+            Source::Own => &mut self.own,
+        };
+        let why = if !sample.is_finite() {
+            Rejection::NonFinite
+        } else if slot.is_some_and(|t| sample.stamp_nanos < t.sample.stamp_nanos) {
+            Rejection::Backwards
+        } else {
+            *slot = Some(Track { sample, received_nanos });
+            return None;
+        };
+        let count = self.rejections.count(source, why);
+        Some(Event::Rejected { source, why, count })
+    }
+
+    /// Takes a leader sample received at `received_nanos` (own clock).
+    pub fn on_leader(&mut self, sample: OdomSample, received_nanos: i64) -> Option<Event> {
+        self.accept(Source::Leader, sample, received_nanos)
+    }
+
+    /// Takes an own sample received at `received_nanos` (own clock) and runs
+    /// one cycle at that instant; `None` when the sample was rejected (the
+    /// event says why) and no command is due.
+    pub fn on_own(&mut self, sample: OdomSample, received_nanos: i64) -> Result<Cycle, Event> {
+        if let Some(e) = self.accept(Source::Own, sample, received_nanos) {
+            return Err(e);
+        }
+        Ok(self.cycle(received_nanos))
+    }
+
+    fn cycle(&mut self, now_nanos: i64) -> Cycle {
+        let mut events = Vec::new();
+        let timeout_secs = self.settings.stale_timeout_secs;
+        let (Some(own), Some(leader)) = (self.own, self.leader) else {
+            return Cycle { command: Command::STOP, output: None, events };
+        };
+        if secs(now_nanos - leader.received_nanos) > timeout_secs {
+            if self.state != LoopState::Stale && self.state != LoopState::Waiting {
+                events.push(Event::Stale { timeout_secs });
+            }
+            if self.state != LoopState::Waiting {
+                self.state = LoopState::Stale;
+            }
+            return Cycle { command: Command::STOP, output: None, events };
+        }
+        match self.state {
+            LoopState::Waiting => events.push(Event::Following { first: true }),
+            LoopState::Stale => events.push(Event::Following { first: false }),
+            LoopState::LawRefused | LoopState::Following => {}
+        }
+        let refused_before = self.state == LoopState::LawRefused;
+        let predict = self.settings.predict;
+        // Predict both robots from their stamps to now, so delivery delay does
+        // not become lag; never backwards.
+        let ahead = |s: &OdomSample| {
+            let age = now_nanos - s.stamp_nanos;
+            if predict && age > 0 {
+                exact_step(&s.pose, s.twist, secs(age))
+            } else {
+                s.pose
+            }
+        };
+        let l = leader.sample;
+        let observed = LeaderObservation { pose: ahead(&l), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
+        let dt_secs =
+            self.last_cycle_nanos.map_or(self.settings.nominal_period_secs, |t| secs((now_nanos - t).max(0))).min(1.0);
+        self.last_cycle_nanos = Some(now_nanos);
+        match self.follower.command(&ahead(&own.sample), &observed, dt_secs) {
+            Ok(out) => {
+                if refused_before {
+                    events.push(Event::LawResumed);
+                }
+                self.state = LoopState::Following;
+                Cycle { command: out.law.command, output: Some(out), events }
+            }
+            Err(e) => {
+                if !refused_before {
+                    events.push(Event::LawRefused(e));
+                }
+                self.state = LoopState::LawRefused;
+                Cycle { command: Command::STOP, output: None, events }
+            }
+        }
+    }
+
+    /// The leader's age at `now_nanos` (own clock): time since its last
+    /// accepted sample arrived, seconds; `None` before the first.
+    pub fn leader_age_secs(&self, now_nanos: i64) -> Option<f64> {
+        self.leader.map(|t| secs(now_nanos - t.received_nanos))
+    }
+
+    /// Forgets the law's and the filter's state (a plant reset).
+    pub fn reset(&mut self) {
+        self.follower.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::{Gains, Law, LawParams};
+
+    fn lp() -> FollowerLoop {
+        let law = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        FollowerLoop::new(FollowerParams::new(law), LoopSettings::new(100.0), 0)
+    }
+
+    fn sample(stamp_ms: i64, x_m: f64) -> OdomSample {
+        OdomSample { stamp_nanos: stamp_ms * 1_000_000, pose: Pose::new(x_m, 0.0, 0.0), twist: Command::new(1.0, 0.0) }
+    }
+
+    const MS: i64 = 1_000_000;
+
+    #[test]
+    fn follows_then_goes_stale_on_its_own_clock_then_resumes() {
+        let mut l = lp();
+        // Own clock 1000 s ahead of the plant's: staleness never compares the two.
+        let off = 1_000_000 * MS;
+        assert!(l.on_leader(sample(0, 0.5), off).is_none());
+        let c = l.on_own(sample(0, 0.0), off).expect("accepted");
+        assert_eq!(c.events, vec![Event::Following { first: true }]);
+        assert!(c.command.v_mps > 0.0);
+        // No leader sample for 301 ms of own time: stale, zero, said once.
+        let c = l.on_own(sample(301, 0.3), off + 301 * MS).expect("accepted");
+        assert_eq!(c.command, Command::STOP);
+        assert_eq!(c.events, vec![Event::Stale { timeout_secs: 0.3 }]);
+        let c = l.on_own(sample(311, 0.3), off + 311 * MS).expect("accepted");
+        assert!(c.events.is_empty());
+        assert_eq!(l.state(), LoopState::Stale);
+        l.on_leader(sample(320, 0.9), off + 320 * MS);
+        let c = l.on_own(sample(321, 0.4), off + 321 * MS).expect("accepted");
+        assert_eq!(c.events, vec![Event::Following { first: false }]);
+        assert!(c.command.v_mps > 0.0);
+    }
+
+    #[test]
+    fn rejects_non_finite_and_backwards_samples_and_counts_them() {
+        let mut l = lp();
+        l.on_leader(sample(10, 0.5), 10 * MS);
+        let e = l.on_leader(sample(5, 0.5), 11 * MS);
+        assert_eq!(e, Some(Event::Rejected { source: Source::Leader, why: Rejection::Backwards, count: 1 }));
+        let e = l.on_own(sample(10, f64::NAN), 12 * MS);
+        assert_eq!(e, Err(Event::Rejected { source: Source::Own, why: Rejection::NonFinite, count: 1 }));
+        assert_eq!(l.rejections().leader_backwards, 1);
+        assert_eq!(l.rejections().own_non_finite, 1);
+        // The NaN never reached the state: the next cycle is finite.
+        let c = l.on_own(sample(10, 0.0), 12 * MS).expect("accepted");
+        assert!(c.command.is_finite());
+    }
+
+    #[test]
+    fn prediction_moves_both_robots_to_now_and_can_be_switched_off() {
+        let mut on = lp();
+        let mut off = lp();
+        off.set_params(*off.params(), LoopSettings { predict: false, ..*off.settings() });
+        // Samples 50 ms old on arrival.
+        for l in [&mut on, &mut off] {
+            l.on_leader(OdomSample { twist: Command::new(1.0, 0.0), ..sample(0, 0.5) }, 50 * MS);
+        }
+        let own = OdomSample { twist: Command::STOP, ..sample(0, 0.0) };
+        let c_on = on.on_own(own, 50 * MS).expect("accepted");
+        let c_off = off.on_own(own, 50 * MS).expect("accepted");
+        // Predicted, the leader is 0.55 m ahead (spacing error +0.05 m): faster.
+        assert!(c_on.command.v_mps > c_off.command.v_mps + 0.04, "{c_on:?} {c_off:?}");
+        let rel = c_on.output.expect("ran").true_relative;
+        assert!((rel.range_m - 0.55).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_refused_law_commands_zero_while_it_refuses_and_says_so_once() {
+        let law = LawParams::new(Law::ProportionalNavigation { k: 1.1 }, 0.5, Gains::DEFAULT).expect("valid");
+        let mut l = FollowerLoop::new(FollowerParams::new(law), LoopSettings::new(100.0), 0);
+        l.on_leader(sample(0, 0.5), 0);
+        l.on_own(sample(0, 0.0), 0).expect("accepted");
+        // The line of sight turns by almost 180°: M(σ − σ₀) = 0.1 · 3.14 passes PN's 10° limit.
+        let turned = OdomSample { pose: Pose::new(-0.5, 0.001, 0.0), ..sample(10, 0.0) };
+        l.on_leader(turned, 10 * MS);
+        let c = l.on_own(sample(10, 0.0), 10 * MS).expect("accepted");
+        assert!(matches!(c.events.as_slice(), [Event::LawRefused(CoreError::PnDeviationExceeded { .. })]));
+        assert_eq!(c.command, Command::STOP);
+        let c = l.on_own(sample(20, 0.0), 20 * MS).expect("accepted");
+        assert!(c.events.is_empty() && c.command == Command::STOP);
+        let vp = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        l.set_params(FollowerParams::new(vp), *l.settings());
+        let c = l.on_own(sample(30, 0.0), 30 * MS).expect("accepted");
+        assert!(c.output.is_some());
+        assert_eq!(c.events, vec![Event::LawResumed]);
+    }
+}
