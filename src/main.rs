@@ -13,6 +13,7 @@ mod play;
 mod progress;
 mod record;
 mod sim_cmd;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Run a launch file offline, deterministically, and write trajectory.csv and metrics.json.
     Sim(sim_cmd::SimArgs),
+    /// Run a launch file offline over a grid of settings, in parallel: sweep.csv and a report.
+    Sweep(sweep::SweepArgs),
     /// Launch a convoy: the plant, the leader and one process per follower.
     Launch(launch::LaunchArgs),
     /// The plant node: integrates every robot and publishes its odometry.
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse_from(argv);
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
         Command::Check { configs } => sim_cmd::check(&configs),
         Command::Bench(args) => bench::run(&args),
         Command::Bag(command) => bag_cmd::run(&command),

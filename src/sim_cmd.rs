@@ -81,6 +81,23 @@ impl SimBag {
     }
 }
 
+/// Runs `cfg` offline from t = 0 to its duration, calling `each` after every
+/// step with the step's time; returns the run's metrics.json.
+pub fn simulate(cfg: &LaunchConfig, mut each: impl FnMut(f64, &Simulation) -> Result<()>) -> Result<MetricsFile> {
+    let spec = cfg.convoy_spec()?;
+    let mut sim = Simulation::with_options(spec, cfg.rate_hz, cfg.sim_options())
+        .with_context(|| format!("{}", cfg.file.display()))?;
+    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(cfg.transient_secs));
+    let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
+    for k in 0..=steps {
+        sim.advance()?;
+        let t = k as f64 / cfg.rate_hz;
+        metrics.push(t, sim.samples());
+        each(t, &sim)?;
+    }
+    Ok(metrics_file(cfg, "convoy sim", cfg.duration_secs, steps + 1, metrics.finish(), Vec::new()))
+}
+
 pub fn run(args: &SimArgs) -> Result<()> {
     let mut cfg = LaunchConfig::load(&args.config)?;
     if let Some(seed) = args.seed {
@@ -89,10 +106,6 @@ pub fn run(args: &SimArgs) -> Result<()> {
     if let Some(d) = args.duration {
         cfg.override_duration(d)?;
     }
-    let spec = cfg.convoy_spec()?;
-    let mut sim = Simulation::with_options(spec, cfg.rate_hz, cfg.sim_options())
-        .with_context(|| format!("{}", cfg.file.display()))?;
-    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(cfg.transient_secs));
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("trajectory.csv");
     let mut csv = BufWriter::new(File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?);
@@ -103,9 +116,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
     // Runs below two million robot-steps finish too fast to need progress.
     let long = steps.saturating_mul(cfg.robots() as u64) >= 2_000_000;
     let mut progress = crate::progress::Progress::new("simulating", steps, !args.quiet && long);
-    for k in 0..=steps {
-        sim.advance()?;
-        let t = k as f64 / cfg.rate_hz;
+    let mut k = 0;
+    let file = simulate(&cfg, |t, sim| {
         for (i, s) in sim.samples().iter().enumerate() {
             writeln!(
                 csv,
@@ -113,7 +125,6 @@ pub fn run(args: &SimArgs) -> Result<()> {
                 s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
             )?;
         }
-        metrics.push(t, sim.samples());
         if let Some(bag) = &mut bag {
             bag.step(t, sim.samples(), sim.commands())?;
         }
@@ -121,7 +132,9 @@ pub fn run(args: &SimArgs) -> Result<()> {
             report_events(t, sim.events());
         }
         progress.tick(k);
-    }
+        k += 1;
+        Ok(())
+    })?;
     csv.flush()?;
     if let Some(bag) = bag {
         let m = bag.writer.finish()?;
@@ -135,13 +148,9 @@ pub fn run(args: &SimArgs) -> Result<()> {
         }
     }
     progress.done();
-
-    let followers = metrics.finish();
-    let file = metrics_file(&cfg, "convoy sim", cfg.duration_secs, steps + 1, followers, Vec::new());
     write_metrics_file(&args.out, &file)?;
-    let followers = file.followers;
     if !args.quiet {
-        print_summary(&cfg, &followers, &args.out);
+        print_summary(&cfg, &file.followers, &args.out);
     }
     Ok(())
 }

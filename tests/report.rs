@@ -49,8 +49,13 @@ fn every_example_analysed_from_its_bag_yields_the_figures_and_the_simulators_met
         assert!(out.status.success(), "{name}: {}", stderr(&out));
         assert!(stdout(&out).contains("spacing rms"), "{name}: no table");
 
-        let noisy = std::fs::read_to_string(&cfg).expect("cfg").contains("noise:");
+        let text = std::fs::read_to_string(&cfg).expect("cfg");
+        let noisy = text.contains("noise:");
         let mut figures = vec!["paths", "orientation", "spacing_error"];
+        // String stability compares followers: drawn where there are two or more.
+        if !text.lines().any(|l| l.trim() == "robots: 2") {
+            figures.push("string_stability");
+        }
         if noisy {
             figures.push("noise");
         }

@@ -146,3 +146,205 @@ fn launch_nodes_names_the_nodes_a_file_has() {
     let err = stderr(&out);
     assert!(err.contains("\"nosuch\"") && err.contains("follower_4"), "{err}");
 }
+
+fn json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json")
+}
+
+/// The L2 and L∞ norms of each follower's spacing error over the metrics
+/// window, computed here from trajectory.csv alone.
+fn norms_from_csv(csv: &str, robots: usize, spacing_m: f64, transient_secs: f64) -> Vec<(f64, f64)> {
+    let rows: Vec<Vec<f64>> =
+        csv.lines().skip(1).map(|l| l.split(',').map(|f| f.parse().expect("number")).collect()).collect();
+    let mut sq = vec![0.0; robots - 1];
+    let mut max = vec![0.0_f64; robots - 1];
+    for set in rows.chunks(robots) {
+        if set[0][0] < transient_secs {
+            continue;
+        }
+        for i in 1..robots {
+            let e = (set[i][2] - set[i - 1][2]).hypot(set[i][3] - set[i - 1][3]) - spacing_m;
+            sq[i - 1] += e * e;
+            max[i - 1] = max[i - 1].max(e.abs());
+        }
+    }
+    sq.into_iter().map(f64::sqrt).zip(max).collect()
+}
+
+#[test]
+fn string_stability_in_metrics_json_matches_the_trajectory() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    for name in ["example2-sinusoid-velocity-pursuit.yaml", "example5-complex-path.yaml"] {
+        let cfg = launch_config(name);
+        let out_dir = tmp.path().join(name);
+        let out =
+            convoy(tmp.path(), &["sim", cfg.to_str().expect("utf8"), "-q", "--out", out_dir.to_str().expect("utf8")]);
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+        let m = json(&out_dir.join("metrics.json"));
+        let robots = m["robots"].as_u64().expect("robots") as usize;
+        let norms = norms_from_csv(
+            &std::fs::read_to_string(out_dir.join("trajectory.csv")).expect("csv"),
+            robots,
+            m["spacing_m"].as_f64().expect("d"),
+            m["transient_secs"].as_f64().expect("transient"),
+        );
+        let ss = &m["string_stability"];
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-12);
+        let (l2, linf) = (ss["l2_ratios"].as_array().expect("l2"), ss["linf_ratios"].as_array().expect("linf"));
+        assert_eq!(l2.len(), robots - 2, "{name}: followers 2 … N−1");
+        let mut stable = true;
+        for i in 1..robots - 1 {
+            let (want_l2, want_linf) = (norms[i].0 / norms[i - 1].0, norms[i].1 / norms[i - 1].1);
+            stable &= want_l2 <= 1.0 && want_linf <= 1.0;
+            assert!(
+                close(l2[i - 1].as_f64().expect("ratio"), want_l2),
+                "{name} R{}: {} vs {want_l2}",
+                i + 1,
+                l2[i - 1]
+            );
+            assert!(close(linf[i - 1].as_f64().expect("ratio"), want_linf), "{name} R{}: {}", i + 1, linf[i - 1]);
+            let f = &m["followers"][i];
+            assert!(close(f["spacing_error_l2_m"].as_f64().expect("l2"), norms[i].0), "{name} R{}", i + 1);
+        }
+        let h2t = norms[robots - 2].0 / norms[0].0;
+        assert!(close(ss["head_to_tail_l2"].as_f64().expect("h2t"), h2t), "{name}");
+        assert_eq!(ss["strictly_stable"].as_bool(), Some(stable), "{name}");
+    }
+}
+
+/// Example 2 with a network section appended.
+fn with_network(dir: &std::path::Path, network: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
+    let path = dir.join("net.yaml");
+    std::fs::write(&path, format!("{text}{network}")).expect("write");
+    path
+}
+
+#[test]
+fn the_network_model_is_deterministic_and_hurts_as_it_should() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = with_network(
+        tmp.path(),
+        "network:\n  latency_secs: 0.1\n  jitter_secs: 0.01\n  loss: 0.1\n  burst: {enter: 0.01, leave: 0.3, loss: 0.8}\n  \
+         odom_rate_hz: 50\n  overrides:\n    - {robot: 3, latency_secs: 0.2, clock_offset_secs: 0.05, clock_drift_ppm: 200}\n",
+    );
+    let run = |out: &str, extra: &[&str]| {
+        let mut args = vec!["sim", cfg.to_str().expect("utf8"), "-q", "--out", out];
+        args.extend(extra);
+        let o = convoy(tmp.path(), &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        (
+            std::fs::read(tmp.path().join(out).join("trajectory.csv")).expect("csv"),
+            json(&tmp.path().join(out).join("metrics.json")),
+        )
+    };
+    let (a, ma) = run("a", &[]);
+    let (b, _) = run("b", &[]);
+    assert_eq!(a, b, "the same file and seed give the same bytes");
+    let (c, _) = run("c", &["--seed", "99"]);
+    assert_ne!(a, c, "another seed, another draw of loss and jitter");
+    let plain = tmp.path().join("plain");
+    let o = convoy(
+        tmp.path(),
+        &[
+            "sim",
+            launch_config("example2-sinusoid-velocity-pursuit.yaml").to_str().expect("utf8"),
+            "-q",
+            "--out",
+            plain.to_str().expect("utf8"),
+        ],
+    );
+    assert!(o.status.success());
+    let mp = json(&plain.join("metrics.json"));
+    // 100 ms of delay, loss and bursts (200 ms and a clock 50 ms ahead for
+    // R3) leave errors prediction cannot remove; a perfect network leaves
+    // almost none.
+    let rms = |m: &serde_json::Value, i: usize| m["followers"][i]["spacing_error_rms_m"].as_f64().expect("rms");
+    for i in 0..5 {
+        assert!(rms(&ma, i) > 3.0 * rms(&mp, i), "R{}: {} vs {}", i + 1, rms(&ma, i), rms(&mp, i));
+    }
+}
+
+#[test]
+fn prediction_buys_accuracy_under_latency() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = with_network(tmp.path(), "network: {latency_secs: 0.1}\n");
+    let mut rms = Vec::new();
+    for predict in ["true", "false"] {
+        let out = tmp.path().join(predict);
+        let o = convoy(
+            tmp.path(),
+            &[
+                "sweep",
+                cfg.to_str().expect("utf8"),
+                "-q",
+                "--set",
+                &format!("followers.predict={predict}"),
+                "--out",
+                out.to_str().expect("utf8"),
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("csv");
+        let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+        let row: Vec<&str> = csv.lines().nth(1).expect("row").split(',').collect();
+        let col = header.iter().position(|h| *h == "R1.spacing_error_rms_m").expect("column");
+        rms.push(row[col].parse::<f64>().expect("number"));
+    }
+    // R1 follows the scripted leader, whose motion constant-velocity
+    // prediction extrapolates well: 100 ms of delay costs it a fraction.
+    assert!(rms[0] < 0.2 * rms[1], "R1 with prediction {} m, without {} m", rms[0], rms[1]);
+}
+
+#[test]
+fn sweep_writes_a_row_per_point_and_a_report_and_refuses_bad_keys_first() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = launch_config("example2-sinusoid-velocity-pursuit.yaml");
+    let out = tmp.path().join("sweep");
+    let o = convoy(
+        tmp.path(),
+        &[
+            "sweep",
+            cfg.to_str().expect("utf8"),
+            "--set",
+            "network.latency_secs=0,0.05,0.1",
+            "--set",
+            "followers.law=velocity_pursuit,deviated_pursuit",
+            "--set",
+            "followers.alpha_rad=0.05",
+            "--set",
+            "duration_secs=15",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 6, "a header and a row per point");
+    assert!(lines[0]
+        .starts_with("network.latency_secs,followers.law,followers.alpha_rad,duration_secs,spacing_error_rms_m_max"));
+    assert!(lines[0].contains(",R5.spacing_error_rms_m,"), "every follower's metrics");
+    assert!(lines[1].starts_with("0,velocity_pursuit,0.05,15,") && lines[6].starts_with("0.1,deviated_pursuit,"));
+    let page = std::fs::read_to_string(out.join("index.html")).expect("html");
+    for stem in ["sweep_network_latency_secs", "sweep_followers_law"] {
+        assert!(page.contains(&format!("src=\"{stem}.png\"")), "index.html lacks {stem}");
+        assert!(std::fs::metadata(out.join(format!("{stem}.png"))).expect("png").len() > 10_000);
+    }
+    // A bad key or value is refused, naming the key and its range, and nothing runs.
+    for (set, says) in [
+        ("network.latncy_secs=0,0.1", "unknown field `latncy_secs`"),
+        ("network.loss=0,1.5", "network.loss: 1.5 is out of range; allowed [0, 1]"),
+        ("network.odom_rate_hz=500", "allowed (0, 100] Hz"),
+        ("followers.law=teleport", "unknown variant `teleport`"),
+    ] {
+        let bad = tmp.path().join("bad");
+        let o = convoy(
+            tmp.path(),
+            &["sweep", cfg.to_str().expect("utf8"), "--set", set, "--out", bad.to_str().expect("utf8")],
+        );
+        assert!(!o.status.success(), "{set}");
+        assert!(stderr(&o).contains(says), "{set}: {}", stderr(&o));
+        assert!(!bad.exists(), "{set}: nothing runs before every point is valid");
+    }
+}

@@ -21,22 +21,22 @@ pub(crate) struct Figure {
 /// Series are drawn one pixel wide: plotters' bitmap backend overshoots steep
 /// segments of wider lines.
 const MAX_POINTS: usize = 2_000;
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_ONCE: Once = Once::new();
 
 /// The bitmap backend draws text with this embedded font (DejaVu Sans; see
 /// assets/DejaVuSans.LICENSE), so figures look the same on every machine.
-fn register_font() {
+pub(crate) fn register_font() {
     FONT_ONCE.call_once(|| {
         let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
         let _ = plotters::style::register_font(FONT, FontStyle::Normal, bytes);
     });
 }
 
-type Drawn = std::result::Result<(), String>;
+pub(crate) type Drawn = std::result::Result<(), String>;
 
-trait OrString<T> {
+pub(crate) trait OrString<T> {
     fn s(self) -> std::result::Result<T, String>;
 }
 
@@ -123,12 +123,12 @@ fn thin<T: Copy>(points: &[T]) -> Vec<T> {
     out
 }
 
-fn color(i: usize) -> PaletteColor<Palette99> {
+pub(crate) fn color(i: usize) -> PaletteColor<Palette99> {
     Palette99::pick(i)
 }
 
 /// A range that holds every value, padded, never empty.
-fn span(values: impl Iterator<Item = f64>, pad_frac: f64) -> (f64, f64) {
+pub(crate) fn span(values: impl Iterator<Item = f64>, pad_frac: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -210,7 +210,7 @@ fn plane<DB: DrawingBackend>(
 }
 
 /// The legend, upper right, on a translucent box.
-fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, DB, CT>) -> Drawn {
+pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, DB, CT>) -> Drawn {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -281,7 +281,7 @@ fn time_chart<DB: DrawingBackend>(
 }
 
 /// A tick label with as many decimals as ticks `step` apart need.
-fn tick_label(v: f64, step: f64) -> String {
+pub(crate) fn tick_label(v: f64, step: f64) -> String {
     let decimals = if step > 0.0 { (-step.log10().floor()).clamp(0.0, 9.0) as usize } else { 3 };
     let v = if v.abs() < step * 1e-6 { 0.0 } else { v };
     format!("{v:.decimals$}")
@@ -334,7 +334,7 @@ fn string_stability<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run
         .s()?;
     for (label, c, pts) in [("L2 norm √Σe²", 0usize, l2), ("L∞ norm max|e|", 1, linf)] {
         chart
-            .draw_series(LineSeries::new(pts.clone(), color(c).stroke_width(2)))
+            .draw_series(LineSeries::new(pts.clone(), color(c).stroke_width(1)))
             .s()?
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color(c).stroke_width(3)));

@@ -28,6 +28,7 @@
 
 mod figures;
 mod html;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 
