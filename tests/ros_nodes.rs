@@ -253,3 +253,35 @@ fn a_node_that_dies_ends_the_launch_with_a_failure_unless_respawn_is_asked() {
     assert!(status.success(), "{}", launch.log_text());
     assert!(pids_matching(&cfg).is_empty());
 }
+
+/// The launch file's network model, emulated at each follower's receive side
+/// in a live run, against the same model in the offline simulator: 50 ms of
+/// one-way latency and 10 % loss on Example 2's sinusoid, without prediction
+/// (so the delay shows in full). Each follower's spacing RMS within 20 %, and
+/// far above the perfect network's.
+#[test]
+fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
+    let _serial = serial();
+    let ros = Ros::new(37);
+    let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
+    let text = text.replace("  law: velocity_pursuit\n", "  law: velocity_pursuit\n  predict: false\n");
+    assert!(text.contains("predict: false"));
+    let cfg = ros.write("net.yaml", &format!("{text}network: {{latency_secs: 0.05, loss: 0.1}}\n"));
+    let cfg = cfg.to_str().expect("utf8");
+    let live = ros.path("live");
+    let mut launch = ros.convoy("launch", &["launch", cfg, "--duration", "30", "--out", live.to_str().expect("utf8")]);
+    let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
+    assert!(status.success(), "{}", launch.log_text());
+    assert!(launch.log_text().contains("emulating the launch file's network"), "{}", launch.log_text());
+    let sim = ros.path("sim");
+    let out =
+        common::convoy(ros.dir.path(), &["sim", cfg, "--duration", "30", "-q", "--out", sim.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let (live, sim) = (metrics(&live), metrics(&sim));
+    for (l, s) in live["followers"].as_array().expect("followers").iter().zip(sim["followers"].as_array().expect("f")) {
+        let (a, b) = (f(l, "spacing_error_rms_m"), f(s, "spacing_error_rms_m"));
+        eprintln!("R{}: live {a:.6} m, offline {b:.6} m", l["robot"]);
+        assert!((a - b).abs() <= 0.2 * b, "R{}: spacing RMS live {a} vs offline {b}", l["robot"]);
+        assert!(b > 1e-3, "R{}: the delay shows ({b} m)", l["robot"]);
+    }
+}
