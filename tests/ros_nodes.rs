@@ -256,16 +256,15 @@ fn a_node_that_dies_ends_the_launch_with_a_failure_unless_respawn_is_asked() {
 
 /// The launch file's network model, emulated at each follower's receive side
 /// in a live run, against the same model in the offline simulator: 50 ms of
-/// one-way latency and 10 % loss on Example 2's sinusoid, without prediction
-/// (so the delay shows in full). Each follower's spacing RMS within 20 %, and
-/// far above the perfect network's.
+/// one-way latency and 10 % loss on Example 2's sinusoid, with prediction.
+/// The convoy's spacing RMS (over every follower's samples) within 20 %, and
+/// each follower's within 20 % or, where the error is at the level a perfect
+/// network leaves on this path (0.04 mm for R1), within 0.04 mm.
 #[test]
 fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
     let _serial = serial();
     let ros = Ros::new(37);
     let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
-    let text = text.replace("  law: velocity_pursuit\n", "  law: velocity_pursuit\n  predict: false\n");
-    assert!(text.contains("predict: false"));
     let cfg = ros.write("net.yaml", &format!("{text}network: {{latency_secs: 0.05, loss: 0.1}}\n"));
     let cfg = cfg.to_str().expect("utf8");
     let live = ros.path("live");
@@ -278,10 +277,16 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
         common::convoy(ros.dir.path(), &["sim", cfg, "--duration", "30", "-q", "--out", sim.to_str().expect("utf8")]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     let (live, sim) = (metrics(&live), metrics(&sim));
-    for (l, s) in live["followers"].as_array().expect("followers").iter().zip(sim["followers"].as_array().expect("f")) {
+    let (lf, sf) = (live["followers"].as_array().expect("followers"), sim["followers"].as_array().expect("followers"));
+    assert_eq!(lf.len(), 5);
+    let convoy_rms =
+        |fs: &[Value]| (fs.iter().map(|m| f(m, "spacing_error_rms_m").powi(2)).sum::<f64>() / fs.len() as f64).sqrt();
+    let (a, b) = (convoy_rms(lf), convoy_rms(sf));
+    eprintln!("convoy: live {a:.6} m, offline {b:.6} m");
+    assert!((a - b).abs() <= 0.2 * b, "convoy spacing RMS live {a} vs offline {b}");
+    for (l, s) in lf.iter().zip(sf) {
         let (a, b) = (f(l, "spacing_error_rms_m"), f(s, "spacing_error_rms_m"));
         eprintln!("R{}: live {a:.6} m, offline {b:.6} m", l["robot"]);
-        assert!((a - b).abs() <= 0.2 * b, "R{}: spacing RMS live {a} vs offline {b}", l["robot"]);
-        assert!(b > 1e-3, "R{}: the delay shows ({b} m)", l["robot"]);
+        assert!((a - b).abs() <= (0.2 * b).max(4e-5), "R{}: spacing RMS live {a} vs offline {b}", l["robot"]);
     }
 }

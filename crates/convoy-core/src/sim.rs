@@ -3,14 +3,19 @@
 //! the [`Plant`], the very cores the ROS nodes run, joined by a simulated
 //! network.
 //!
-//! Each step at time t: every follower's own odometry at t is sent; the
-//! leader applies its script's command; then, robot by robot, the follower
-//! takes what its network delivered by t (its leader's odometry at t, which
-//! carries the command its leader applies from t, and its own), computes,
+//! Each step at time t: the leader applies its script's command; then, robot
+//! by robot, the follower takes its leader's odometry and its own, computes,
 //! and the plant applies the command through the robot's limits. Last, the
-//! plant integrates every robot exactly to t + dt. On a perfect network this
-//! is the order in which the ROS plant publishes odometry and the followers
-//! answer, with no delay.
+//! plant integrates every robot exactly to t + dt.
+//!
+//! On a perfect network (no `network` in [`SimOptions`]) a follower gets its
+//! leader's state at t with the command its leader applies from t: the
+//! simulator's idealisation, kept so that its output stays as it always was.
+//! Through a network, odometry is what the ROS plant publishes: every
+//! robot's state at t with the velocity it applied up to t, sent at the start
+//! of the step; each follower takes what its links delivered by t (at the
+//! same instant, its leader's sample before its own) and computes on each of
+//! its own samples, and its command reaches the plant at once.
 
 use crate::error::Result;
 use crate::follower::{FollowerOutput, FollowerParams};
@@ -358,13 +363,13 @@ impl Simulation {
         self.outputs.iter_mut().for_each(|o| *o = None);
         self.commands.iter_mut().for_each(|c| *c = None);
         if let Some(net) = &mut self.network {
+            // Through a network, odometry is what the plant node publishes:
+            // every robot's pose at t with the velocity it applied up to t.
+            let robots = self.plant.robots();
+            let state = |r: &crate::plant::PlantRobot| OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
             for (k, inbound) in net.iter_mut().enumerate() {
-                let r = &self.plant.robots()[k + 1];
-                inbound.send(
-                    LinkKind::Own,
-                    OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied },
-                    &mut self.seq,
-                );
+                inbound.send(LinkKind::Leader, state(&robots[k]), &mut self.seq);
+                inbound.send(LinkKind::Own, state(&robots[k + 1]), &mut self.seq);
             }
         }
         let leader_cmd = self.spec.leader.command_over(t, dt);
@@ -373,11 +378,11 @@ impl Simulation {
         let _ = self.plant.command(0, leader_cmd, now);
         self.samples[0] = self.plant.apply(0, now).0;
         for i in 1..self.samples.len() {
-            let leader = &self.samples[i - 1];
-            let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
             let lp = &mut self.loops[i - 1];
             match &mut self.network {
                 None => {
+                    let leader = &self.samples[i - 1];
+                    let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
                     if let Some(e) = lp.on_leader(sent, now) {
                         self.events.push((i, e));
                     }
@@ -395,7 +400,6 @@ impl Simulation {
                 }
                 Some(net) => {
                     let inbound = &mut net[i - 1];
-                    inbound.send(LinkKind::Leader, sent, &mut self.seq);
                     while inbound.queue.peek().is_some_and(|Reverse(m)| m.arrival_nanos <= now) {
                         let Some(Reverse(m)) = inbound.queue.pop() else { break };
                         let local = inbound.clock.local_nanos(m.arrival_nanos);

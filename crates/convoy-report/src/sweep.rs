@@ -120,6 +120,9 @@ fn positions(axis: &Axis) -> (Vec<f64>, bool) {
     }
 }
 
+/// One line of a sweep chart: the other axes' value indices and its points.
+type Line = (Vec<usize>, Vec<(f64, f64)>);
+
 fn chart<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     axes: &[Axis],
@@ -129,7 +132,7 @@ fn chart<DB: DrawingBackend>(
 ) -> Drawn {
     let (xs, numeric) = positions(&axes[a]);
     // One line per setting of the other axes.
-    let mut lines: Vec<(Vec<usize>, Vec<(f64, f64)>)> = Vec::new();
+    let mut lines: Vec<Line> = Vec::new();
     for p in points {
         let others: Vec<usize> = p.indices.iter().enumerate().filter(|(k, _)| *k != a).map(|(_, v)| *v).collect();
         let Some(y) = summary(&p.metrics)[column].filter(|y| y.is_finite()) else { continue };
