@@ -243,6 +243,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     futures::pin_mut!(shutdown);
 
     // Feeds one delivered sample to the loop and publishes the command due.
+    let mut events = Vec::new();
     let mut deliver = |control: &mut FollowerLoop, leader: bool, sample: OdomSample, now: i64| {
         if leader {
             if let Some(e) = control.on_leader(sample, now) {
@@ -259,10 +260,11 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 control.set_params(p, loop_settings(&s));
             }
         }
-        match control.on_own(sample, now) {
-            Err(e) => log_event(&e),
-            Ok(cycle) => {
-                cycle.events.iter().for_each(log_event);
+        let cycle = control.on_own(sample, now, &mut events);
+        events.drain(..).for_each(|e| log_event(&e));
+        match cycle {
+            None => {}
+            Some(cycle) => {
                 let twist = Twist::from_command(cycle.command);
                 let _ = cmd_pub.publish(twist);
                 if let Some(p) = &stamped_pub {

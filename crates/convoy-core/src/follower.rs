@@ -57,7 +57,9 @@ pub struct Follower {
     params: FollowerParams,
     guidance: Guidance,
     noise: NoiseSource,
-    filter: Option<LeaderFilter>,
+    // Boxed: most followers have none, and the filter is as large as the rest
+    // of the follower, which matters to a convoy of thousands in cache.
+    filter: Option<Box<LeaderFilter>>,
 }
 
 impl Follower {
@@ -67,7 +69,7 @@ impl Follower {
             params,
             guidance: Guidance::new(params.law),
             noise: NoiseSource::new(params.noise, seed),
-            filter: params.filter.map(LeaderFilter::new),
+            filter: params.filter.map(|f| Box::new(LeaderFilter::new(f))),
         }
     }
 
@@ -84,7 +86,7 @@ impl Follower {
         match (params.filter, &mut self.filter) {
             (None, _) => self.filter = None,
             (Some(f), Some(existing)) => existing.set_params(f),
-            (Some(f), None) => self.filter = Some(LeaderFilter::new(f)),
+            (Some(f), None) => self.filter = Some(Box::new(LeaderFilter::new(f))),
         }
         self.params = params;
     }
@@ -103,7 +105,7 @@ impl Follower {
     pub fn command(&mut self, own: &Pose, leader: &LeaderObservation, dt_secs: f64) -> Result<FollowerOutput> {
         let true_relative = Relative::between(own, &leader.pose);
         if self.params.noise.is_none() && self.filter.is_none() {
-            let law = self.guidance.command(own, leader, None)?;
+            let law = self.guidance.command_from(leader, true_relative)?;
             return Ok(FollowerOutput { law, true_relative, los_noise_rad: 0.0 });
         }
         let reading = self.noise.read(true_relative.los_rad, leader.v_mps, leader.pose.theta_rad);

@@ -153,18 +153,6 @@ pub enum LoopState {
     LawRefused,
 }
 
-/// One cycle: the command to publish, what the controller computed (absent
-/// when it commanded zero for staleness or refusal), and news for the log.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Cycle {
-    /// The command to publish on cmd_vel.
-    pub command: Command,
-    /// The controller's output, when the law ran.
-    pub output: Option<FollowerOutput>,
-    /// What changed, if anything.
-    pub events: Vec<Event>,
-}
-
 #[derive(Debug, Clone, Copy)]
 struct Track {
     sample: OdomSample,
@@ -179,8 +167,24 @@ pub struct FollowerLoop {
     leader: Option<Track>,
     own: Option<Track>,
     last_cycle_nanos: Option<i64>,
+    stale_timeout_nanos: i64,
     state: LoopState,
     rejections: Rejections,
+}
+
+/// One cycle's result: the command to publish, and what the controller
+/// computed (`None` when the cycle commanded zero: no leader yet, stale, a
+/// refusing law).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cycle {
+    /// The command to publish on cmd_vel.
+    pub command: Command,
+    /// The controller's output, when the law ran.
+    pub output: Option<FollowerOutput>,
+}
+
+fn timeout_nanos(settings: &LoopSettings) -> i64 {
+    (settings.stale_timeout_secs * 1e9).round() as i64
 }
 
 fn secs(nanos: i64) -> f64 {
@@ -198,6 +202,7 @@ impl FollowerLoop {
             leader: None,
             own: None,
             last_cycle_nanos: None,
+            stale_timeout_nanos: timeout_nanos(&settings),
             state: LoopState::Waiting,
             rejections: Rejections::default(),
         }
@@ -227,6 +232,7 @@ impl FollowerLoop {
     /// cycle.
     pub fn set_params(&mut self, params: FollowerParams, settings: LoopSettings) {
         self.follower.set_params(params);
+        self.stale_timeout_nanos = timeout_nanos(&settings);
         self.settings = settings;
     }
 
@@ -253,29 +259,31 @@ impl FollowerLoop {
     }
 
     /// Takes an own sample received at `received_nanos` (own clock) and runs
-    /// one cycle at that instant; `None` when the sample was rejected (the
-    /// event says why) and no command is due.
-    pub fn on_own(&mut self, sample: OdomSample, received_nanos: i64) -> Result<Cycle, Event> {
+    /// one cycle at that instant: the command to publish and what the law
+    /// computed, or `None` when the sample was rejected and no command is
+    /// due. What changed (a rejection, staleness, a refusing law) is pushed
+    /// onto `events`.
+    pub fn on_own(&mut self, sample: OdomSample, received_nanos: i64, events: &mut Vec<Event>) -> Option<Cycle> {
         if let Some(e) = self.accept(Source::Own, sample, received_nanos) {
-            return Err(e);
+            events.push(e);
+            return None;
         }
-        Ok(self.cycle(received_nanos))
+        Some(self.cycle(received_nanos, events))
     }
 
-    fn cycle(&mut self, now_nanos: i64) -> Cycle {
-        let mut events = Vec::new();
-        let timeout_secs = self.settings.stale_timeout_secs;
+    fn cycle(&mut self, now_nanos: i64, events: &mut Vec<Event>) -> Cycle {
+        const ZERO: Cycle = Cycle { command: Command::STOP, output: None };
         let (Some(own), Some(leader)) = (self.own, self.leader) else {
-            return Cycle { command: Command::STOP, output: None, events };
+            return ZERO;
         };
-        if secs(now_nanos - leader.received_nanos) > timeout_secs {
+        if now_nanos - leader.received_nanos > self.stale_timeout_nanos {
             if self.state != LoopState::Stale && self.state != LoopState::Waiting {
-                events.push(Event::Stale { timeout_secs });
+                events.push(Event::Stale { timeout_secs: self.settings.stale_timeout_secs });
             }
             if self.state != LoopState::Waiting {
                 self.state = LoopState::Stale;
             }
-            return Cycle { command: Command::STOP, output: None, events };
+            return ZERO;
         }
         match self.state {
             LoopState::Waiting => events.push(Event::Following { first: true }),
@@ -305,14 +313,14 @@ impl FollowerLoop {
                     events.push(Event::LawResumed);
                 }
                 self.state = LoopState::Following;
-                Cycle { command: out.law.command, output: Some(out), events }
+                Cycle { command: out.law.command, output: Some(out) }
             }
             Err(e) => {
                 if !refused_before {
                     events.push(Event::LawRefused(e));
                 }
                 self.state = LoopState::LawRefused;
-                Cycle { command: Command::STOP, output: None, events }
+                ZERO
             }
         }
     }
@@ -343,6 +351,13 @@ mod tests {
         OdomSample { stamp_nanos: stamp_ms * 1_000_000, pose: Pose::new(x_m, 0.0, 0.0), twist: Command::new(1.0, 0.0) }
     }
 
+    /// One cycle: the command (`None`: rejected) and the events it reported.
+    fn cycle(l: &mut FollowerLoop, s: OdomSample, at: i64) -> (Option<Command>, Vec<Event>) {
+        let mut events = Vec::new();
+        let c = l.on_own(s, at, &mut events);
+        (c.map(|c| c.command), events)
+    }
+
     const MS: i64 = 1_000_000;
 
     #[test]
@@ -351,20 +366,20 @@ mod tests {
         // Own clock 1000 s ahead of the plant's: staleness never compares the two.
         let off = 1_000_000 * MS;
         assert!(l.on_leader(sample(0, 0.5), off).is_none());
-        let c = l.on_own(sample(0, 0.0), off).expect("accepted");
-        assert_eq!(c.events, vec![Event::Following { first: true }]);
-        assert!(c.command.v_mps > 0.0);
+        let (c, e) = cycle(&mut l, sample(0, 0.0), off);
+        assert_eq!(e, vec![Event::Following { first: true }]);
+        assert!(c.expect("accepted").v_mps > 0.0);
         // No leader sample for 301 ms of own time: stale, zero, said once.
-        let c = l.on_own(sample(301, 0.3), off + 301 * MS).expect("accepted");
-        assert_eq!(c.command, Command::STOP);
-        assert_eq!(c.events, vec![Event::Stale { timeout_secs: 0.3 }]);
-        let c = l.on_own(sample(311, 0.3), off + 311 * MS).expect("accepted");
-        assert!(c.events.is_empty());
+        let (c, e) = cycle(&mut l, sample(301, 0.3), off + 301 * MS);
+        assert_eq!(c, Some(Command::STOP));
+        assert_eq!(e, vec![Event::Stale { timeout_secs: 0.3 }]);
+        let (_, e) = cycle(&mut l, sample(311, 0.3), off + 311 * MS);
+        assert!(e.is_empty());
         assert_eq!(l.state(), LoopState::Stale);
         l.on_leader(sample(320, 0.9), off + 320 * MS);
-        let c = l.on_own(sample(321, 0.4), off + 321 * MS).expect("accepted");
-        assert_eq!(c.events, vec![Event::Following { first: false }]);
-        assert!(c.command.v_mps > 0.0);
+        let (c, e) = cycle(&mut l, sample(321, 0.4), off + 321 * MS);
+        assert_eq!(e, vec![Event::Following { first: false }]);
+        assert!(c.expect("accepted").v_mps > 0.0);
     }
 
     #[test]
@@ -373,13 +388,14 @@ mod tests {
         l.on_leader(sample(10, 0.5), 10 * MS);
         let e = l.on_leader(sample(5, 0.5), 11 * MS);
         assert_eq!(e, Some(Event::Rejected { source: Source::Leader, why: Rejection::Backwards, count: 1 }));
-        let e = l.on_own(sample(10, f64::NAN), 12 * MS);
-        assert_eq!(e, Err(Event::Rejected { source: Source::Own, why: Rejection::NonFinite, count: 1 }));
+        let (c, e) = cycle(&mut l, sample(10, f64::NAN), 12 * MS);
+        assert_eq!(c, None);
+        assert_eq!(e, vec![Event::Rejected { source: Source::Own, why: Rejection::NonFinite, count: 1 }]);
         assert_eq!(l.rejections().leader_backwards, 1);
         assert_eq!(l.rejections().own_non_finite, 1);
         // The NaN never reached the state: the next cycle is finite.
-        let c = l.on_own(sample(10, 0.0), 12 * MS).expect("accepted");
-        assert!(c.command.is_finite());
+        let (c, _) = cycle(&mut l, sample(10, 0.0), 12 * MS);
+        assert!(c.expect("accepted").is_finite());
     }
 
     #[test]
@@ -392,8 +408,8 @@ mod tests {
             l.on_leader(OdomSample { twist: Command::new(1.0, 0.0), ..sample(0, 0.5) }, 50 * MS);
         }
         let own = OdomSample { twist: Command::STOP, ..sample(0, 0.0) };
-        let c_on = on.on_own(own, 50 * MS).expect("accepted");
-        let c_off = off.on_own(own, 50 * MS).expect("accepted");
+        let c_on = on.on_own(own, 50 * MS, &mut Vec::new()).expect("accepted");
+        let c_off = off.on_own(own, 50 * MS, &mut Vec::new()).expect("accepted");
         // Predicted, the leader is 0.55 m ahead (spacing error +0.05 m): faster.
         assert!(c_on.command.v_mps > c_off.command.v_mps + 0.04, "{c_on:?} {c_off:?}");
         let rel = c_on.output.expect("ran").true_relative;
@@ -405,19 +421,19 @@ mod tests {
         let law = LawParams::new(Law::ProportionalNavigation { k: 1.1 }, 0.5, Gains::DEFAULT).expect("valid");
         let mut l = FollowerLoop::new(FollowerParams::new(law), LoopSettings::new(100.0), 0);
         l.on_leader(sample(0, 0.5), 0);
-        l.on_own(sample(0, 0.0), 0).expect("accepted");
+        cycle(&mut l, sample(0, 0.0), 0).0.expect("accepted");
         // The line of sight turns by almost 180°: M(σ − σ₀) = 0.1 · 3.14 passes PN's 10° limit.
         let turned = OdomSample { pose: Pose::new(-0.5, 0.001, 0.0), ..sample(10, 0.0) };
         l.on_leader(turned, 10 * MS);
-        let c = l.on_own(sample(10, 0.0), 10 * MS).expect("accepted");
-        assert!(matches!(c.events.as_slice(), [Event::LawRefused(CoreError::PnDeviationExceeded { .. })]));
-        assert_eq!(c.command, Command::STOP);
-        let c = l.on_own(sample(20, 0.0), 20 * MS).expect("accepted");
-        assert!(c.events.is_empty() && c.command == Command::STOP);
+        let (c, e) = cycle(&mut l, sample(10, 0.0), 10 * MS);
+        assert!(matches!(e.as_slice(), [Event::LawRefused(CoreError::PnDeviationExceeded { .. })]));
+        assert_eq!(c, Some(Command::STOP));
+        let (c, e) = cycle(&mut l, sample(20, 0.0), 20 * MS);
+        assert!(e.is_empty() && c == Some(Command::STOP));
         let vp = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
         l.set_params(FollowerParams::new(vp), *l.settings());
-        let c = l.on_own(sample(30, 0.0), 30 * MS).expect("accepted");
-        assert!(c.output.is_some());
-        assert_eq!(c.events, vec![Event::LawResumed]);
+        let mut e = Vec::new();
+        assert!(l.on_own(sample(30, 0.0), 30 * MS, &mut e).expect("accepted").output.is_some());
+        assert_eq!(e, vec![Event::LawResumed]);
     }
 }

@@ -258,7 +258,6 @@ impl Guidance {
         leader: &LeaderObservation,
         measured_los_rad: Option<f64>,
     ) -> Result<LawOutput> {
-        let p = self.params;
         let mut rel = Relative::between(own, &leader.pose);
         if let Some(los) = measured_los_rad {
             if !los.is_finite() {
@@ -266,6 +265,14 @@ impl Guidance {
             }
             rel = rel.with_los(own, leader.pose.theta_rad, los);
         }
+        self.command_from(leader, rel)
+    }
+
+    /// [`Guidance::command`] with the geometry already computed: `rel` must be
+    /// [`Relative::between`] the follower and `leader.pose` (a caller that needs it
+    /// anyway saves computing it twice).
+    pub fn command_from(&mut self, leader: &LeaderObservation, rel: Relative) -> Result<LawOutput> {
+        let p = self.params;
         // Also refuses a NaN range.
         if rel.range_m.is_nan() || rel.range_m < MIN_RANGE_M {
             return Err(CoreError::RangeTooSmall { range_m: rel.range_m, min_m: MIN_RANGE_M });

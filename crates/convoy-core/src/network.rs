@@ -171,21 +171,27 @@ impl Link {
             }
             self.next_nanos = Some(next + period);
         }
-        // A fixed number of draws per sample, whichever branches are taken,
-        // so one setting's change does not reshuffle every later draw.
-        let (u_loss, u_state, u_burst) = (self.rng.uniform(), self.rng.uniform(), self.rng.uniform());
-        let z = match p.jitter {
-            Jitter::Normal => self.rng.standard_normal(),
-            Jitter::Uniform => 2.0 * self.rng.uniform() - 1.0,
-        };
+        // The draws per sample depend on the link's settings only, never on
+        // which branch a draw took, so a change of loss does not reshuffle
+        // the jitter of every later sample.
+        let lost_random = p.loss > 0.0 && self.rng.uniform() < p.loss;
         let lost_burst = match p.burst {
             None => false,
             Some(b) => {
+                let (u_state, u_loss) = (self.rng.uniform(), self.rng.uniform());
                 self.bad = if self.bad { u_state >= b.leave } else { u_state < b.enter };
-                self.bad && u_burst < b.loss
+                self.bad && u_loss < b.loss
             }
         };
-        if u_loss < p.loss || lost_burst {
+        let z = if p.jitter_secs > 0.0 {
+            match p.jitter {
+                Jitter::Normal => self.rng.standard_normal(),
+                Jitter::Uniform => 2.0 * self.rng.uniform() - 1.0,
+            }
+        } else {
+            0.0
+        };
+        if lost_random || lost_burst {
             self.lost += 1;
             return None;
         }

@@ -18,7 +18,7 @@
 //! its own samples, and its command reaches the plant at once.
 
 use crate::error::Result;
-use crate::follower::{FollowerOutput, FollowerParams};
+use crate::follower::FollowerParams;
 use crate::follower_loop::{Event, FollowerLoop, LoopSettings, OdomSample, DEFAULT_STALE_TIMEOUT_SECS};
 use crate::law::Law;
 use crate::metrics::{MetricsConfig, RobotSample};
@@ -206,9 +206,9 @@ pub struct Simulation {
     network: Option<Vec<Inbound>>,
     seq: u64,
     samples: Vec<RobotSample>,
-    outputs: Vec<Option<FollowerOutput>>,
     commands: Vec<Option<Command>>,
     events: Vec<(usize, Event)>,
+    scratch: Vec<Event>,
 }
 
 impl Simulation {
@@ -272,9 +272,9 @@ impl Simulation {
             network,
             seq: 0,
             samples: vec![RobotSample::default(); n],
-            outputs: vec![None; n],
             commands: vec![None; n],
             events: Vec::new(),
+            scratch: Vec::new(),
             spec,
         })
     }
@@ -320,13 +320,6 @@ impl Simulation {
         &self.samples
     }
 
-    /// What each follower's controller computed on the last step (index 0,
-    /// the leader, is always `None`; so is a follower that did not compute,
-    /// or commanded zero for staleness or a refusing law).
-    pub fn outputs(&self) -> &[Option<FollowerOutput>] {
-        &self.outputs
-    }
-
     /// The commands published on the last step: the leader's script, and
     /// each follower's last command if it ran a cycle.
     pub fn commands(&self) -> &[Option<Command>] {
@@ -360,7 +353,6 @@ impl Simulation {
         let now = self.now_nanos();
         let dt = self.dt_secs;
         self.events.clear();
-        self.outputs.iter_mut().for_each(|o| *o = None);
         self.commands.iter_mut().for_each(|c| *c = None);
         if let Some(net) = &mut self.network {
             // Through a network, odometry is what the plant node publishes:
@@ -384,18 +376,13 @@ impl Simulation {
                     let leader = &self.samples[i - 1];
                     let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
                     if let Some(e) = lp.on_leader(sent, now) {
-                        self.events.push((i, e));
+                        self.scratch.push(e);
                     }
                     let r = &self.plant.robots()[i];
                     let own = OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
-                    match lp.on_own(own, now) {
-                        Ok(cycle) => {
-                            self.outputs[i] = cycle.output;
-                            self.commands[i] = Some(cycle.command);
-                            self.events.extend(cycle.events.into_iter().map(|e| (i, e)));
-                            let _ = self.plant.command(i, cycle.command, now);
-                        }
-                        Err(e) => self.events.push((i, e)),
+                    if let Some(cycle) = lp.on_own(own, now, &mut self.scratch) {
+                        self.commands[i] = Some(cycle.command);
+                        let _ = self.plant.command(i, cycle.command, now);
                     }
                 }
                 Some(net) => {
@@ -406,22 +393,22 @@ impl Simulation {
                         match m.kind {
                             LinkKind::Leader => {
                                 if let Some(e) = lp.on_leader(m.sample, local) {
-                                    self.events.push((i, e));
+                                    self.scratch.push(e);
                                 }
                             }
-                            LinkKind::Own => match lp.on_own(m.sample, local) {
-                                Ok(cycle) => {
-                                    self.outputs[i] = cycle.output;
+                            LinkKind::Own => {
+                                if let Some(cycle) = lp.on_own(m.sample, local, &mut self.scratch) {
                                     self.commands[i] = Some(cycle.command);
-                                    self.events.extend(cycle.events.into_iter().map(|e| (i, e)));
                                     // cmd_vel reaches the plant at once.
                                     let _ = self.plant.command(i, cycle.command, m.arrival_nanos);
                                 }
-                                Err(e) => self.events.push((i, e)),
-                            },
+                            }
                         }
                     }
                 }
+            }
+            if !self.scratch.is_empty() {
+                self.events.extend(self.scratch.drain(..).map(|e| (i, e)));
             }
             self.samples[i] = self.plant.apply(i, now).0;
         }

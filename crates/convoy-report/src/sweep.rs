@@ -159,7 +159,9 @@ fn chart<DB: DrawingBackend>(
     let values = axes[a].values.clone();
     let x_fmt = move |v: &f64| {
         if numeric {
-            format!("{v}")
+            // Shortest of up to four decimals: 0.15, not 0.15000000000000002.
+            let t = format!("{v:.4}");
+            t.trim_end_matches('0').trim_end_matches('.').to_owned()
         } else {
             values.get(v.round() as usize).filter(|_| (v - v.round()).abs() < 1e-6).cloned().unwrap_or_default()
         }
@@ -171,11 +173,13 @@ fn chart<DB: DrawingBackend>(
     }
     mesh.draw().s()?;
     for (n, (others, pts)) in lines.iter().enumerate() {
+        // Keys with one value are the same on every line: only the others name it.
         let name: Vec<String> = axes
             .iter()
             .enumerate()
             .filter(|(k, _)| *k != a)
             .zip(others)
+            .filter(|((_, ax), _)| ax.values.len() > 1)
             .map(|((_, ax), v)| format!("{}={}", ax.key.rsplit('.').next().unwrap_or(&ax.key), ax.values[*v]))
             .collect();
         let name = if name.is_empty() { "run".to_owned() } else { name.join(" ") };
@@ -186,7 +190,8 @@ fn chart<DB: DrawingBackend>(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color(n).stroke_width(3)));
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, color(n).filled()))).s()?;
     }
-    crate::figures::legend(&mut chart)
+    // The metrics mostly grow with the swept value: the upper left is emptiest.
+    crate::figures::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)
 }
 
 fn escape(s: &str) -> String {
