@@ -22,10 +22,11 @@ pub struct PlantArgs {
     #[arg(long)]
     pub config: PathBuf,
     /// A robot whose last cmd_vel is older than this stops, seconds. The
-    /// default is the followers' staleness timeout, so that a robot whose
+    /// default is the followers' staleness timeout (the launch file's
+    /// `followers.stale_timeout_secs`, 0.3 s unless set), so that a robot whose
     /// follower is cut off stops as soon as one whose leader went quiet.
-    #[arg(long, default_value_t = convoy_ros::params::DEFAULT_STALE_TIMEOUT_SECS)]
-    pub cmd_timeout: f64,
+    #[arg(long)]
+    pub cmd_timeout: Option<f64>,
     /// Run on simulated time: stamp odometry with the plant's own time from 0
     /// and publish it on /clock.
     #[arg(long)]
@@ -79,18 +80,18 @@ impl Published {
 }
 
 pub async fn run(args: PlantArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.cmd_timeout.is_finite() && args.cmd_timeout > 0.0,
-        "--cmd-timeout: {} is out of range; allowed a positive number of seconds",
-        args.cmd_timeout
-    );
     let cfg = LaunchConfig::load(&args.config)?;
+    let cmd_timeout = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
+    anyhow::ensure!(
+        cmd_timeout.is_finite() && cmd_timeout > 0.0,
+        "--cmd-timeout: {cmd_timeout} is out of range; allowed a positive number of seconds"
+    );
     let n = cfg.robots();
     let dt = 1.0 / cfg.rate_hz;
     let initial = initial_line(&cfg.initial, cfg.spacing_m, n);
     let limits: Vec<Limits> =
         std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let mut plant = Plant::new(initial, &limits, cfg.rate_hz, args.cmd_timeout)?;
+    let mut plant = Plant::new(initial, &limits, cfg.rate_hz, cmd_timeout)?;
     // The command timeout runs on this process's monotonic clock.
     let epoch = Instant::now();
     let mono_nanos = || epoch.elapsed().as_nanos() as i64;
@@ -133,7 +134,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     info!(
         "{n} robots at {} Hz, cmd_vel timeout {} s, {} time",
         cfg.rate_hz,
-        args.cmd_timeout,
+        cmd_timeout,
         if args.sim_time { "simulated" } else { "wall-clock" }
     );
     let mut cmds = futures::stream::select_all(
@@ -161,7 +162,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
                 plant.tick(mono_nanos(), |i, r, event| {
                     match event {
-                        Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {} s; stopping it", args.cmd_timeout),
+                        Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
                         Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
                         None => {}
                     }

@@ -157,7 +157,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
     }
 
     let stale_timeout_secs = match f.stale_timeout_secs {
-        Some(t) => c.range("followers.stale_timeout_secs", t, 0.0, 60.0, true, "(0, 60] s")?,
+        Some(t) => c.range("followers.stale_timeout_secs", t, 0.0, 10.0, true, "(0, 10] s")?,
         None => DEFAULT_STALE_TIMEOUT_SECS,
     };
     let network = match &raw.network {

@@ -80,7 +80,7 @@ pub struct FollowerSettings {
     pub noise_speed_std_mps: f64,
     /// Leader heading noise, radians.
     pub noise_heading_std_rad: f64,
-    /// Leader odometry older than this is stale, seconds.
+    /// A leader whose odometry has not arrived for this long is stale, seconds.
     pub stale_timeout_secs: f64,
     /// The robot's limits (applied by the plant; not a parameter here).
     pub limits: Limits,
