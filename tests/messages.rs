@@ -100,3 +100,37 @@ fn rust_types_mirror_the_definitions_field_by_field() {
     assert_eq!(srv.trim(), "---");
     assert_eq!(rust_fields(msg::EmptyRequest::default()), vec!["structure_needs_at_least_one_member"]);
 }
+
+/// The RIHS01 type hashes convoy writes into bags (rosbag2's
+/// `type_description_hash`) equal, digit for digit, the hashes the installed
+/// interfaces of both distros ship in `share/<pkg>/msg/<Type>.json`.
+#[test]
+fn type_hashes_equal_the_installed_interfaces_of_both_distros() {
+    for distro in DISTROS {
+        let share = venv_python(distro).parent().and_then(Path::parent).expect("venv").join("share");
+        let mut checked = 0;
+        for name in convoy_bag::msgdef::known_types() {
+            let canonical = convoy_bag::msgdef::canonical_type_name(name);
+            let json = share.join(format!("{canonical}.json"));
+            if !json.exists() {
+                // Services ship no .msg JSON; they are not message types in a bag.
+                assert!(canonical.contains("/srv/"), "{distro}: {} is missing", json.display());
+                continue;
+            }
+            let doc: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
+            let theirs = doc["type_hashes"]
+                .as_array()
+                .expect("type_hashes")
+                .iter()
+                .find(|h| h["type_name"] == canonical.as_str())
+                .and_then(|h| h["hash_string"].as_str())
+                .unwrap_or_else(|| panic!("{distro}: {} has no hash of {canonical}", json.display()))
+                .to_owned();
+            let ours = convoy_bag::msgdef::type_hash(name).expect("hash");
+            assert_eq!(ours, theirs, "{distro}: {canonical}");
+            checked += 1;
+        }
+        assert!(checked >= 12, "{distro}: only {checked} types checked");
+    }
+}

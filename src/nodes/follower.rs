@@ -86,7 +86,8 @@ struct Emulation {
     leader: Link,
     own: Link,
     clock: ClockParams,
-    start_nanos: i64,
+    /// The instant the emulated clock's drift counts from: the first sample's arrival.
+    start_nanos: Option<i64>,
     held: BinaryHeap<Reverse<(tokio::time::Instant, u64, bool, OdomKey)>>,
     seq: u64,
 }
@@ -112,8 +113,10 @@ impl Ord for OdomKey {
 }
 
 impl Emulation {
-    fn local_nanos(&self, wall_nanos: i64) -> i64 {
-        self.start_nanos + self.clock.local_nanos(wall_nanos - self.start_nanos)
+    /// This follower's emulated clock at `now_nanos` of its real one (wall or /clock).
+    fn local_nanos(&mut self, now_nanos: i64) -> i64 {
+        let start = *self.start_nanos.get_or_insert(now_nanos);
+        start + self.clock.local_nanos(now_nanos - start)
     }
 
     /// Holds a received sample for its emulated delay; false when it is lost.
@@ -128,6 +131,16 @@ impl Emulation {
 
     fn next_due(&self) -> Option<tokio::time::Instant> {
         self.held.peek().map(|Reverse((at, ..))| *at)
+    }
+}
+
+/// "Now" for a sample just received or released: the node's clock, or on
+/// simulated time (`sim_clock` given) the last /clock, the sample's own stamp
+/// before the first.
+fn receive_nanos(sim_clock: Option<Option<i64>>, sample: &OdomSample, node: &ros2_client::Node) -> i64 {
+    match sim_clock {
+        Some(clock) => clock.unwrap_or(sample.stamp_nanos),
+        None => now_nanos(node),
     }
 }
 
@@ -229,7 +242,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             leader: Link::new(link, seed, i, LinkKind::Leader),
             own: Link::new(link, seed, i, LinkKind::Own),
             clock,
-            start_nanos: now_nanos(&ros.node),
+            start_nanos: None,
             held: BinaryHeap::new(),
             seq: 0,
         }
@@ -283,7 +296,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
             Some(msg) = leader_stream.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
-                let now = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
+                let now = receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node);
                 match &mut emulation {
                     None => deliver(&mut control, true, sample, now),
                     Some(em) => { em.hold(true, sample, now); }
@@ -291,7 +304,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             },
             Some(msg) = own_stream.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
-                let now = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
+                let now = receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node);
                 match &mut emulation {
                     None => deliver(&mut control, false, sample, now),
                     Some(em) => { em.hold(false, sample, now); }
@@ -301,8 +314,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 if let Some(em) = &mut emulation {
                     while em.next_due().is_some_and(|at| at <= tokio::time::Instant::now()) {
                         let Some(Reverse((_, _, leader, OdomKey(sample)))) = em.held.pop() else { break };
-                        let wall = if args.sim_time { sim_now.unwrap_or(sample.stamp_nanos) } else { now_nanos(&ros.node) };
-                        let now = em.local_nanos(wall);
+                        let now = em.local_nanos(receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node));
                         deliver(&mut control, leader, sample, now);
                     }
                 }
