@@ -9,8 +9,8 @@ use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{
-    ClockParams, Command, Event, FollowerLoop, FollowerParams, Gains, Law, LawParams, Link, LinkKind, LoopSettings,
-    OdomSample, Rejection,
+    Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, OdomSample,
+    Rejection,
 };
 use convoy_ros::args::RosArgs;
 use convoy_ros::msg::{Odometry, Twist, TwistStamped};
@@ -18,8 +18,6 @@ use convoy_ros::names;
 use convoy_ros::params::FollowerSettings;
 use futures::{FutureExt, StreamExt};
 use ros2_client::NodeOptions;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -80,67 +78,35 @@ fn log_event(event: &Event) {
 }
 
 /// The launch file's network model applied at this follower's receive side,
-/// as an emulation: each sample that DDS delivers is dropped or held back as
-/// the model says, and the follower's clock is shifted by its offset and drift.
+/// as an emulation: each sample that DDS delivers is sent through the core's
+/// [`Inbound`] (dropped, or held back for its extra delay), and the
+/// follower's clock is shifted by its offset and drift.
 struct Emulation {
-    leader: Link,
-    own: Link,
-    clock: ClockParams,
+    inbound: Inbound,
     /// The instant the emulated clock's drift counts from: the first sample's arrival.
     start_nanos: Option<i64>,
-    held: BinaryHeap<Reverse<(tokio::time::Instant, u64, bool, OdomKey)>>,
-    seq: u64,
-}
-
-/// A held sample; the heap orders by delivery time only.
-#[derive(Debug, Clone, Copy)]
-struct OdomKey(OdomSample);
-impl PartialEq for OdomKey {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
-}
-impl Eq for OdomKey {}
-impl PartialOrd for OdomKey {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for OdomKey {
-    fn cmp(&self, _: &Self) -> std::cmp::Ordering {
-        std::cmp::Ordering::Equal
-    }
 }
 
 impl Emulation {
     /// This follower's emulated clock at `now_nanos` of its real one (wall or /clock).
     fn local_nanos(&mut self, now_nanos: i64) -> i64 {
         let start = *self.start_nanos.get_or_insert(now_nanos);
-        start + self.clock.local_nanos(now_nanos - start)
+        start + self.inbound.clock.local_nanos(now_nanos - start)
     }
 
-    /// Holds a received sample for its emulated delay; false when it is lost.
-    fn hold(&mut self, leader: bool, sample: OdomSample, now_nanos: i64) -> bool {
-        let link = if leader { &mut self.leader } else { &mut self.own };
-        let Some(arrival) = link.transmit(now_nanos) else { return false };
-        let at = tokio::time::Instant::now() + std::time::Duration::from_nanos((arrival - now_nanos).max(0) as u64);
-        self.seq += 1;
-        self.held.push(Reverse((at, self.seq, leader, OdomKey(sample))));
-        true
-    }
-
-    fn next_due(&self) -> Option<tokio::time::Instant> {
-        self.held.peek().map(|Reverse((at, ..))| *at)
+    /// How long until the next held sample is due, from `now_nanos`.
+    fn next_due(&self, now_nanos: i64) -> Option<std::time::Duration> {
+        self.inbound.next_arrival_nanos().map(|at| std::time::Duration::from_nanos((at - now_nanos).max(0) as u64))
     }
 }
 
-/// "Now" for a sample just received or released: the node's clock, or on
-/// simulated time (`sim_clock` given) the last /clock, the sample's own stamp
-/// before the first.
-fn receive_nanos(sim_clock: Option<Option<i64>>, sample: &OdomSample, node: &ros2_client::Node) -> i64 {
-    match sim_clock {
-        Some(clock) => clock.unwrap_or(sample.stamp_nanos),
-        None => now_nanos(node),
+/// "Now" on this follower's clock: the node's clock, or on simulated time
+/// the last /clock (`before_first_clock` until one came).
+fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, node: &ros2_client::Node) -> i64 {
+    if sim_time {
+        sim_now.unwrap_or(before_first_clock)
+    } else {
+        now_nanos(node)
     }
 }
 
@@ -238,14 +204,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             clock.offset_secs,
             clock.drift_ppm
         );
-        Emulation {
-            leader: Link::new(link, seed, i, LinkKind::Leader),
-            own: Link::new(link, seed, i, LinkKind::Own),
-            clock,
-            start_nanos: None,
-            held: BinaryHeap::new(),
-            seq: 0,
-        }
+        Emulation { inbound: Inbound::new(link, clock, seed, i), start_nanos: None }
     });
     let mut seen_version = 0;
     let leader_stream = leader_sub.async_stream();
@@ -290,32 +249,37 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     };
 
     let reason = loop {
-        let due = emulation.as_ref().and_then(Emulation::next_due);
+        let sim = args.sim_time;
+        // Held samples are due from their arrival (at once, on simulated time before the first /clock).
+        let due = emulation.as_ref().and_then(|em| {
+            let next = em.inbound.next_arrival_nanos()?;
+            em.next_due(clock_nanos(sim, sim_now, next, &ros.node))
+        });
         tokio::select! {
             why = &mut shutdown => break why?,
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
             Some(msg) = leader_stream.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
-                let now = receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node);
+                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node);
                 match &mut emulation {
                     None => deliver(&mut control, true, sample, now),
-                    Some(em) => { em.hold(true, sample, now); }
+                    Some(em) => { em.inbound.send(LinkKind::Leader, sample, now); }
                 }
             },
             Some(msg) = own_stream.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
-                let now = receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node);
+                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node);
                 match &mut emulation {
                     None => deliver(&mut control, false, sample, now),
-                    Some(em) => { em.hold(false, sample, now); }
+                    Some(em) => { em.inbound.send(LinkKind::Own, sample, now); }
                 }
             },
-            () = async { match due { Some(at) => tokio::time::sleep_until(at).await, None => std::future::pending().await } } => {
+            () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
                 if let Some(em) = &mut emulation {
-                    while em.next_due().is_some_and(|at| at <= tokio::time::Instant::now()) {
-                        let Some(Reverse((_, _, leader, OdomKey(sample)))) = em.held.pop() else { break };
-                        let now = em.local_nanos(receive_nanos(args.sim_time.then_some(sim_now), &sample, &ros.node));
-                        deliver(&mut control, leader, sample, now);
+                    let now = clock_nanos(sim, sim_now, i64::MAX, &ros.node);
+                    while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
+                        let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node));
+                        deliver(&mut control, kind == LinkKind::Leader, sample, local);
                     }
                 }
             },
@@ -324,11 +288,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let _ = cmd_pub.publish(Twist::from_command(Command::STOP));
     let r = control.rejections();
     let lost = emulation.as_ref().map_or(String::new(), |em| {
-        format!(
-            "; emulated network lost {} and thinned {} samples",
-            em.leader.lost + em.own.lost,
-            em.leader.thinned + em.own.thinned
-        )
+        let (lost, thinned) = em.inbound.counts();
+        format!("; emulated network lost {lost} and thinned {thinned} samples")
     });
     info!(
         "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{lost}",

@@ -64,7 +64,7 @@ pub use metrics::{
     pursuit_circle_radius_m, FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig, MetricsFile, RobotSample,
     StringStability,
 };
-pub use network::{Burst, ClockParams, Jitter, Link, LinkKind, LinkParams, NetworkParams};
+pub use network::{Burst, ClockParams, Inbound, Jitter, Link, LinkKind, LinkParams, NetworkParams};
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
 pub use pipeline::{Pipeline, PipelineResult};
 pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};

@@ -8,7 +8,10 @@
 //! follower and the link, so the same file and seed give the same run.
 
 use crate::error::{check_range, Result};
+use crate::follower_loop::OdomSample;
 use crate::noise::{robot_seed, Rng};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 
 /// How jitter is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -197,6 +200,99 @@ impl Link {
         }
         let delay_secs = (p.latency_secs + p.jitter_secs * z).max(0.0);
         Some(sent_nanos + (delay_secs * 1e9).round() as i64)
+    }
+}
+
+/// A sample on its way to a follower, ordered by arrival; at the same instant
+/// the leader's sample comes before the follower's own.
+#[derive(Debug, Clone, Copy)]
+struct InFlight {
+    arrival_nanos: i64,
+    kind: LinkKind,
+    seq: u64,
+    sample: OdomSample,
+}
+
+impl InFlight {
+    fn key(&self) -> (i64, u8, u64) {
+        (self.arrival_nanos, self.kind as u8, self.seq)
+    }
+}
+
+impl PartialEq for InFlight {
+    fn eq(&self, other: &Self) -> bool {
+        self.key() == other.key()
+    }
+}
+impl Eq for InFlight {}
+impl PartialOrd for InFlight {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for InFlight {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.key().cmp(&other.key())
+    }
+}
+
+/// One follower's inbound network: its two links, its clock, and the
+/// samples in flight. The simulator sends every sample through it; the
+/// follower node sends every sample DDS delivered, as an emulation.
+#[derive(Debug, Clone)]
+pub struct Inbound {
+    /// Its leader's odometry.
+    pub leader: Link,
+    /// Its own robot's odometry.
+    pub own: Link,
+    /// Its clock against the plant's.
+    pub clock: ClockParams,
+    queue: BinaryHeap<Reverse<InFlight>>,
+    seq: u64,
+}
+
+impl Inbound {
+    /// Follower `robot`'s inbound network in a run seeded with `seed`.
+    pub fn new(link: LinkParams, clock: ClockParams, seed: u64, robot: usize) -> Self {
+        Self {
+            leader: Link::new(link, seed, robot, LinkKind::Leader),
+            own: Link::new(link, seed, robot, LinkKind::Own),
+            clock,
+            queue: BinaryHeap::new(),
+            seq: 0,
+        }
+    }
+
+    /// Sends `sample` on the `kind` link at `sent_nanos`; false when the link
+    /// dropped it.
+    pub fn send(&mut self, kind: LinkKind, sample: OdomSample, sent_nanos: i64) -> bool {
+        let link = match kind {
+            LinkKind::Leader => &mut self.leader,
+            LinkKind::Own => &mut self.own,
+        };
+        let Some(arrival_nanos) = link.transmit(sent_nanos) else { return false };
+        self.seq += 1;
+        self.queue.push(Reverse(InFlight { arrival_nanos, kind, seq: self.seq, sample }));
+        true
+    }
+
+    /// When the next sample in flight arrives, if any.
+    pub fn next_arrival_nanos(&self) -> Option<i64> {
+        self.queue.peek().map(|Reverse(m)| m.arrival_nanos)
+    }
+
+    /// The next sample that has arrived by `now_nanos`: its link, the sample
+    /// and its arrival time.
+    pub fn pop_arrived(&mut self, now_nanos: i64) -> Option<(LinkKind, OdomSample, i64)> {
+        if self.next_arrival_nanos()? > now_nanos {
+            return None;
+        }
+        self.queue.pop().map(|Reverse(m)| (m.kind, m.sample, m.arrival_nanos))
+    }
+
+    /// Samples lost and thinned so far, both links.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.leader.lost + self.own.lost, self.leader.thinned + self.own.thinned)
     }
 }
 

@@ -22,14 +22,12 @@ use crate::follower::FollowerParams;
 use crate::follower_loop::{Event, FollowerLoop, LoopSettings, OdomSample, DEFAULT_STALE_TIMEOUT_SECS};
 use crate::law::Law;
 use crate::metrics::{MetricsConfig, RobotSample};
-use crate::network::{ClockParams, Link, LinkKind, NetworkParams};
+use crate::network::{Inbound, LinkKind, NetworkParams};
 use crate::noise::robot_seed;
 use crate::plant::Plant;
 use crate::trajectory::Trajectory;
 use crate::unicycle::{Command, Limits, Pose};
 use serde::Serialize;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// A whole convoy, validated.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -131,61 +129,6 @@ impl Default for SimOptions {
     }
 }
 
-/// A sample on its way to a follower, ordered by arrival; at the same instant
-/// the leader's sample comes before the follower's own.
-#[derive(Debug, Clone, Copy)]
-struct InFlight {
-    arrival_nanos: i64,
-    kind: LinkKind,
-    seq: u64,
-    sample: OdomSample,
-}
-
-impl InFlight {
-    fn key(&self) -> (i64, u8, u64) {
-        (self.arrival_nanos, self.kind as u8, self.seq)
-    }
-}
-
-impl PartialEq for InFlight {
-    fn eq(&self, other: &Self) -> bool {
-        self.key() == other.key()
-    }
-}
-impl Eq for InFlight {}
-impl PartialOrd for InFlight {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for InFlight {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.key().cmp(&other.key())
-    }
-}
-
-/// One follower's inbound network.
-#[derive(Debug, Clone)]
-struct Inbound {
-    leader: Link,
-    own: Link,
-    clock: ClockParams,
-    queue: BinaryHeap<Reverse<InFlight>>,
-}
-
-impl Inbound {
-    fn send(&mut self, kind: LinkKind, sample: OdomSample, seq: &mut u64) {
-        let link = match kind {
-            LinkKind::Leader => &mut self.leader,
-            LinkKind::Own => &mut self.own,
-        };
-        if let Some(arrival_nanos) = link.transmit(sample.stamp_nanos) {
-            *seq += 1;
-            self.queue.push(Reverse(InFlight { arrival_nanos, kind, seq: *seq, sample }));
-        }
-    }
-}
-
 /// What the network did to one follower's samples so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct LinkCounts {
@@ -204,7 +147,6 @@ pub struct Simulation {
     plant: Plant,
     loops: Vec<FollowerLoop>,
     network: Option<Vec<Inbound>>,
-    seq: u64,
     samples: Vec<RobotSample>,
     commands: Vec<Option<Command>>,
     events: Vec<(usize, Event)>,
@@ -254,12 +196,7 @@ impl Simulation {
                         })?;
                     link.validate()?;
                     clock.validate()?;
-                    inbound.push(Inbound {
-                        leader: Link::new(link, spec.seed, i, LinkKind::Leader),
-                        own: Link::new(link, spec.seed, i, LinkKind::Own),
-                        clock,
-                        queue: BinaryHeap::new(),
-                    });
+                    inbound.push(Inbound::new(link, clock, spec.seed, i));
                 }
                 Some(inbound)
             }
@@ -270,7 +207,6 @@ impl Simulation {
             plant,
             loops,
             network,
-            seq: 0,
             samples: vec![RobotSample::default(); n],
             commands: vec![None; n],
             events: Vec::new(),
@@ -337,7 +273,10 @@ impl Simulation {
             None => vec![LinkCounts::default(); self.loops.len()],
             Some(net) => net
                 .iter()
-                .map(|b| LinkCounts { lost: b.leader.lost + b.own.lost, thinned: b.leader.thinned + b.own.thinned })
+                .map(|b| {
+                    let (lost, thinned) = b.counts();
+                    LinkCounts { lost, thinned }
+                })
                 .collect(),
         }
     }
@@ -360,8 +299,8 @@ impl Simulation {
             let robots = self.plant.robots();
             let state = |r: &crate::plant::PlantRobot| OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
             for (k, inbound) in net.iter_mut().enumerate() {
-                inbound.send(LinkKind::Leader, state(&robots[k]), &mut self.seq);
-                inbound.send(LinkKind::Own, state(&robots[k + 1]), &mut self.seq);
+                inbound.send(LinkKind::Leader, state(&robots[k]), now);
+                inbound.send(LinkKind::Own, state(&robots[k + 1]), now);
             }
         }
         let leader_cmd = self.spec.leader.command_over(t, dt);
@@ -387,20 +326,19 @@ impl Simulation {
                 }
                 Some(net) => {
                     let inbound = &mut net[i - 1];
-                    while inbound.queue.peek().is_some_and(|Reverse(m)| m.arrival_nanos <= now) {
-                        let Some(Reverse(m)) = inbound.queue.pop() else { break };
-                        let local = inbound.clock.local_nanos(m.arrival_nanos);
-                        match m.kind {
+                    while let Some((kind, sample, arrival_nanos)) = inbound.pop_arrived(now) {
+                        let local = inbound.clock.local_nanos(arrival_nanos);
+                        match kind {
                             LinkKind::Leader => {
-                                if let Some(e) = lp.on_leader(m.sample, local) {
+                                if let Some(e) = lp.on_leader(sample, local) {
                                     self.scratch.push(e);
                                 }
                             }
                             LinkKind::Own => {
-                                if let Some(cycle) = lp.on_own(m.sample, local, &mut self.scratch) {
+                                if let Some(cycle) = lp.on_own(sample, local, &mut self.scratch) {
                                     self.commands[i] = Some(cycle.command);
                                     // cmd_vel reaches the plant at once.
-                                    let _ = self.plant.command(i, cycle.command, m.arrival_nanos);
+                                    let _ = self.plant.command(i, cycle.command, arrival_nanos);
                                 }
                             }
                         }
