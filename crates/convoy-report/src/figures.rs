@@ -3,6 +3,7 @@
 use std::path::Path;
 use std::sync::Once;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -249,6 +250,25 @@ fn paths<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> Drawn 
     plane(&right, run, &all, "enlarged: R0 and R1 at the end", Some(region), None)
 }
 
+/// A chart of plain x and y ranges under `caption`, with the margins and
+/// label areas every figure here uses.
+pub(crate) fn xy_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    caption_size: u32,
+    y_label_area: u32,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> std::result::Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    ChartBuilder::on(root)
+        .caption(caption, (FONT, caption_size))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(y_label_area)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .s()
+}
+
 /// A labelled series: its legend, its colour index and its (t, value) points.
 type Series = (String, usize, Vec<(f64, f64)>);
 
@@ -260,13 +280,7 @@ fn time_chart<DB: DrawingBackend>(
 ) -> Drawn {
     let xs = span(series.iter().flat_map(|(_, _, s)| s.iter().map(|p| p.0)), 0.0);
     let ys = span(series.iter().flat_map(|(_, _, s)| s.iter().map(|p| p.1)), 0.08);
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, (FONT, 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
-        .s()?;
+    let mut chart = xy_chart(root, title, 22, 70, xs, ys)?;
     let tick = (ys.1 - ys.0) / 10.0;
     let y_fmt = move |v: &f64| tick_label(*v, tick);
     chart
@@ -320,13 +334,7 @@ fn string_stability<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run
     let linf: Vec<(f64, f64)> = m.followers.iter().map(|f| (f.robot as f64, f.spacing_error_max_m)).collect();
     let xs = (0.5, m.followers.len() as f64 + 0.5);
     let ys = span(l2.iter().chain(&linf).map(|p| p.1).chain([0.0]), 0.08);
-    let mut chart = ChartBuilder::on(root)
-        .caption(format!("{}: spacing-error norms down the convoy", run.name), (FONT, 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
-        .s()?;
+    let mut chart = xy_chart(root, &format!("{}: spacing-error norms down the convoy", run.name), 22, 80, xs, ys)?;
     let tick = (ys.1 - ys.0) / 10.0;
     let y_fmt = move |v: &f64| tick_label(*v, tick);
     let x_fmt = |v: &f64| format!("R{}", v.round());

@@ -147,13 +147,7 @@ fn chart<DB: DrawingBackend>(
     }
     let x_range = span(xs.iter().copied(), 0.05);
     let y_range = span(lines.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)).chain([0.0]), 0.08);
-    let mut chart = ChartBuilder::on(root)
-        .caption(label, (FONT, 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)
-        .s()?;
+    let mut chart = crate::figures::xy_chart(root, label, 20, 80, x_range, y_range)?;
     let tick = (y_range.1 - y_range.0) / 10.0;
     let y_fmt = move |v: &f64| tick_label(*v, tick);
     let values = axes[a].values.clone();
