@@ -1,5 +1,6 @@
 //! From odometry to metrics, one pipeline for every consumer: the launcher's
-//! live monitor, `convoy analyze` of a bag or a trajectory.csv, and the tests.
+//! live monitor and `convoy analyze` of a bag or a trajectory.csv (and so
+//! every test that checks their metrics).
 //! It groups samples by the plant's stamp (the plant stamps every robot of
 //! one step alike), keeps only complete sets (every robot present), unwraps
 //! each heading, feeds the metrics, counts the commands the robots' limits
