@@ -156,6 +156,7 @@ pub enum LoopState {
 #[derive(Debug, Clone, Copy)]
 struct Track {
     sample: OdomSample,
+    /// When this sample's stamp first arrived (own clock).
     received_nanos: i64,
 }
 
@@ -246,6 +247,13 @@ impl FollowerLoop {
         } else if slot.is_some_and(|t| sample.stamp_nanos < t.sample.stamp_nanos) {
             Rejection::Backwards
         } else {
+            // A repeated stamp is no news: the sample's age counts from when
+            // its stamp first arrived, so a source whose stamp stopped
+            // advancing goes stale even while it keeps publishing.
+            let received_nanos = match slot {
+                Some(t) if t.sample.stamp_nanos == sample.stamp_nanos => t.received_nanos,
+                _ => received_nanos,
+            };
             *slot = Some(Track { sample, received_nanos });
             return None;
         };
@@ -380,6 +388,22 @@ mod tests {
         let (c, e) = cycle(&mut l, sample(321, 0.4), off + 321 * MS);
         assert_eq!(e, vec![Event::Following { first: false }]);
         assert!(c.expect("accepted").v_mps > 0.0);
+    }
+
+    #[test]
+    fn a_leader_whose_stamp_stopped_advancing_goes_stale_though_it_keeps_publishing() {
+        let mut l = lp();
+        for k in 0..40 {
+            // The same sample, stamp 0, every 10 ms.
+            l.on_leader(sample(0, 0.5), k * 10 * MS);
+            let (c, e) = cycle(&mut l, sample(k * 10, 0.0), k * 10 * MS);
+            if k * 10 <= 300 {
+                assert!(c.expect("accepted").v_mps != 0.0, "{k}: {e:?}");
+            } else {
+                assert_eq!(c, Some(Command::STOP), "{k}");
+            }
+        }
+        assert_eq!(l.state(), LoopState::Stale);
     }
 
     #[test]
