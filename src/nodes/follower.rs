@@ -207,17 +207,20 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         Emulation { inbound: Inbound::new(link, clock, seed, i), start_nanos: None }
     });
     let mut seen_version = 0;
-    let leader_stream = leader_sub.async_stream();
-    let own_stream = own_sub.async_stream();
+    // Both odometry streams as one, each sample tagged with its link.
+    let odometry = futures::stream::select(
+        leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),
+        own_sub.async_stream().map(|m| (LinkKind::Own, m)),
+    );
     let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
-    futures::pin_mut!(leader_stream, own_stream, clock_stream);
+    futures::pin_mut!(odometry, clock_stream);
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
 
     // Feeds one delivered sample to the loop and publishes the command due.
     let mut events = Vec::new();
-    let mut deliver = |control: &mut FollowerLoop, leader: bool, sample: OdomSample, now: i64| {
-        if leader {
+    let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
+        if kind == LinkKind::Leader {
             if let Some(e) = control.on_leader(sample, now) {
                 log_event(&e);
             }
@@ -258,20 +261,12 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         tokio::select! {
             why = &mut shutdown => break why?,
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
-            Some(msg) = leader_stream.next() => if let Ok((odom, _)) = msg {
+            Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
                 let now = clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node);
                 match &mut emulation {
-                    None => deliver(&mut control, true, sample, now),
-                    Some(em) => { em.inbound.send(LinkKind::Leader, sample, now); }
-                }
-            },
-            Some(msg) = own_stream.next() => if let Ok((odom, _)) = msg {
-                let sample = odom.to_sample();
-                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node);
-                match &mut emulation {
-                    None => deliver(&mut control, false, sample, now),
-                    Some(em) => { em.inbound.send(LinkKind::Own, sample, now); }
+                    None => deliver(&mut control, kind, sample, now),
+                    Some(em) => { em.inbound.send(kind, sample, now); }
                 }
             },
             () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
@@ -279,7 +274,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     let now = clock_nanos(sim, sim_now, i64::MAX, &ros.node);
                     while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
                         let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node));
-                        deliver(&mut control, kind == LinkKind::Leader, sample, local);
+                        deliver(&mut control, kind, sample, local);
                     }
                 }
             },
