@@ -332,17 +332,6 @@ impl FollowerLoop {
             }
         }
     }
-
-    /// The leader's age at `now_nanos` (own clock): time since its last
-    /// accepted sample arrived, seconds; `None` before the first.
-    pub fn leader_age_secs(&self, now_nanos: i64) -> Option<f64> {
-        self.leader.map(|t| secs(now_nanos - t.received_nanos))
-    }
-
-    /// Forgets the law's and the filter's state (a plant reset).
-    pub fn reset(&mut self) {
-        self.follower.reset();
-    }
 }
 
 #[cfg(test)]

@@ -68,6 +68,6 @@ pub use network::{Burst, ClockParams, Inbound, Jitter, Link, LinkKind, LinkParam
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
 pub use pipeline::{Pipeline, PipelineResult};
 pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
-pub use sim::{initial_line, metrics_config, ConvoySpec, LinkCounts, SimOptions, Simulation};
+pub use sim::{initial_line, metrics_config, ConvoySpec, SimOptions, Simulation};
 pub use trajectory::{Segment, Trajectory};
 pub use unicycle::{exact_step, Command, Limits, Pose};

@@ -107,16 +107,6 @@ impl Plant {
         &self.robots
     }
 
-    /// The step, seconds.
-    pub fn dt_secs(&self) -> f64 {
-        self.dt_secs
-    }
-
-    /// Ticks so far.
-    pub fn ticks(&self) -> u64 {
-        self.ticks
-    }
-
     /// Moves a robot by hand (a test's initial error).
     pub fn set_pose(&mut self, robot: usize, pose: Pose) {
         self.robots[robot].pose = pose;

@@ -129,15 +129,6 @@ impl Default for SimOptions {
     }
 }
 
-/// What the network did to one follower's samples so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct LinkCounts {
-    /// Samples lost (loss and bursts), both streams.
-    pub lost: u64,
-    /// Samples held back by the lower odometry rate, both streams.
-    pub thinned: u64,
-}
-
 /// The convoy in motion.
 #[derive(Debug, Clone)]
 pub struct Simulation {
@@ -230,16 +221,6 @@ impl Simulation {
         &self.spec
     }
 
-    /// The plant, with every robot's state and counts.
-    pub fn plant(&self) -> &Plant {
-        &self.plant
-    }
-
-    /// Every follower's loop, R₁ first.
-    pub fn loops(&self) -> &[FollowerLoop] {
-        &self.loops
-    }
-
     /// Every robot's pose now, leader first.
     pub fn poses(&self) -> Vec<Pose> {
         self.plant.robots().iter().map(|r| r.pose).collect()
@@ -265,20 +246,6 @@ impl Simulation {
     /// What the followers' loops reported on the last step, by robot.
     pub fn events(&self) -> &[(usize, Event)] {
         &self.events
-    }
-
-    /// What the network did to each follower's samples so far, R₁ first.
-    pub fn link_counts(&self) -> Vec<LinkCounts> {
-        match &self.network {
-            None => vec![LinkCounts::default(); self.loops.len()],
-            Some(net) => net
-                .iter()
-                .map(|b| {
-                    let (lost, thinned) = b.counts();
-                    LinkCounts { lost, thinned }
-                })
-                .collect(),
-        }
     }
 
     fn now_nanos(&self) -> i64 {
