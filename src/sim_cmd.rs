@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use convoy_config::LaunchConfig;
-use convoy_core::{Event, FollowerMetrics, MetricsAccumulator, MetricsFile, Simulation, StringStability};
+use convoy_core::{Event, FollowerMetrics, MetricsAccumulator, MetricsFile, OffsetChange, Simulation, StringStability};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -163,7 +163,10 @@ fn report_events(t_secs: f64, events: &[(usize, Event)]) {
             Event::LawResumed => eprintln!("R{robot} at t = {t_secs:.3} s: the law computes again"),
             Event::Stale { timeout_secs } => eprintln!("warning: R{robot} at t = {t_secs:.3} s: leader odometry stale (none for {timeout_secs} s); commanding zero"),
             Event::Following { first: false } => eprintln!("R{robot} at t = {t_secs:.3} s: leader odometry back; following"),
-            Event::Following { first: true } | Event::Rejected { .. } => {}
+            Event::Offset { source, change: change @ (OffsetChange::Jumped { .. } | OffsetChange::Drifting { .. }) } => {
+                eprintln!("warning: R{robot} at t = {t_secs:.3} s: {} odometry: {change}", source.name())
+            }
+            Event::Following { first: true } | Event::Rejected { .. } | Event::Offset { .. } => {}
         }
     }
 }

@@ -4,13 +4,13 @@
 //! offline simulator runs), and publishes the command it returns on its
 //! `cmd_vel`. Its law, spacing, gains, noise and filter are ROS parameters.
 
-use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
+use super::{publisher, shutdown_signal, start_node, subscription};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{
     Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, OdomSample,
-    Rejection,
+    OffsetChange, Rejection,
 };
 use convoy_ros::args::RosArgs;
 use convoy_ros::msg::{Odometry, Twist, TwistStamped};
@@ -74,6 +74,10 @@ fn log_event(event: &Event) {
         }
         Event::LawRefused(e) => error!("law refused: {e}; commanding zero while it refuses"),
         Event::LawResumed => info!("law computes again; following"),
+        Event::Offset { source, change: change @ OffsetChange::Settled { .. } } => {
+            info!("{} odometry: {change}", source.name())
+        }
+        Event::Offset { source, change } => warn!("{} odometry: {change}", source.name()),
     }
 }
 
@@ -100,13 +104,14 @@ impl Emulation {
     }
 }
 
-/// "Now" on this follower's clock: the node's clock, or on simulated time
-/// the last /clock (`before_first_clock` until one came).
-fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, node: &ros2_client::Node) -> i64 {
+/// "Now" on this follower's clock: its monotonic clock (which no NTP step
+/// or wall-clock change moves), or on simulated time the last /clock
+/// (`before_first_clock` until one came).
+fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, epoch: std::time::Instant) -> i64 {
     if sim_time {
         sim_now.unwrap_or(before_first_clock)
     } else {
-        now_nanos(node)
+        epoch.elapsed().as_nanos() as i64
     }
 }
 
@@ -221,9 +226,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut events = Vec::new();
     let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
         if kind == LinkKind::Leader {
-            if let Some(e) = control.on_leader(sample, now) {
-                log_event(&e);
-            }
+            control.on_leader(sample, now, &mut events);
+            events.drain(..).for_each(|e| log_event(&e));
             return;
         }
         let version = shared.version.load(Ordering::SeqCst);
@@ -251,19 +255,20 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         }
     };
 
+    let epoch = std::time::Instant::now();
     let reason = loop {
         let sim = args.sim_time;
         // Held samples are due from their arrival (at once, on simulated time before the first /clock).
         let due = emulation.as_ref().and_then(|em| {
             let next = em.inbound.next_arrival_nanos()?;
-            em.next_due(clock_nanos(sim, sim_now, next, &ros.node))
+            em.next_due(clock_nanos(sim, sim_now, next, epoch))
         });
         tokio::select! {
             why = &mut shutdown => break why?,
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
             Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();
-                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node);
+                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
                 match &mut emulation {
                     None => deliver(&mut control, kind, sample, now),
                     Some(em) => { em.inbound.send(kind, sample, now); }
@@ -271,9 +276,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             },
             () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
                 if let Some(em) = &mut emulation {
-                    let now = clock_nanos(sim, sim_now, i64::MAX, &ros.node);
+                    let now = clock_nanos(sim, sim_now, i64::MAX, epoch);
                     while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
-                        let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, &ros.node));
+                        let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, epoch));
                         deliver(&mut control, kind, sample, local);
                     }
                 }

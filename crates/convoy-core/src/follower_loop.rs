@@ -4,13 +4,17 @@
 //! here, so the ROS follower node and the offline simulator run the same loop.
 //!
 //! Times are integer nanoseconds. Stamps are in the clock of whoever stamped
-//! the odometry (the plant); receive times and "now" are in the follower's
-//! own clock. Staleness compares only the follower's own times (how long ago
-//! the last leader sample arrived), so it holds whatever the offset between
-//! the two clocks. Prediction to now takes `now − stamp`, which assumes the
-//! clocks agree; with an offset it predicts too far or not at all (clamped
-//! at zero).
+//! the odometry (each robot's plant); receive times and "now" are in the
+//! follower's own clock (its monotonic clock, in the node). Nothing compares
+//! the two. Staleness is how long ago, on the follower's clock, the leader's
+//! stamp last advanced, so it holds whatever the offset. Prediction to now
+//! adds two parts: the time since the sample arrived (own clock), and how
+//! much longer than the fastest recent sample it took to arrive, from each
+//! source's [`ClockOffset`] estimate; the minimum one-way delay is what it
+//! leaves out (see [`crate::clock_offset`]). While a source's estimate is
+//! unreliable only the first part is predicted.
 
+use crate::clock_offset::{ClockOffset, OffsetChange, OffsetSettings};
 use crate::error::CoreError;
 use crate::follower::{Follower, FollowerOutput, FollowerParams};
 use crate::law::LeaderObservation;
@@ -112,6 +116,13 @@ pub enum Event {
     LawRefused(CoreError),
     /// The law computes again after refusing.
     LawResumed,
+    /// A source's clock-offset estimate changed state.
+    Offset {
+        /// Whose clock.
+        source: Source,
+        /// What changed.
+        change: OffsetChange,
+    },
 }
 
 /// The rejection counts.
@@ -158,6 +169,9 @@ struct Track {
     sample: OdomSample,
     /// When this sample's stamp first arrived (own clock).
     received_nanos: i64,
+    /// How much later than the fastest recent sample it arrived; `None`:
+    /// unknown (the offset estimate is not usable).
+    excess_nanos: Option<i64>,
 }
 
 /// A follower's control loop with its state.
@@ -167,6 +181,8 @@ pub struct FollowerLoop {
     settings: LoopSettings,
     leader: Option<Track>,
     own: Option<Track>,
+    leader_clock: ClockOffset,
+    own_clock: ClockOffset,
     last_cycle_nanos: Option<i64>,
     stale_timeout_nanos: i64,
     state: LoopState,
@@ -202,6 +218,8 @@ impl FollowerLoop {
             settings,
             leader: None,
             own: None,
+            leader_clock: ClockOffset::new(OffsetSettings::default()),
+            own_clock: ClockOffset::new(OffsetSettings::default()),
             last_cycle_nanos: None,
             stale_timeout_nanos: timeout_nanos(&settings),
             state: LoopState::Waiting,
@@ -224,6 +242,20 @@ impl FollowerLoop {
         self.state
     }
 
+    /// The clock-offset estimate of a source.
+    pub fn clock(&self, source: Source) -> &ClockOffset {
+        match source {
+            Source::Leader => &self.leader_clock,
+            Source::Own => &self.own_clock,
+        }
+    }
+
+    /// How long ago, at `now_nanos` (own clock), the leader's stamp last
+    /// advanced; `None` before its first sample.
+    pub fn leader_age_nanos(&self, now_nanos: i64) -> Option<i64> {
+        self.leader.map(|t| now_nanos - t.received_nanos)
+    }
+
     /// The rejected samples so far.
     pub fn rejections(&self) -> &Rejections {
         &self.rejections
@@ -237,10 +269,16 @@ impl FollowerLoop {
         self.settings = settings;
     }
 
-    fn accept(&mut self, source: Source, sample: OdomSample, received_nanos: i64) -> Option<Event> {
-        let slot = match source {
-            Source::Leader => &mut self.leader,
-            Source::Own => &mut self.own,
+    fn accept(
+        &mut self,
+        source: Source,
+        sample: OdomSample,
+        received_nanos: i64,
+        events: &mut impl Extend<Event>,
+    ) -> bool {
+        let (slot, clock) = match source {
+            Source::Leader => (&mut self.leader, &mut self.leader_clock),
+            Source::Own => (&mut self.own, &mut self.own_clock),
         };
         let why = if !sample.is_finite() {
             Rejection::NonFinite
@@ -250,20 +288,26 @@ impl FollowerLoop {
             // A repeated stamp is no news: the sample's age counts from when
             // its stamp first arrived, so a source whose stamp stopped
             // advancing goes stale even while it keeps publishing.
-            let received_nanos = match slot {
-                Some(t) if t.sample.stamp_nanos == sample.stamp_nanos => t.received_nanos,
-                _ => received_nanos,
-            };
-            *slot = Some(Track { sample, received_nanos });
-            return None;
+            if let Some(t) = slot.as_mut().filter(|t| t.sample.stamp_nanos == sample.stamp_nanos) {
+                t.sample = sample;
+                return true;
+            }
+            if let Some(change) = clock.observe(sample.stamp_nanos, received_nanos) {
+                events.extend([Event::Offset { source, change }]);
+            }
+            let excess_nanos = clock.excess_delay_nanos(sample.stamp_nanos, received_nanos);
+            *slot = Some(Track { sample, received_nanos, excess_nanos });
+            return true;
         };
         let count = self.rejections.count(source, why);
-        Some(Event::Rejected { source, why, count })
+        events.extend([Event::Rejected { source, why, count }]);
+        false
     }
 
-    /// Takes a leader sample received at `received_nanos` (own clock).
-    pub fn on_leader(&mut self, sample: OdomSample, received_nanos: i64) -> Option<Event> {
-        self.accept(Source::Leader, sample, received_nanos)
+    /// Takes a leader sample received at `received_nanos` (own clock); what
+    /// changed (a rejection, the offset estimate) is pushed onto `events`.
+    pub fn on_leader(&mut self, sample: OdomSample, received_nanos: i64, events: &mut Vec<Event>) {
+        self.accept(Source::Leader, sample, received_nanos, events);
     }
 
     /// Takes an own sample received at `received_nanos` (own clock) and runs
@@ -272,8 +316,7 @@ impl FollowerLoop {
     /// due. What changed (a rejection, staleness, a refusing law) is pushed
     /// onto `events`.
     pub fn on_own(&mut self, sample: OdomSample, received_nanos: i64, events: &mut Vec<Event>) -> Option<Cycle> {
-        if let Some(e) = self.accept(Source::Own, sample, received_nanos) {
-            events.push(e);
+        if !self.accept(Source::Own, sample, received_nanos, events) {
             return None;
         }
         Some(self.cycle(received_nanos, events))
@@ -300,22 +343,25 @@ impl FollowerLoop {
         }
         let refused_before = self.state == LoopState::LawRefused;
         let predict = self.settings.predict;
-        // Predict both robots from their stamps to now, so delivery delay does
-        // not become lag; never backwards.
-        let ahead = |s: &OdomSample| {
-            let age = now_nanos - s.stamp_nanos;
+        // Predict both robots to now, so delivery delay does not become lag:
+        // by the time since each arrived, plus its delay beyond the fastest
+        // recent sample when its source's offset estimate is usable; never
+        // backwards.
+        let ahead = |t: &Track| {
+            let age = now_nanos - t.received_nanos + t.excess_nanos.unwrap_or(0);
             if predict && age > 0 {
-                exact_step(&s.pose, s.twist, secs(age))
+                exact_step(&t.sample.pose, t.sample.twist, secs(age))
             } else {
-                s.pose
+                t.sample.pose
             }
         };
         let l = leader.sample;
-        let observed = LeaderObservation { pose: ahead(&l), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
+        let observed =
+            LeaderObservation { pose: ahead(&leader), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
         let dt_secs =
             self.last_cycle_nanos.map_or(self.settings.nominal_period_secs, |t| secs((now_nanos - t).max(0))).min(1.0);
         self.last_cycle_nanos = Some(now_nanos);
-        match self.follower.command(&ahead(&own.sample), &observed, dt_secs) {
+        match self.follower.command(&ahead(&own), &observed, dt_secs) {
             Ok(out) => {
                 if refused_before {
                     events.push(Event::LawResumed);
@@ -357,12 +403,19 @@ mod tests {
 
     const MS: i64 = 1_000_000;
 
+    /// A leader sample: the events it caused.
+    fn lead(l: &mut FollowerLoop, s: OdomSample, at: i64) -> Vec<Event> {
+        let mut events = Vec::new();
+        l.on_leader(s, at, &mut events);
+        events
+    }
+
     #[test]
     fn follows_then_goes_stale_on_its_own_clock_then_resumes() {
         let mut l = lp();
         // Own clock 1000 s ahead of the plant's: staleness never compares the two.
         let off = 1_000_000 * MS;
-        assert!(l.on_leader(sample(0, 0.5), off).is_none());
+        assert!(lead(&mut l, sample(0, 0.5), off).is_empty());
         let (c, e) = cycle(&mut l, sample(0, 0.0), off);
         assert_eq!(e, vec![Event::Following { first: true }]);
         assert!(c.expect("accepted").v_mps > 0.0);
@@ -373,7 +426,7 @@ mod tests {
         let (_, e) = cycle(&mut l, sample(311, 0.3), off + 311 * MS);
         assert!(e.is_empty());
         assert_eq!(l.state(), LoopState::Stale);
-        l.on_leader(sample(320, 0.9), off + 320 * MS);
+        lead(&mut l, sample(320, 0.9), off + 320 * MS);
         let (c, e) = cycle(&mut l, sample(321, 0.4), off + 321 * MS);
         assert_eq!(e, vec![Event::Following { first: false }]);
         assert!(c.expect("accepted").v_mps > 0.0);
@@ -384,7 +437,7 @@ mod tests {
         let mut l = lp();
         for k in 0..40 {
             // The same sample, stamp 0, every 10 ms.
-            l.on_leader(sample(0, 0.5), k * 10 * MS);
+            lead(&mut l, sample(0, 0.5), k * 10 * MS);
             let (c, e) = cycle(&mut l, sample(k * 10, 0.0), k * 10 * MS);
             if k * 10 <= 300 {
                 assert!(c.expect("accepted").v_mps != 0.0, "{k}: {e:?}");
@@ -398,9 +451,9 @@ mod tests {
     #[test]
     fn rejects_non_finite_and_backwards_samples_and_counts_them() {
         let mut l = lp();
-        l.on_leader(sample(10, 0.5), 10 * MS);
-        let e = l.on_leader(sample(5, 0.5), 11 * MS);
-        assert_eq!(e, Some(Event::Rejected { source: Source::Leader, why: Rejection::Backwards, count: 1 }));
+        lead(&mut l, sample(10, 0.5), 10 * MS);
+        let e = lead(&mut l, sample(5, 0.5), 11 * MS);
+        assert_eq!(e, vec![Event::Rejected { source: Source::Leader, why: Rejection::Backwards, count: 1 }]);
         let (c, e) = cycle(&mut l, sample(10, f64::NAN), 12 * MS);
         assert_eq!(c, None);
         assert_eq!(e, vec![Event::Rejected { source: Source::Own, why: Rejection::NonFinite, count: 1 }]);
@@ -411,33 +464,57 @@ mod tests {
         assert!(c.expect("accepted").is_finite());
     }
 
+    /// A leader at 1 m/s sampled every 10 ms up to `last_ms`, each sample
+    /// arriving 1 ms after its stamp but the last, which comes 50 ms late;
+    /// the follower's clock reads `offset` ahead of the plant's. Then an own
+    /// sample, standing still 0.5 m behind where the last leader sample was.
+    fn late_leader(l: &mut FollowerLoop, offset: i64) -> Cycle {
+        let last_ms = 110;
+        for k in (0..=last_ms).step_by(10) {
+            let delay = if k == last_ms { 51 } else { 1 };
+            let leader = OdomSample { twist: Command::new(1.0, 0.0), ..sample(k, 0.5 + k as f64 * 1e-3) };
+            lead(l, leader, offset + (k + delay) * MS);
+            let own = OdomSample { twist: Command::STOP, ..sample(k, k as f64 * 1e-3) };
+            l.on_own(own, offset + (k + 1) * MS, &mut Vec::new());
+        }
+        let own = OdomSample { twist: Command::STOP, ..sample(last_ms + 50, last_ms as f64 * 1e-3) };
+        l.on_own(own, offset + (last_ms + 51) * MS, &mut Vec::new()).expect("accepted")
+    }
+
     #[test]
-    fn prediction_moves_both_robots_to_now_and_can_be_switched_off() {
+    fn prediction_adds_the_delay_beyond_the_fastest_sample_and_can_be_switched_off() {
         let mut on = lp();
         let mut off = lp();
         off.set_params(*off.params(), LoopSettings { predict: false, ..*off.settings() });
-        // Samples 50 ms old on arrival.
-        for l in [&mut on, &mut off] {
-            l.on_leader(OdomSample { twist: Command::new(1.0, 0.0), ..sample(0, 0.5) }, 50 * MS);
-        }
-        let own = OdomSample { twist: Command::STOP, ..sample(0, 0.0) };
-        let c_on = on.on_own(own, 50 * MS, &mut Vec::new()).expect("accepted");
-        let c_off = off.on_own(own, 50 * MS, &mut Vec::new()).expect("accepted");
-        // Predicted, the leader is 0.55 m ahead (spacing error +0.05 m): faster.
+        let c_on = late_leader(&mut on, 0);
+        let c_off = late_leader(&mut off, 0);
+        // The last leader sample took 50 ms longer than the fastest: predicted,
+        // the leader is 0.55 m ahead (spacing error +0.05 m), and the follower faster.
         assert!(c_on.command.v_mps > c_off.command.v_mps + 0.04, "{c_on:?} {c_off:?}");
-        let rel = c_on.output.expect("ran").true_relative;
-        assert!((rel.range_m - 0.55).abs() < 1e-9);
+        assert!((c_on.output.expect("ran").true_relative.range_m - 0.55).abs() < 1e-9);
+        assert!((c_off.output.expect("ran").true_relative.range_m - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn prediction_is_the_same_whatever_the_offset_between_the_clocks() {
+        let reference = late_leader(&mut lp(), 0);
+        for offset_ms in [-5000, -500, 500, 5000, 1_000_000] {
+            let mut l = lp();
+            assert_eq!(late_leader(&mut l, offset_ms * MS), reference, "{offset_ms} ms");
+            let estimate = l.clock(Source::Leader).usable_nanos().expect("estimating");
+            assert_eq!(estimate, (offset_ms + 1) * MS);
+        }
     }
 
     #[test]
     fn a_refused_law_commands_zero_while_it_refuses_and_says_so_once() {
         let law = LawParams::new(Law::ProportionalNavigation { k: 1.1 }, 0.5, Gains::DEFAULT).expect("valid");
         let mut l = FollowerLoop::new(FollowerParams::new(law), LoopSettings::new(100.0), 0);
-        l.on_leader(sample(0, 0.5), 0);
+        lead(&mut l, sample(0, 0.5), 0);
         cycle(&mut l, sample(0, 0.0), 0).0.expect("accepted");
         // The line of sight turns by almost 180°: M(σ − σ₀) = 0.1 · 3.14 passes PN's 10° limit.
         let turned = OdomSample { pose: Pose::new(-0.5, 0.001, 0.0), ..sample(10, 0.0) };
-        l.on_leader(turned, 10 * MS);
+        lead(&mut l, turned, 10 * MS);
         let (c, e) = cycle(&mut l, sample(10, 0.0), 10 * MS);
         assert!(matches!(e.as_slice(), [Event::LawRefused(CoreError::PnDeviationExceeded { .. })]));
         assert_eq!(c, Some(Command::STOP));

@@ -35,6 +35,7 @@
 #![deny(missing_docs)]
 
 pub mod angle;
+pub mod clock_offset;
 pub mod error;
 pub mod filter;
 pub mod follower;
@@ -51,6 +52,7 @@ pub mod trajectory;
 pub mod unicycle;
 
 pub use angle::{wrap_to_pi, Unwrapper};
+pub use clock_offset::{ClockOffset, OffsetChange, OffsetSettings, OffsetStatus};
 pub use error::{CoreError, Result};
 pub use filter::{FilterParams, LeaderFilter, LeaderMeasurement};
 pub use follower::{Follower, FollowerOutput, FollowerParams};

@@ -281,9 +281,7 @@ impl Simulation {
                 None => {
                     let leader = &self.samples[i - 1];
                     let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
-                    if let Some(e) = lp.on_leader(sent, now) {
-                        self.scratch.push(e);
-                    }
+                    lp.on_leader(sent, now, &mut self.scratch);
                     let r = &self.plant.robots()[i];
                     let own = OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
                     if let Some(cycle) = lp.on_own(own, now, &mut self.scratch) {
@@ -297,9 +295,7 @@ impl Simulation {
                         let local = inbound.clock.local_nanos(arrival_nanos);
                         match kind {
                             LinkKind::Leader => {
-                                if let Some(e) = lp.on_leader(sample, local) {
-                                    self.scratch.push(e);
-                                }
+                                lp.on_leader(sample, local, &mut self.scratch);
                             }
                             LinkKind::Own => {
                                 if let Some(cycle) = lp.on_own(sample, local, &mut self.scratch) {

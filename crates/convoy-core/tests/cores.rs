@@ -62,7 +62,7 @@ fn as_the_nodes_run_it(spec: &ConvoySpec, rate_hz: f64, secs: f64) -> Vec<convoy
         // The leader node's command for the coming period.
         plant.command(0, spec.leader.command_over(k as f64 * dt, dt), now).expect("finite");
         for i in 1..n {
-            loops[i - 1].on_leader(odom[i - 1], now);
+            loops[i - 1].on_leader(odom[i - 1], now, &mut Vec::new());
             let cycle = loops[i - 1].on_own(odom[i], now, &mut Vec::new()).expect("accepted");
             plant.command(i, cycle.command, now).expect("finite");
         }

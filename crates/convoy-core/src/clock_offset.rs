@@ -1,0 +1,305 @@
+//! How far another process's clock is from ours, estimated from its stamped
+//! samples alone, so a follower can predict a sample to "now" without
+//! synchronised clocks.
+//!
+//! Each sample gives `d = received − stamp`: the offset between the two
+//! clocks plus that sample's one-way delay. Delays are never negative and
+//! are often near their minimum, so the minimum of `d` over recent samples
+//! is the offset plus the *minimum* one-way delay. That minimum delay is what
+//! the estimate leaves out: a sample's predicted age, `d − estimate`, counts
+//! only the delay above the minimum (jitter, a lost sample's wait, the
+//! follower's own scheduling), never the minimum itself. On one host the
+//! minimum is tens of microseconds; across a network it is the link's
+//! latency, which prediction then does not make up for.
+//!
+//! The minimum is taken over windows of [`OffsetSettings::window_secs`] of
+//! our own time, and the estimate is the smaller of the last two windows',
+//! so a clock that drifts away is followed within two windows. Two windows'
+//! minima that differ by more than [`OffsetSettings::jump_secs`] mean the
+//! offset jumped (a clock was stepped); a change between them faster than
+//! [`OffsetSettings::max_drift_ppm`] means a clock runs too fast or too slow
+//! to trust. Either way the estimate is unreliable: the follower says so
+//! once and stops predicting that source until two windows agree again.
+
+/// The estimator's bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffsetSettings {
+    /// The length of one window the minimum is taken over, seconds of our clock.
+    pub window_secs: f64,
+    /// A change of the offset larger than this is a jump, seconds.
+    pub jump_secs: f64,
+    /// A drift between the clocks faster than this is unreliable, parts per million.
+    pub max_drift_ppm: f64,
+}
+
+impl Default for OffsetSettings {
+    /// 1 s windows, jumps above 50 ms, drift above 5000 ppm (5 ms per
+    /// second: crystals drift by tens of ppm and NTP slews at most 500).
+    fn default() -> Self {
+        Self { window_secs: 1.0, jump_secs: 0.05, max_drift_ppm: 5000.0 }
+    }
+}
+
+/// Whether the estimate can be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OffsetStatus {
+    /// No sample yet.
+    Unknown,
+    /// Samples within the first window: the running minimum is used, not yet checked for drift.
+    Estimating,
+    /// Two windows agreed.
+    Reliable,
+    /// The offset jumped or drifts too fast; not used until two windows agree again.
+    Unreliable,
+}
+
+impl OffsetStatus {
+    /// "unknown", "estimating", "reliable" or "unreliable".
+    pub fn name(self) -> &'static str {
+        match self {
+            OffsetStatus::Unknown => "unknown",
+            OffsetStatus::Estimating => "estimating",
+            OffsetStatus::Reliable => "reliable",
+            OffsetStatus::Unreliable => "unreliable",
+        }
+    }
+}
+
+/// What changed in the estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OffsetChange {
+    /// The offset jumped by this much (positive: our clock moved ahead, or the source's back), seconds.
+    Jumped {
+        /// The jump, seconds.
+        by_secs: f64,
+    },
+    /// The clocks drift apart faster than the bound, parts per million.
+    Drifting {
+        /// The measured drift.
+        ppm: f64,
+    },
+    /// Two windows agree (first time, or again after being unreliable).
+    Settled {
+        /// The estimate: offset plus the minimum one-way delay, seconds.
+        offset_secs: f64,
+    },
+}
+
+impl std::fmt::Display for OffsetChange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            OffsetChange::Jumped { by_secs } => write!(
+                f,
+                "clock offset jumped by {by_secs:+.3} s; predicting from arrival only until two windows agree"
+            ),
+            OffsetChange::Drifting { ppm } => write!(
+                f,
+                "clocks drift apart at {ppm:+.0} ppm, beyond the bound; predicting from arrival only until two windows agree"
+            ),
+            OffsetChange::Settled { offset_secs } => {
+                write!(f, "clock offset {offset_secs:+.6} s (offset plus the minimum one-way delay); predicting")
+            }
+        }
+    }
+}
+
+/// The estimator of one source's clock offset.
+#[derive(Debug, Clone)]
+pub struct ClockOffset {
+    settings: OffsetSettings,
+    window_nanos: i64,
+    jump_nanos: i64,
+    window_start: Option<i64>,
+    current_min: Option<i64>,
+    previous_min: Option<i64>,
+    status: OffsetStatus,
+}
+
+impl ClockOffset {
+    /// An estimator with no samples yet.
+    pub fn new(settings: OffsetSettings) -> Self {
+        Self {
+            settings,
+            window_nanos: ((settings.window_secs * 1e9).round() as i64).max(1),
+            jump_nanos: (settings.jump_secs * 1e9).round() as i64,
+            window_start: None,
+            current_min: None,
+            previous_min: None,
+            status: OffsetStatus::Unknown,
+        }
+    }
+
+    /// The estimate, `received − stamp` at its minimum: the source's clock
+    /// reads `ours − estimate` (less the minimum delay), nanoseconds.
+    pub fn estimate_nanos(&self) -> Option<i64> {
+        match (self.previous_min, self.current_min) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// The state of the estimate.
+    pub fn status(&self) -> OffsetStatus {
+        self.status
+    }
+
+    /// The estimate, when it may be used for prediction.
+    pub fn usable_nanos(&self) -> Option<i64> {
+        match self.status {
+            OffsetStatus::Estimating | OffsetStatus::Reliable => self.estimate_nanos(),
+            OffsetStatus::Unknown | OffsetStatus::Unreliable => None,
+        }
+    }
+
+    /// How much longer than the minimum delay a sample stamped `stamp_nanos`
+    /// and received at `received_nanos` took to arrive: what prediction may
+    /// add to the time since it arrived. `None` while the estimate is not
+    /// usable, or when the sample is later than [`OffsetSettings::jump_secs`]
+    /// (a clock step not yet confirmed, or a stall: unknown either way).
+    pub fn excess_delay_nanos(&self, stamp_nanos: i64, received_nanos: i64) -> Option<i64> {
+        let excess = received_nanos.saturating_sub(stamp_nanos) - self.usable_nanos()?;
+        (excess <= self.jump_nanos).then_some(excess.max(0))
+    }
+
+    fn restart(&mut self, d: i64, received_nanos: i64) {
+        self.previous_min = None;
+        self.current_min = Some(d);
+        self.window_start = Some(received_nanos);
+    }
+
+    /// Takes a sample stamped `stamp_nanos` (the source's clock) that arrived
+    /// at `received_nanos` (ours); returns what changed, if anything.
+    pub fn observe(&mut self, stamp_nanos: i64, received_nanos: i64) -> Option<OffsetChange> {
+        let d = received_nanos.saturating_sub(stamp_nanos);
+        let Some(start) = self.window_start else {
+            self.restart(d, received_nanos);
+            self.status = OffsetStatus::Estimating;
+            return None;
+        };
+        // No delay is negative: a sample far below the estimate means a clock stepped.
+        if let Some(e) = self.estimate_nanos() {
+            if d < e - self.jump_nanos {
+                self.restart(d, received_nanos);
+                return self.unreliable(OffsetChange::Jumped { by_secs: (d - e) as f64 * 1e-9 });
+            }
+        }
+        self.current_min = Some(self.current_min.map_or(d, |m| m.min(d)));
+        if received_nanos - start < self.window_nanos {
+            return None;
+        }
+        // A window is complete: compare its minimum with the last one's.
+        let current = self.current_min.unwrap_or(d);
+        let elapsed = received_nanos - start;
+        self.window_start = Some(received_nanos);
+        self.current_min = None;
+        let Some(previous) = self.previous_min.replace(current) else {
+            return None;
+        };
+        let change = current - previous;
+        if change.abs() > self.jump_nanos {
+            // Only the new level: the old one no longer holds.
+            self.previous_min = Some(current);
+            return self.unreliable(OffsetChange::Jumped { by_secs: change as f64 * 1e-9 });
+        }
+        let ppm = change as f64 / elapsed as f64 * 1e6;
+        if ppm.abs() > self.settings.max_drift_ppm {
+            return self.unreliable(OffsetChange::Drifting { ppm });
+        }
+        match self.status {
+            OffsetStatus::Reliable => None,
+            _ => {
+                self.status = OffsetStatus::Reliable;
+                Some(OffsetChange::Settled { offset_secs: self.estimate_nanos().unwrap_or(current) as f64 * 1e-9 })
+            }
+        }
+    }
+
+    fn unreliable(&mut self, change: OffsetChange) -> Option<OffsetChange> {
+        let was = self.status;
+        self.status = OffsetStatus::Unreliable;
+        (was != OffsetStatus::Unreliable).then_some(change)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: i64 = 1_000_000;
+
+    /// Samples every 10 ms from a source whose clock is `offset` behind ours
+    /// and runs slower by `ppm`, with a delay of 1 ms plus up to 2 ms; our
+    /// clock reads `step` ahead of the true time.
+    fn feed_stepped(
+        c: &mut ClockOffset,
+        ms: std::ops::Range<i64>,
+        offset: i64,
+        ppm: f64,
+        step: i64,
+    ) -> Vec<OffsetChange> {
+        let mut changes = Vec::new();
+        for k in ms.step_by(10) {
+            let ours = k * MS;
+            let theirs = ours - offset - (ours as f64 * ppm * 1e-6) as i64;
+            let delay = MS + (k * 7919 % 3) * MS;
+            changes.extend(c.observe(theirs, ours + delay + step));
+        }
+        changes
+    }
+
+    fn feed(c: &mut ClockOffset, from_ms: i64, to_ms: i64, offset: i64, ppm: f64) -> Vec<OffsetChange> {
+        feed_stepped(c, from_ms..to_ms, offset, ppm, 0)
+    }
+
+    #[test]
+    fn the_estimate_is_the_offset_plus_the_minimum_delay_whatever_the_offset() {
+        for offset in [-5000 * MS, -500 * MS, 0, 500 * MS, 5000 * MS] {
+            let mut c = ClockOffset::new(OffsetSettings::default());
+            let changes = feed(&mut c, 0, 3000, offset, 0.0);
+            assert_eq!(changes.len(), 1, "{changes:?}");
+            assert!(matches!(changes[0], OffsetChange::Settled { .. }));
+            assert_eq!(c.status(), OffsetStatus::Reliable);
+            assert_eq!(c.usable_nanos(), Some(offset + MS));
+        }
+    }
+
+    #[test]
+    fn a_drift_of_500_ppm_is_followed_within_two_windows() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let changes = feed(&mut c, 0, 60_000, 0, 500.0);
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        // At 60 s the source is 30 ms behind; the estimate lags by at most two windows' drift.
+        let e = c.usable_nanos().expect("reliable") - MS;
+        assert!((30 * MS - e).abs() <= 2 * MS + MS / 2, "{e}");
+    }
+
+    #[test]
+    fn a_step_of_either_clock_is_said_once_and_prediction_waits_until_two_windows_agree() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        feed(&mut c, 0, 3000, 0, 0.0);
+        // Our clock steps 2 s ahead: every sample now looks 2 s late.
+        let changes = feed_stepped(&mut c, 3000..7000, 0, 0.0, 2000 * MS);
+        assert!(matches!(changes[0], OffsetChange::Jumped { by_secs } if (by_secs - 2.0).abs() < 0.01), "{changes:?}");
+        assert!(matches!(changes[1], OffsetChange::Settled { .. }), "{changes:?}");
+        assert_eq!(c.usable_nanos(), Some(2000 * MS + MS));
+        // A sample 2 ms later than the fastest is 2 ms of excess delay; one 2 s late is unknown.
+        assert_eq!(c.excess_delay_nanos(0, 2003 * MS), Some(2 * MS));
+        assert_eq!(c.excess_delay_nanos(0, 4003 * MS), None);
+        // The source's clock steps 1 s ahead: a sample below any delay, noticed at once.
+        let ours = 7000 * MS;
+        let change = c.observe(ours + 1000 * MS, ours + 2000 * MS + MS);
+        assert!(matches!(change, Some(OffsetChange::Jumped { by_secs }) if (by_secs + 1.0).abs() < 0.01));
+        assert_eq!(c.usable_nanos(), None);
+    }
+
+    #[test]
+    fn a_clock_that_runs_far_too_fast_is_unreliable() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let changes = feed(&mut c, 0, 5000, 0, 20_000.0);
+        assert!(
+            matches!(changes.last(), Some(OffsetChange::Drifting { ppm }) if (ppm - 20_000.0).abs() < 1000.0),
+            "{changes:?}"
+        );
+        assert_eq!(c.usable_nanos(), None);
+    }
+}
