@@ -223,7 +223,9 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool, pipeline: &mut Pipeline,
                         return Ok(());
                     };
                     let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
-                    pipeline.odometry(i, state.stamp_nanos, sample, |t, set| out.take(t, set));
+                    pipeline.odometry_received(i, state.stamp_nanos, m.log_time_ns as i64, sample, |t, set| {
+                        out.take(t, set)
+                    });
                 }
                 "cmd_vel" if Recordable::from_type_name(&m.topic.type_name) == Some(Recordable::Twist) => {
                     let twist: Twist = cdr::decode(m.data).map_err(undecodable)?;
@@ -237,6 +239,7 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool, pipeline: &mut Pipeline,
             Ok(())
         },
     )?;
+    pipeline.flush(|t, set| out.take(t, set));
     progress.done();
     Ok(rejected)
 }

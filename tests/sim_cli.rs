@@ -266,34 +266,43 @@ fn the_network_model_is_deterministic_and_hurts_as_it_should() {
 }
 
 #[test]
-fn prediction_buys_accuracy_under_latency() {
+fn prediction_sees_the_delay_beyond_the_minimum_and_min_delay_adds_the_rest() {
     let tmp = tempfile::tempdir().expect("tmp");
     let cfg = with_network(tmp.path(), "network: {latency_secs: 0.1}\n");
-    let mut rms = Vec::new();
-    for predict in ["true", "false"] {
-        let out = tmp.path().join(predict);
-        let o = convoy(
-            tmp.path(),
-            &[
-                "sweep",
-                cfg.to_str().expect("utf8"),
-                "-q",
-                "--set",
-                &format!("followers.predict={predict}"),
-                "--out",
-                out.to_str().expect("utf8"),
-            ],
-        );
-        assert!(o.status.success(), "{}", stderr(&o));
-        let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("csv");
-        let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
-        let row: Vec<&str> = csv.lines().nth(1).expect("row").split(',').collect();
-        let col = header.iter().position(|h| *h == "R1.spacing_error_rms_m").expect("column");
-        rms.push(row[col].parse::<f64>().expect("number"));
-    }
-    // R1 follows the scripted leader, whose motion constant-velocity
-    // prediction extrapolates well: 100 ms of delay costs it a fraction.
-    assert!(rms[0] < 0.2 * rms[1], "R1 with prediction {} m, without {} m", rms[0], rms[1]);
+    let out = tmp.path().join("sweep");
+    let o = convoy(
+        tmp.path(),
+        &[
+            "sweep",
+            cfg.to_str().expect("utf8"),
+            "-q",
+            "--set",
+            "followers.predict=true,false",
+            "--set",
+            "followers.min_delay_secs=0,0.1",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name} in {header:?}"));
+    let (p, d, r1) = (col("followers.predict"), col("followers.min_delay_secs"), col("R1.spacing_error_rms_m"));
+    let rms = |predict: &str, delay: &str| {
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .find(|row| row[p] == predict && row[d] == delay)
+            .map(|row| row[r1].parse::<f64>().expect("number"))
+            .unwrap_or_else(|| panic!("no row {predict}, {delay}"))
+    };
+    // A constant 100 ms is all minimum delay: the clock-independent estimate
+    // cannot see it, so prediction alone changes nothing...
+    assert_eq!(rms("true", "0"), rms("false", "0"));
+    // ...and followers.min_delay_secs puts it back: R1 follows the scripted
+    // leader, whose motion constant-velocity prediction extrapolates well.
+    assert!(rms("true", "0.1") < 0.2 * rms("false", "0.1"), "{} vs {}", rms("true", "0.1"), rms("false", "0.1"));
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The launcher's monitor: a ROS node that subscribes to every robot's
 //! odometry and cmd_vel and feeds them to the core's [`Pipeline`] (the one
-//! `convoy analyze` runs): sample sets by stamp, metrics with saturated
+//! `convoy analyze` runs): sample sets by stamp (or, for plants on clocks
+//! that disagree, on the monitor's own clock), metrics with saturated
 //! commands and gaps, the live status line and, with `--out`, a
 //! trajectory.csv in the offline simulator's format.
 
@@ -75,7 +76,7 @@ impl Monitor {
         let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
         let (csv, latest, spacing_m) = (&mut self.csv, &mut self.latest, self.spacing_m);
         let mut written = Ok(());
-        self.pipeline.odometry(i, state.stamp_nanos, sample, |t, set| {
+        self.pipeline.odometry_received(i, state.stamp_nanos, at, sample, |t, set| {
             if let Some(w) = csv {
                 for (i, s) in set.iter().enumerate() {
                     if written.is_ok() {
@@ -103,6 +104,9 @@ impl Monitor {
 
     /// The metrics, string stability and gaps so far.
     pub fn finish(&mut self) -> Result<PipelineResult> {
+        // Samples still held while the pipeline decides how to group them
+        // (a run too short to decide) are grouped but not written.
+        self.pipeline.flush(|_, _| {});
         if let Some(w) = &mut self.csv {
             w.flush()?;
         }

@@ -189,6 +189,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let loop_settings = |s: &FollowerSettings| LoopSettings {
         stale_timeout_secs: s.stale_timeout_secs,
         predict: cfg.as_ref().is_none_or(|c| c.predict),
+        min_delay_secs: cfg.as_ref().map_or(0.0, |c| c.min_delay_secs),
         nominal_period_secs: 1.0 / cfg.as_ref().map_or(100.0, |c| c.rate_hz),
     };
     let mut control = FollowerLoop::new(params, loop_settings(&settings), robot_seed(seed, i));

@@ -28,9 +28,15 @@ pub struct PlantArgs {
     #[arg(long)]
     pub cmd_timeout: Option<f64>,
     /// Run on simulated time: stamp odometry with the plant's own time from 0
-    /// and publish it on /clock.
+    /// and publish it on /clock. Needs a plant that hosts every robot.
     #[arg(long)]
     pub sim_time: bool,
+    /// Host only these robots (comma separated, e.g. `--robots 2` on robot
+    /// 2's own computer, standing in for its base driver); every robot if
+    /// not given. Odometry is stamped on this process's clock, on the grid
+    /// of the plant's period.
+    #[arg(long, value_delimiter = ',')]
+    pub robots: Vec<usize>,
     /// Measure the control loop for `convoy bench` and write the report here
     /// on exit: the latency from publishing each robot's odometry to the
     /// arrival of the command computed from it (matched by stamp on
@@ -79,6 +85,25 @@ impl Published {
     }
 }
 
+/// The robots `--robots` names, checked against the launch file; `None`
+/// when it names none (every robot).
+fn hosted_robots(named: &[usize], cfg: &LaunchConfig) -> Result<Option<Vec<usize>>> {
+    if named.is_empty() {
+        return Ok(None);
+    }
+    let mut robots = named.to_vec();
+    robots.sort_unstable();
+    robots.dedup();
+    if let Some(bad) = robots.iter().find(|&&i| i >= cfg.robots()) {
+        anyhow::bail!(
+            "--robots: robot {bad} is out of range; {} has robots 0 to {}",
+            cfg.file.display(),
+            cfg.robots() - 1
+        );
+    }
+    Ok(Some(robots))
+}
+
 pub async fn run(args: PlantArgs) -> Result<()> {
     let cfg = LaunchConfig::load(&args.config)?;
     let cmd_timeout = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
@@ -86,26 +111,38 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         cmd_timeout.is_finite() && cmd_timeout > 0.0,
         "--cmd-timeout: {cmd_timeout} is out of range; allowed a positive number of seconds"
     );
-    let n = cfg.robots();
+    let hosted = hosted_robots(&args.robots, &cfg)?;
+    anyhow::ensure!(
+        !(args.sim_time && hosted.is_some()),
+        "--sim-time: simulated time needs one plant that hosts every robot (it steps them all together); \
+         --robots names only {:?}",
+        args.robots
+    );
+    // Index k of the core's plant is robot `robots[k]` of the convoy.
+    let robots: Vec<usize> = hosted.clone().unwrap_or_else(|| (0..cfg.robots()).collect());
+    let n = robots.len();
     let dt = 1.0 / cfg.rate_hz;
-    let initial = initial_line(&cfg.initial, cfg.spacing_m, n);
-    let limits: Vec<Limits> =
+    let line = initial_line(&cfg.initial, cfg.spacing_m, cfg.robots());
+    let all_limits: Vec<Limits> =
         std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+    let initial = robots.iter().map(|&i| line[i]).collect();
+    let limits: Vec<Limits> = robots.iter().map(|&i| all_limits[i]).collect();
     let mut plant = Plant::new(initial, &limits, cfg.rate_hz, cmd_timeout)?;
     // The command timeout runs on this process's monotonic clock.
     let epoch = Instant::now();
     let mono_nanos = || epoch.elapsed().as_nanos() as i64;
 
     let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
-    let mut ros = start_node(names::PLANT_NODE, options)?;
+    let mut ros = start_node(&names::plant_node(hosted.as_deref()), options)?;
     let mut odom_pubs = Vec::with_capacity(n);
     let mut cmd_subs = Vec::with_capacity(n);
-    for i in 0..n {
+    for &i in &robots {
         odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
         cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
     }
     let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
     let bench = args.bench_report.is_some();
+    anyhow::ensure!(!(bench && hosted.is_some()), "--bench-report needs a plant that hosts every robot");
     let mut stamped_subs = Vec::new();
     if bench {
         for i in 1..n {
@@ -131,8 +168,16 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         )
         .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
 
+    let which = match &hosted {
+        None => format!("{n} robots"),
+        Some(r) => format!(
+            "robot{} {}",
+            if n == 1 { "" } else { "s" },
+            r.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
+        ),
+    };
     info!(
-        "{n} robots at {} Hz, cmd_vel timeout {} s, {} time",
+        "{which} at {} Hz, cmd_vel timeout {} s, {} time",
         cfg.rate_hz,
         cmd_timeout,
         if args.sim_time { "simulated" } else { "wall-clock" }
@@ -145,14 +190,23 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     );
     let resets = reset_server.receive_request_stream();
     futures::pin_mut!(resets);
-    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
+    // Odometry is stamped on the plant's own time base, start + k·dt, the
+    // time its exact integration is in; on wall-clock time the start is now,
+    // or for a plant of some robots the next multiple of the period, so that
+    // plants on clocks that agree stamp alike and their steps line up.
+    let now = now_nanos(&ros.node);
+    let period_nanos = (dt * 1e9).round() as i64;
+    let start_nanos = match (args.sim_time, &hosted) {
+        (true, _) => 0,
+        (false, None) => now,
+        (false, Some(_)) => (now.div_euclid(period_nanos) + 1) * period_nanos,
+    };
+    let first_tick = tokio::time::Instant::now() + Duration::from_nanos((start_nanos - now).max(0) as u64);
+    let mut ticker = tokio::time::interval_at(first_tick, Duration::from_secs_f64(dt));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;
-    // Odometry is stamped on the plant's own time base, start + k·dt, the
-    // time its exact integration is in; on wall-clock time the start is now.
-    let start_nanos = if args.sim_time { 0 } else { now_nanos(&ros.node) };
 
     let reason = loop {
         tokio::select! {
@@ -160,7 +214,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             _ = ticker.tick() => {
                 let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
                 let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
-                plant.tick(mono_nanos(), |i, r, event| {
+                plant.tick(mono_nanos(), |k, r, event| {
+                    let i = robots[k];
                     match event {
                         Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
                         Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
@@ -170,7 +225,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     if bench {
                         at.push(Instant::now());
                     }
-                    if let Err(e) = odom_pubs[i].publish(odom) {
+                    if let Err(e) = odom_pubs[k].publish(odom) {
                         warn!("robot {i}: odometry not published: {e:?}");
                     }
                 });
@@ -187,8 +242,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 }
                 step += 1;
             }
-            Some((i, msg)) = cmds.next() => match msg {
-                Ok((twist, _info)) => match plant.command(i, twist.to_raw_command(), mono_nanos()) {
+            Some((k, msg)) = cmds.next() => { let i = robots[k]; match msg {
+                Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), mono_nanos()) {
                     Ok(()) => {
                         if bench && report.first_cmd_epoch_secs[i].is_none() {
                             report.first_cmd_epoch_secs[i] = Some(epoch_secs());
@@ -205,7 +260,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     }
                 },
                 Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
-            },
+            }},
             Some((i, msg)) = stamped.next() => if let Ok((m, _)) = msg {
                 let arrived = Instant::now();
                 match published.find(m.header.stamp.to_nanos(), i) {
@@ -216,7 +271,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             Some(req) = resets.next() => match req {
                 Ok((id, _)) => {
                     plant.reset();
-                    info!("reset: every robot back in its initial convoy");
+                    info!("reset: {which} back in the initial convoy");
                     if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
                         warn!("reset response not sent: {e:?}");
                     }
@@ -230,7 +285,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         .iter()
         .enumerate()
         .filter(|(_, r)| r.rejected > 0)
-        .map(|(i, r)| format!("robot {i}: {}", r.rejected))
+        .map(|(k, r)| format!("robot {}: {}", robots[k], r.rejected))
         .collect();
     info!(
         "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",

@@ -95,6 +95,8 @@ pub struct LaunchConfig {
     pub followers: Vec<FollowerParams>,
     /// The followers predict their odometry to now (`followers.predict`).
     pub predict: bool,
+    /// The one-way delay the followers' prediction adds, seconds (`followers.min_delay_secs`).
+    pub min_delay_secs: f64,
     /// The followers' staleness timeout, seconds (`followers.stale_timeout_secs`).
     pub stale_timeout_secs: f64,
     /// The network model (`network:`); `None`: a perfect network.
@@ -142,6 +144,7 @@ impl LaunchConfig {
         SimOptions {
             network: self.network.clone(),
             predict: self.predict,
+            min_delay_secs: self.min_delay_secs,
             stale_timeout_secs: self.stale_timeout_secs,
             cmd_timeout_secs: self.stale_timeout_secs,
         }

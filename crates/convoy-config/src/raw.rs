@@ -321,6 +321,10 @@ pub struct RawFollowers {
     /// Predict the leader's and the own odometry to now (default true).
     #[serde(default)]
     pub predict: Option<bool>,
+    /// The one-way delay prediction adds to what it measures (the minimum
+    /// delay, which no clock-independent estimate sees), seconds.
+    #[serde(default)]
+    pub min_delay_secs: Option<f64>,
     /// A leader whose odometry has not arrived for this long is stale, seconds.
     #[serde(default)]
     pub stale_timeout_secs: Option<f64>,

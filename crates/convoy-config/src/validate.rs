@@ -184,6 +184,10 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         leader_limits,
         followers,
         predict: f.predict.unwrap_or(true),
+        min_delay_secs: match f.min_delay_secs {
+            Some(d) => c.range("followers.min_delay_secs", d, 0.0, 1.0, false, "[0, 1] s")?,
+            None => 0.0,
+        },
         stale_timeout_secs,
         network,
     })

@@ -46,8 +46,12 @@ pub struct LoopSettings {
     /// A leader whose last sample arrived longer ago than this is stale, and
     /// the follower commands zero, seconds.
     pub stale_timeout_secs: f64,
-    /// Predict both robots from their stamps to now before the law runs.
+    /// Predict both robots to now before the law runs.
     pub predict: bool,
+    /// The one-way delay prediction adds to what it measures, seconds: the
+    /// minimum delay, which no estimate without synchronised clocks sees
+    /// (the link's latency across a network, if known; 0 on one host).
+    pub min_delay_secs: f64,
     /// The time step given to the first cycle (the filter's prediction),
     /// seconds: the plant's period.
     pub nominal_period_secs: f64,
@@ -56,7 +60,12 @@ pub struct LoopSettings {
 impl LoopSettings {
     /// The defaults for a plant at `rate_hz`: 0.3 s staleness, prediction on.
     pub fn new(rate_hz: f64) -> Self {
-        Self { stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS, predict: true, nominal_period_secs: 1.0 / rate_hz }
+        Self {
+            stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
+            predict: true,
+            min_delay_secs: 0.0,
+            nominal_period_secs: 1.0 / rate_hz,
+        }
     }
 }
 
@@ -185,6 +194,7 @@ pub struct FollowerLoop {
     own_clock: ClockOffset,
     last_cycle_nanos: Option<i64>,
     stale_timeout_nanos: i64,
+    min_delay_nanos: i64,
     state: LoopState,
     rejections: Rejections,
 }
@@ -222,6 +232,7 @@ impl FollowerLoop {
             own_clock: ClockOffset::new(OffsetSettings::default()),
             last_cycle_nanos: None,
             stale_timeout_nanos: timeout_nanos(&settings),
+            min_delay_nanos: (settings.min_delay_secs * 1e9).round() as i64,
             state: LoopState::Waiting,
             rejections: Rejections::default(),
         }
@@ -266,6 +277,7 @@ impl FollowerLoop {
     pub fn set_params(&mut self, params: FollowerParams, settings: LoopSettings) {
         self.follower.set_params(params);
         self.stale_timeout_nanos = timeout_nanos(&settings);
+        self.min_delay_nanos = (settings.min_delay_secs * 1e9).round() as i64;
         self.settings = settings;
     }
 
@@ -345,10 +357,12 @@ impl FollowerLoop {
         let predict = self.settings.predict;
         // Predict both robots to now, so delivery delay does not become lag:
         // by the time since each arrived, plus its delay beyond the fastest
-        // recent sample when its source's offset estimate is usable; never
-        // backwards.
+        // recent sample when its source's offset estimate is usable, plus the
+        // minimum delay the settings give; never backwards.
+        let min_delay = self.min_delay_nanos;
         let ahead = |t: &Track| {
-            let age = now_nanos - t.received_nanos + t.excess_nanos.unwrap_or(0);
+            let excess = t.excess_nanos.map_or(0, |e| e + min_delay);
+            let age = now_nanos - t.received_nanos + excess;
             if predict && age > 0 {
                 exact_step(&t.sample.pose, t.sample.twist, secs(age))
             } else {

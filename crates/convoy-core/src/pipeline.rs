@@ -5,9 +5,20 @@
 //! one step alike), keeps only complete sets (every robot present), unwraps
 //! each heading, feeds the metrics, counts the commands the robots' limits
 //! clamp, and notes the gaps in each topic.
+//!
+//! Robots stamped by different plants on clocks that disagree (a plant per
+//! robot) cannot be grouped by stamp. Given each sample's receive time
+//! ([`Pipeline::odometry_received`]), the pipeline looks at the first samples:
+//! if the robots share stamps and their clocks agree to within
+//! [`SAME_CLOCK_SECS`], it groups by stamp as before; otherwise it puts every
+//! robot on the receiver's clock (each source's offset estimated by
+//! [`ClockOffset`], the way followers do) and predicts each sample to the
+//! nearest step of the plant's period on that clock, so sets line up in time.
 
 use crate::angle::Unwrapper;
+use crate::clock_offset::{ClockOffset, OffsetSettings};
 use crate::metrics::{FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig, RobotSample, StringStability};
+use crate::unicycle::exact_step;
 use crate::unicycle::{Command, Limits};
 use std::collections::BTreeMap;
 
@@ -26,6 +37,23 @@ pub struct PipelineResult {
     pub dropped: u64,
     /// The time the sets span, seconds.
     pub span_secs: f64,
+}
+
+/// Clocks of robots whose stamps are grouped as they are must agree to this, seconds.
+pub const SAME_CLOCK_SECS: f64 = 1e-3;
+
+/// Samples per robot the pipeline looks at before it decides how to group.
+const DECIDE_AFTER: usize = 20;
+
+/// How samples with receive times are grouped.
+#[derive(Debug, Clone)]
+enum Alignment {
+    /// Not decided yet: the first samples, held.
+    Undecided(Vec<(usize, i64, i64, RobotSample)>),
+    /// By stamp, as they are.
+    Stamp,
+    /// On the receiver's clock.
+    Receive(Vec<ClockOffset>),
 }
 
 /// The pipeline's state.
@@ -49,6 +77,8 @@ pub struct Pipeline {
     gaps: Vec<Gap>,
     sets: u64,
     dropped: u64,
+    alignment: Alignment,
+    period_nanos: i64,
 }
 
 impl Pipeline {
@@ -76,6 +106,99 @@ impl Pipeline {
             gaps: Vec::new(),
             sets: 0,
             dropped: 0,
+            alignment: Alignment::Undecided(Vec::new()),
+            period_nanos: ((1e9 / rate_hz).round() as i64).max(1),
+        }
+    }
+
+    /// Whether samples are put on the receiver's clock (`Some(true)`),
+    /// grouped by stamp (`Some(false)`), or not decided yet.
+    pub fn aligns_on_receive(&self) -> Option<bool> {
+        match self.alignment {
+            Alignment::Undecided(_) => None,
+            Alignment::Stamp => Some(false),
+            Alignment::Receive(_) => Some(true),
+        }
+    }
+
+    /// Takes robot `robot`'s state stamped `stamp_nanos` (its plant's clock)
+    /// and received at `received_nanos` (the receiver's clock, one for every
+    /// robot: a monitor's, or a bag's log time); see the module's notes.
+    pub fn odometry_received(
+        &mut self,
+        robot: usize,
+        stamp_nanos: i64,
+        received_nanos: i64,
+        sample: RobotSample,
+        mut on_set: impl FnMut(f64, &[RobotSample]),
+    ) {
+        self.received_dyn(robot, stamp_nanos, received_nanos, sample, &mut on_set);
+    }
+
+    fn received_dyn(
+        &mut self,
+        robot: usize,
+        stamp_nanos: i64,
+        received_nanos: i64,
+        sample: RobotSample,
+        on_set: &mut dyn FnMut(f64, &[RobotSample]),
+    ) {
+        match &mut self.alignment {
+            Alignment::Stamp => self.odometry(robot, stamp_nanos, sample, on_set),
+            Alignment::Receive(clocks) => {
+                let Some(clock) = clocks.get_mut(robot) else { return };
+                clock.observe(stamp_nanos, received_nanos);
+                let local = stamp_nanos + clock.estimate_nanos().unwrap_or(0);
+                let step = (local as f64 / self.period_nanos as f64).round() as i64 * self.period_nanos;
+                let mut sample = sample;
+                if sample.pose.is_finite() && sample.command.is_finite() {
+                    sample.pose = exact_step(&sample.pose, sample.command, (step - local) as f64 / 1e9);
+                }
+                self.odometry(robot, step, sample, on_set);
+            }
+            Alignment::Undecided(held) => {
+                held.push((robot, stamp_nanos, received_nanos, sample));
+                let mut count = vec![0; self.n];
+                held.iter().filter(|h| h.0 < self.n).for_each(|h| count[h.0] += 1);
+                if count.iter().all(|&c| c >= DECIDE_AFTER) || held.len() >= 100 * DECIDE_AFTER * self.n {
+                    self.flush_dyn(on_set);
+                }
+            }
+        }
+    }
+
+    /// Decides how to group the samples held so far, if not decided yet,
+    /// and takes them; call it before [`Pipeline::finish`].
+    pub fn flush(&mut self, mut on_set: impl FnMut(f64, &[RobotSample])) {
+        self.flush_dyn(&mut on_set);
+    }
+
+    fn flush_dyn(&mut self, on_set: &mut dyn FnMut(f64, &[RobotSample])) {
+        let Alignment::Undecided(held) = &mut self.alignment else { return };
+        let held = std::mem::take(held);
+        let n = self.n;
+        // Each robot's offset from the receiver: the minimum of received − stamp.
+        let mut offsets: Vec<Option<i64>> = vec![None; n];
+        let mut stamps: Vec<std::collections::BTreeSet<i64>> = vec![Default::default(); n];
+        for &(r, stamp, received, _) in held.iter().filter(|h| h.0 < n) {
+            let d = received.saturating_sub(stamp);
+            offsets[r] = Some(offsets[r].map_or(d, |o: i64| o.min(d)));
+            stamps[r].insert(stamp);
+        }
+        let same_clock = offsets
+            .iter()
+            .flatten()
+            .max()
+            .zip(offsets.iter().flatten().min())
+            .is_none_or(|(hi, lo)| ((hi - lo) as f64) < SAME_CLOCK_SECS * 1e9);
+        let shared = stamps.iter().skip(1).all(|s| s.is_empty() || !s.is_disjoint(&stamps[0]));
+        self.alignment = if same_clock && shared {
+            Alignment::Stamp
+        } else {
+            Alignment::Receive(vec![ClockOffset::new(OffsetSettings::default()); n])
+        };
+        for (r, stamp, received, sample) in held {
+            self.received_dyn(r, stamp, received, sample, on_set);
         }
     }
 
@@ -230,6 +353,40 @@ mod tests {
         // −3.1 after 3.1 is a turn of 0.083 rad, not of 6.2.
         assert!((sets[1].1[0].pose.theta_rad - (2.0 * std::f64::consts::PI - 3.1)).abs() < 1e-12);
         assert!((r.followers[0].spacing_error_max_m - 0.2).abs() < 1e-9);
+    }
+
+    /// Robot 0 at x = t and robot 1 at x = t − 1 (both at 1 m/s), sampled
+    /// every 10 ms, robot 1 `phase` later and stamped on a clock `offset`
+    /// ahead; both received 0.1 ms after they were taken.
+    fn two_plants(offset: i64, phase: i64) -> (Pipeline, PipelineResult, usize) {
+        let mut p = Pipeline::new(config(2), vec![Limits::UNLIMITED; 2], 100.0, 10);
+        let mut sets = 0;
+        let ms = 1_000_000;
+        for k in 0..300 {
+            let t0 = k * 10 * ms;
+            p.odometry_received(0, t0, t0 + ms / 10, at(t0 as f64 * 1e-9, 0.0), |_, _| sets += 1);
+            let t1 = t0 + phase;
+            p.odometry_received(1, t1 + offset, t1 + ms / 10, at(t1 as f64 * 1e-9 - 1.0, 0.0), |_, _| sets += 1);
+        }
+        p.flush(|_, _| sets += 1);
+        let r = p.finish();
+        (p, r, sets)
+    }
+
+    #[test]
+    fn robots_on_clocks_that_disagree_are_put_on_the_receivers_clock() {
+        for offset_ms in [-5000, -500, 500, 5000] {
+            let (p, r, sets) = two_plants(offset_ms * 1_000_000, 3_000_000);
+            assert_eq!(p.aligns_on_receive(), Some(true));
+            assert!(sets >= 295, "{sets}");
+            // Each sample predicted to the common step: the spacing is exact.
+            assert!(r.followers[0].spacing_error_max_m < 1e-9, "{offset_ms}: {:?}", r.followers[0]);
+        }
+        // Stamps shared and one clock: grouped by stamp, as a single plant's.
+        let (p, r, sets) = two_plants(0, 0);
+        assert_eq!(p.aligns_on_receive(), Some(false));
+        assert_eq!(sets, 300);
+        assert!(r.followers[0].spacing_error_max_m < 1e-12);
     }
 
     #[test]

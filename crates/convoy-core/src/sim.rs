@@ -112,6 +112,8 @@ pub struct SimOptions {
     pub network: Option<NetworkParams>,
     /// The followers predict their samples to now.
     pub predict: bool,
+    /// The one-way delay prediction adds to what it measures, seconds.
+    pub min_delay_secs: f64,
     /// The followers' staleness timeout, seconds.
     pub stale_timeout_secs: f64,
     /// The plant stops a robot whose last command is older than this, seconds.
@@ -123,6 +125,7 @@ impl Default for SimOptions {
         Self {
             network: None,
             predict: true,
+            min_delay_secs: 0.0,
             stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
             cmd_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
         }
@@ -166,6 +169,7 @@ impl Simulation {
         let settings = LoopSettings {
             stale_timeout_secs: options.stale_timeout_secs,
             predict: options.predict,
+            min_delay_secs: options.min_delay_secs,
             nominal_period_secs: 1.0 / rate_hz,
         };
         let loops = spec

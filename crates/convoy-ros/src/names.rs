@@ -13,6 +13,17 @@ pub const CLOCK_TOPIC: &str = "/clock";
 /// The plant's reset service (std_srvs/Empty), as turtlesim's.
 pub const RESET_SERVICE: &str = "/reset";
 
+/// The node name of a plant hosting only `robots` (`plant_2`, `plant_1_3`),
+/// or [`PLANT_NODE`] for one hosting every robot (`None`).
+pub fn plant_node(robots: Option<&[usize]>) -> String {
+    match robots {
+        None => PLANT_NODE.to_string(),
+        Some(r) => {
+            std::iter::once(PLANT_NODE.to_string()).chain(r.iter().map(usize::to_string)).collect::<Vec<_>>().join("_")
+        }
+    }
+}
+
 /// The node name of follower `i` (i ≥ 1).
 pub fn follower_node(i: usize) -> String {
     format!("follower_{i}")
@@ -54,6 +65,9 @@ mod tests {
     fn names_follow_ros_conventions() {
         assert_eq!(cmd_vel_topic(0), "/robot0/cmd_vel");
         assert_eq!(follower_node(4), "follower_4");
+        assert_eq!(plant_node(None), "plant");
+        assert_eq!(plant_node(Some(&[2])), "plant_2");
+        assert_eq!(plant_node(Some(&[1, 3])), "plant_1_3");
         assert_eq!(split("/robot2/odom"), ("/robot2", "odom"));
         assert_eq!(split("/clock"), ("/", "clock"));
     }
