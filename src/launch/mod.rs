@@ -39,13 +39,19 @@ pub struct LaunchArgs {
     /// odometry and command, and the launch file for `convoy analyze`.
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
-    /// Start only these nodes (comma separated: plant, leader, follower_I,
-    /// record), for a convoy spread over several machines or containers.
+    /// Start only these nodes (comma separated: plant (or plant_I with
+    /// --plant-per-robot), leader, follower_I, record), for a convoy spread
+    /// over several machines or containers.
     #[arg(long, value_delimiter = ',', value_name = "NAMES")]
     pub nodes: Vec<String>,
     /// Run on simulated time: the plant publishes /clock and every node uses it.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "plant_per_robot")]
     pub sim_time: bool,
+    /// One plant process per robot (`plant_I`, running `convoy plant
+    /// --robots I`), each stamping its robot's odometry on its own clock, as
+    /// each robot's base driver would on its own computer.
+    #[arg(long)]
+    pub plant_per_robot: bool,
     /// Print nothing but node logs and errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -77,7 +83,13 @@ enum Event {
     Exited { index: usize, generation: u32, status: std::io::Result<ExitStatus> },
 }
 
-fn node_specs(cfg: &LaunchConfig, config: &str, sim_time: bool, record: Option<&str>) -> Vec<NodeSpec> {
+fn node_specs(
+    cfg: &LaunchConfig,
+    config: &str,
+    sim_time: bool,
+    plant_per_robot: bool,
+    record: Option<&str>,
+) -> Vec<NodeSpec> {
     let sim = |mut v: Vec<String>| {
         if sim_time {
             v.push("--sim-time".into());
@@ -91,11 +103,21 @@ fn node_specs(cfg: &LaunchConfig, config: &str, sim_time: bool, record: Option<&
         args.extend(crate::bag_topics::convoy_topics(cfg.robots()).into_iter().map(|(name, _)| name));
         specs.push(NodeSpec { name: "record".into(), args, respawn: false });
     }
-    specs.push(NodeSpec {
-        name: names::PLANT_NODE.into(),
-        args: sim(vec!["plant".into(), "--config".into(), config.into()]),
-        respawn: true,
-    });
+    if plant_per_robot {
+        for i in 0..cfg.robots() {
+            specs.push(NodeSpec {
+                name: names::plant_node(Some(&[i])),
+                args: vec!["plant".into(), "--config".into(), config.into(), "--robots".into(), i.to_string()],
+                respawn: true,
+            });
+        }
+    } else {
+        specs.push(NodeSpec {
+            name: names::PLANT_NODE.into(),
+            args: sim(vec!["plant".into(), "--config".into(), config.into()]),
+            respawn: true,
+        });
+    }
     if cfg.leader.is_some() {
         specs.push(NodeSpec {
             name: names::LEADER_NODE.into(),
@@ -184,7 +206,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let mut specs = node_specs(&cfg, &config, args.sim_time, record.as_deref());
+    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref());
     if !args.nodes.is_empty() {
         let known: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
         for name in &args.nodes {

@@ -56,8 +56,10 @@ fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, FollowerSettings> {
 }
 
 /// Logs what the loop reports, as a ROS user expects: each change of state
-/// once, rejections the first time and every hundredth.
-fn log_event(event: &Event) {
+/// once, rejections the first time and every hundredth. `wall_minus_now`
+/// turns an offset from the loop's clock (monotonic) into one from this
+/// host's wall clock, which is what a user can compare.
+fn log_event(event: &Event, wall_minus_now: i64) {
     match event {
         Event::Rejected { source, why, count } => {
             if *count == 1 || count % 100 == 0 {
@@ -74,8 +76,13 @@ fn log_event(event: &Event) {
         }
         Event::LawRefused(e) => error!("law refused: {e}; commanding zero while it refuses"),
         Event::LawResumed => info!("law computes again; following"),
-        Event::Offset { source, change: change @ OffsetChange::Settled { .. } } => {
-            info!("{} odometry: {change}", source.name())
+        Event::Offset { source, change: OffsetChange::Settled { offset_secs } } => {
+            let behind = offset_secs + wall_minus_now as f64 * 1e-9;
+            info!(
+                "{} odometry: its clock reads {:+.6} s from this host's wall clock, less the minimum one-way delay; predicting",
+                source.name(),
+                -behind
+            )
         }
         Event::Offset { source, change } => warn!("{} odometry: {change}", source.name()),
     }
@@ -223,12 +230,15 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
 
+    // The loop runs on the monotonic clock from `epoch` (or on /clock).
+    let epoch = std::time::Instant::now();
+    let wall_minus_now = if args.sim_time { 0 } else { super::now_nanos(&ros.node) };
     // Feeds one delivered sample to the loop and publishes the command due.
     let mut events = Vec::new();
     let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
         if kind == LinkKind::Leader {
             control.on_leader(sample, now, &mut events);
-            events.drain(..).for_each(|e| log_event(&e));
+            events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
             return;
         }
         let version = shared.version.load(Ordering::SeqCst);
@@ -241,7 +251,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             }
         }
         let cycle = control.on_own(sample, now, &mut events);
-        events.drain(..).for_each(|e| log_event(&e));
+        events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
         match cycle {
             None => {}
             Some(cycle) => {
@@ -256,7 +266,6 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         }
     };
 
-    let epoch = std::time::Instant::now();
     let reason = loop {
         let sim = args.sim_time;
         // Held samples are due from their arrival (at once, on simulated time before the first /clock).

@@ -154,6 +154,11 @@ impl Ros {
 
     /// Starts `convoy ARGS`, its output in `NAME.log`.
     pub fn convoy(&self, name: &str, args: &[&str]) -> Proc {
+        self.convoy_with_env(name, args, &[])
+    }
+
+    /// Starts `convoy ARGS` with extra environment variables (libfaketime's, say).
+    pub fn convoy_with_env(&self, name: &str, args: &[&str], vars: &[(String, String)]) -> Proc {
         let log = self.path(&format!("{name}.log"));
         let file = std::fs::File::create(&log).expect("log");
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_convoy"));
@@ -163,6 +168,7 @@ impl Ros {
             .stdout(file.try_clone().expect("dup"))
             .stderr(file);
         self.env(&mut cmd);
+        cmd.envs(vars.iter().map(|(k, v)| (k, v)));
         Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
     }
 

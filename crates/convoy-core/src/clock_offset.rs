@@ -13,13 +13,21 @@
 //! latency, which prediction then does not make up for.
 //!
 //! The minimum is taken over windows of [`OffsetSettings::window_secs`] of
-//! our own time, and the estimate is the smaller of the last two windows',
-//! so a clock that drifts away is followed within two windows. Two windows'
-//! minima that differ by more than [`OffsetSettings::jump_secs`] mean the
-//! offset jumped (a clock was stepped); a change between them faster than
+//! our own time. Once windows are complete, the estimate is the line through
+//! the minima of the last [`WINDOWS`] windows, extrapolated to the time
+//! asked: two clocks that drift apart (crystals differ by tens of ppm) are
+//! followed without lag, and the drift is measured. Before that, it is the
+//! running minimum. Two windows' minima that differ by more than
+//! [`OffsetSettings::jump_secs`] mean the offset jumped (a clock was
+//! stepped); a change between them faster than
 //! [`OffsetSettings::max_drift_ppm`] means a clock runs too fast or too slow
 //! to trust. Either way the estimate is unreliable: the follower says so
 //! once and stops predicting that source until two windows agree again.
+
+use std::collections::VecDeque;
+
+/// How many windows' minima the estimate's line goes through.
+pub const WINDOWS: usize = 3;
 
 /// The estimator's bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -103,6 +111,13 @@ impl std::fmt::Display for OffsetChange {
     }
 }
 
+/// The lowest `received − stamp` of a window, and when it was received.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Minimum {
+    d_nanos: i64,
+    at_nanos: i64,
+}
+
 /// The estimator of one source's clock offset.
 #[derive(Debug, Clone)]
 pub struct ClockOffset {
@@ -110,8 +125,10 @@ pub struct ClockOffset {
     window_nanos: i64,
     jump_nanos: i64,
     window_start: Option<i64>,
-    current_min: Option<i64>,
-    previous_min: Option<i64>,
+    current: Option<Minimum>,
+    /// The last windows' minima, oldest first.
+    minima: VecDeque<Minimum>,
+    last_received: i64,
     status: OffsetStatus,
 }
 
@@ -123,19 +140,35 @@ impl ClockOffset {
             window_nanos: ((settings.window_secs * 1e9).round() as i64).max(1),
             jump_nanos: (settings.jump_secs * 1e9).round() as i64,
             window_start: None,
-            current_min: None,
-            previous_min: None,
+            current: None,
+            minima: VecDeque::with_capacity(WINDOWS),
+            last_received: 0,
             status: OffsetStatus::Unknown,
         }
     }
 
-    /// The estimate, `received − stamp` at its minimum: the source's clock
-    /// reads `ours − estimate` (less the minimum delay), nanoseconds.
-    pub fn estimate_nanos(&self) -> Option<i64> {
-        match (self.previous_min, self.current_min) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
+    /// The drift between the clocks over the last windows, ppm (positive:
+    /// the source's clock runs slower than ours); `None` before two windows.
+    pub fn drift_ppm(&self) -> Option<f64> {
+        let (first, last) = (self.minima.front()?, self.minima.back()?);
+        let span = last.at_nanos - first.at_nanos;
+        (span > 0).then(|| (last.d_nanos - first.d_nanos) as f64 / span as f64 * 1e6)
+    }
+
+    /// The estimate at `at_nanos` of our clock, `received − stamp` at its
+    /// minimum: the source's clock then reads `at − estimate` (less the
+    /// minimum delay), nanoseconds.
+    pub fn estimate_at(&self, at_nanos: i64) -> Option<i64> {
+        match (self.minima.back(), self.drift_ppm()) {
+            (Some(last), Some(ppm)) => Some(last.d_nanos + ((at_nanos - last.at_nanos) as f64 * ppm * 1e-6) as i64),
+            (Some(last), None) => Some(self.current.map_or(last.d_nanos, |c| c.d_nanos.min(last.d_nanos))),
+            (None, _) => self.current.map(|c| c.d_nanos),
         }
+    }
+
+    /// The estimate at the last sample's arrival, nanoseconds.
+    pub fn estimate_nanos(&self) -> Option<i64> {
+        self.estimate_at(self.last_received)
     }
 
     /// The state of the estimate.
@@ -145,8 +178,12 @@ impl ClockOffset {
 
     /// The estimate, when it may be used for prediction.
     pub fn usable_nanos(&self) -> Option<i64> {
+        self.usable_at(self.last_received)
+    }
+
+    fn usable_at(&self, at_nanos: i64) -> Option<i64> {
         match self.status {
-            OffsetStatus::Estimating | OffsetStatus::Reliable => self.estimate_nanos(),
+            OffsetStatus::Estimating | OffsetStatus::Reliable => self.estimate_at(at_nanos),
             OffsetStatus::Unknown | OffsetStatus::Unreliable => None,
         }
     }
@@ -157,13 +194,13 @@ impl ClockOffset {
     /// usable, or when the sample is later than [`OffsetSettings::jump_secs`]
     /// (a clock step not yet confirmed, or a stall: unknown either way).
     pub fn excess_delay_nanos(&self, stamp_nanos: i64, received_nanos: i64) -> Option<i64> {
-        let excess = received_nanos.saturating_sub(stamp_nanos) - self.usable_nanos()?;
+        let excess = received_nanos.saturating_sub(stamp_nanos) - self.usable_at(received_nanos)?;
         (excess <= self.jump_nanos).then_some(excess.max(0))
     }
 
     fn restart(&mut self, d: i64, received_nanos: i64) {
-        self.previous_min = None;
-        self.current_min = Some(d);
+        self.minima.clear();
+        self.current = Some(Minimum { d_nanos: d, at_nanos: received_nanos });
         self.window_start = Some(received_nanos);
     }
 
@@ -171,37 +208,44 @@ impl ClockOffset {
     /// at `received_nanos` (ours); returns what changed, if anything.
     pub fn observe(&mut self, stamp_nanos: i64, received_nanos: i64) -> Option<OffsetChange> {
         let d = received_nanos.saturating_sub(stamp_nanos);
+        self.last_received = received_nanos;
         let Some(start) = self.window_start else {
             self.restart(d, received_nanos);
             self.status = OffsetStatus::Estimating;
             return None;
         };
         // No delay is negative: a sample far below the estimate means a clock stepped.
-        if let Some(e) = self.estimate_nanos() {
+        if let Some(e) = self.estimate_at(received_nanos) {
             if d < e - self.jump_nanos {
                 self.restart(d, received_nanos);
                 return self.unreliable(OffsetChange::Jumped { by_secs: (d - e) as f64 * 1e-9 });
             }
         }
-        self.current_min = Some(self.current_min.map_or(d, |m| m.min(d)));
+        let sample = Minimum { d_nanos: d, at_nanos: received_nanos };
+        if self.current.is_none_or(|m| d < m.d_nanos) {
+            self.current = Some(sample);
+        }
         if received_nanos - start < self.window_nanos {
             return None;
         }
         // A window is complete: compare its minimum with the last one's.
-        let current = self.current_min.unwrap_or(d);
-        let elapsed = received_nanos - start;
+        let current = self.current.take().unwrap_or(sample);
         self.window_start = Some(received_nanos);
-        self.current_min = None;
-        let Some(previous) = self.previous_min.replace(current) else {
-            return None;
-        };
-        let change = current - previous;
+        let previous = self.minima.back().copied();
+        if self.minima.len() == WINDOWS {
+            self.minima.pop_front();
+        }
+        self.minima.push_back(current);
+        let previous = previous?;
+        let change = current.d_nanos - previous.d_nanos;
         if change.abs() > self.jump_nanos {
             // Only the new level: the old one no longer holds.
-            self.previous_min = Some(current);
+            self.minima.clear();
+            self.minima.push_back(current);
             return self.unreliable(OffsetChange::Jumped { by_secs: change as f64 * 1e-9 });
         }
-        let ppm = change as f64 / elapsed as f64 * 1e6;
+        let span = (current.at_nanos - previous.at_nanos).max(1);
+        let ppm = change as f64 / span as f64 * 1e6;
         if ppm.abs() > self.settings.max_drift_ppm {
             return self.unreliable(OffsetChange::Drifting { ppm });
         }
@@ -209,7 +253,8 @@ impl ClockOffset {
             OffsetStatus::Reliable => None,
             _ => {
                 self.status = OffsetStatus::Reliable;
-                Some(OffsetChange::Settled { offset_secs: self.estimate_nanos().unwrap_or(current) as f64 * 1e-9 })
+                let offset = self.estimate_at(received_nanos).unwrap_or(current.d_nanos);
+                Some(OffsetChange::Settled { offset_secs: offset as f64 * 1e-9 })
             }
         }
     }
@@ -264,13 +309,15 @@ mod tests {
     }
 
     #[test]
-    fn a_drift_of_500_ppm_is_followed_within_two_windows() {
+    fn a_drift_of_500_ppm_is_measured_and_followed_without_lag() {
         let mut c = ClockOffset::new(OffsetSettings::default());
         let changes = feed(&mut c, 0, 60_000, 0, 500.0);
         assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
-        // At 60 s the source is 30 ms behind; the estimate lags by at most two windows' drift.
+        // At 60 s the source is 30 ms behind: the line through the windows' minima is there.
         let e = c.usable_nanos().expect("reliable") - MS;
-        assert!((30 * MS - e).abs() <= 2 * MS + MS / 2, "{e}");
+        assert!((30 * MS - e).abs() <= MS / 10, "{e}");
+        let ppm = c.drift_ppm().expect("measured");
+        assert!((ppm - 500.0).abs() < 10.0, "{ppm}");
     }
 
     #[test]

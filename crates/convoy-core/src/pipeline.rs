@@ -148,7 +148,7 @@ impl Pipeline {
             Alignment::Receive(clocks) => {
                 let Some(clock) = clocks.get_mut(robot) else { return };
                 clock.observe(stamp_nanos, received_nanos);
-                let local = stamp_nanos + clock.estimate_nanos().unwrap_or(0);
+                let local = stamp_nanos + clock.estimate_at(received_nanos).unwrap_or(0);
                 let step = (local as f64 / self.period_nanos as f64).round() as i64 * self.period_nanos;
                 let mut sample = sample;
                 if sample.pose.is_finite() && sample.command.is_finite() {
