@@ -15,12 +15,22 @@ pub enum Recordable {
     TwistStamped,
     /// rosgraph_msgs/msg/Clock (`/clock`).
     Clock,
+    /// tf2_msgs/msg/TFMessage (`/tf`, from the plants).
+    Tf,
+    /// diagnostic_msgs/msg/DiagnosticArray (`/diagnostics`, from plants and followers).
+    Diagnostics,
 }
 
 impl Recordable {
     /// Every recordable type.
-    pub const ALL: [Recordable; 4] =
-        [Recordable::Odometry, Recordable::Twist, Recordable::TwistStamped, Recordable::Clock];
+    pub const ALL: [Recordable; 6] = [
+        Recordable::Odometry,
+        Recordable::Twist,
+        Recordable::TwistStamped,
+        Recordable::Clock,
+        Recordable::Tf,
+        Recordable::Diagnostics,
+    ];
 
     /// `(package, type)`.
     pub fn parts(self) -> (&'static str, &'static str) {
@@ -29,6 +39,8 @@ impl Recordable {
             Recordable::Twist => ("geometry_msgs", "Twist"),
             Recordable::TwistStamped => ("geometry_msgs", "TwistStamped"),
             Recordable::Clock => ("rosgraph_msgs", "Clock"),
+            Recordable::Tf => ("tf2_msgs", "TFMessage"),
+            Recordable::Diagnostics => ("diagnostic_msgs", "DiagnosticArray"),
         }
     }
 
@@ -54,8 +66,11 @@ impl Recordable {
 
     /// The type convoy's naming convention gives a topic.
     pub fn by_convention(topic: &str) -> Option<Self> {
-        if topic == names::CLOCK_TOPIC {
-            return Some(Recordable::Clock);
+        match topic {
+            names::CLOCK_TOPIC => return Some(Recordable::Clock),
+            names::TF_TOPIC => return Some(Recordable::Tf),
+            names::DIAGNOSTICS_TOPIC => return Some(Recordable::Diagnostics),
+            _ => {}
         }
         let rest = topic.strip_prefix("/robot")?;
         let (index, leaf) = rest.split_once('/')?;
@@ -72,6 +87,7 @@ impl Recordable {
     pub fn offered_qos(self) -> QosProfile {
         match self {
             Recordable::Clock => QosProfile::keep_last(1, Reliability::BestEffort),
+            Recordable::Tf => QosProfile::keep_last(100, Reliability::Reliable),
             _ => QosProfile::keep_last(10, Reliability::Reliable),
         }
     }
@@ -91,6 +107,15 @@ pub fn convoy_topics(robots: usize) -> Vec<(String, Recordable)> {
     for i in 0..robots {
         out.push((names::cmd_vel_topic(i), Recordable::Twist));
     }
+    out
+}
+
+/// What a live recording of a convoy takes (`convoy launch --record`): its
+/// [`convoy_topics`], every frame on `/tf` and the nodes' `/diagnostics`.
+pub fn live_topics(robots: usize) -> Vec<(String, Recordable)> {
+    let mut out = convoy_topics(robots);
+    out.push((names::TF_TOPIC.to_owned(), Recordable::Tf));
+    out.push((names::DIAGNOSTICS_TOPIC.to_owned(), Recordable::Diagnostics));
     out
 }
 
@@ -121,6 +146,9 @@ mod tests {
         assert_eq!(Recordable::by_convention("/robot0/cmd_vel"), Some(Recordable::Twist));
         assert_eq!(Recordable::by_convention("/robotx/odom"), None);
         assert_eq!(Recordable::by_convention("/rosout"), None);
+        assert_eq!(Recordable::by_convention("/tf"), Some(Recordable::Tf));
+        assert_eq!(Recordable::from_dds_name("tf2_msgs::msg::dds_::TFMessage_"), Some(Recordable::Tf));
+        assert_eq!(Recordable::by_convention("/diagnostics"), Some(Recordable::Diagnostics));
         assert_eq!(Recordable::from_dds_name("nav_msgs::msg::dds_::Odometry_"), Some(Recordable::Odometry));
         assert_eq!(Recordable::from_type_name("geometry_msgs/Twist"), Some(Recordable::Twist));
     }

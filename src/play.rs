@@ -7,7 +7,7 @@ use crate::nodes::{publisher_with, shutdown_signal, start_node};
 use anyhow::{Context as _, Result};
 use convoy_bag::{Bag, Reliability};
 use convoy_ros::cdr;
-use convoy_ros::msg::{Clock, Odometry, Twist, TwistStamped};
+use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
 use ros2_client::qos::{History, WhenFull};
 use ros2_client::{NodeOptions, Publisher};
 use std::collections::BTreeMap;
@@ -37,6 +37,8 @@ enum Pub {
     Twist(Publisher<Twist>),
     TwistStamped(Publisher<TwistStamped>),
     Clock(Publisher<Clock>),
+    Tf(Publisher<TfMessage>),
+    Diagnostics(Publisher<DiagnosticArray>),
 }
 
 impl Pub {
@@ -46,6 +48,8 @@ impl Pub {
             Pub::Twist(p) => p.publish(cdr::decode(data)?).is_ok(),
             Pub::TwistStamped(p) => p.publish(cdr::decode(data)?).is_ok(),
             Pub::Clock(p) => p.publish(cdr::decode(data)?).is_ok(),
+            Pub::Tf(p) => p.publish(cdr::decode(data)?).is_ok(),
+            Pub::Diagnostics(p) => p.publish(cdr::decode(data)?).is_ok(),
         };
         if !sent {
             tracing::warn!("a sample could not be sent");
@@ -89,6 +93,8 @@ pub async fn run(args: PlayArgs) -> Result<()> {
             Recordable::Twist => Pub::Twist(publisher_with(node, &m.name, pkg, ty, qos)?),
             Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, &m.name, pkg, ty, qos)?),
             Recordable::Clock => Pub::Clock(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::Tf => Pub::Tf(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::Diagnostics => Pub::Diagnostics(publisher_with(node, &m.name, pkg, ty, qos)?),
         };
         pubs.insert(m.name.clone(), p);
     }

@@ -11,7 +11,7 @@ use crate::bag_topics::{self, Recordable};
 use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
 use anyhow::{Context as _, Result};
 use convoy_bag::{BagWriter, TopicId, WriterOptions};
-use convoy_ros::msg::{Clock, Odometry, Twist, TwistStamped};
+use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
 use futures::StreamExt;
 use ros2_client::{NodeOptions, Subscription};
 use serde::{de::DeserializeOwned, Serialize};
@@ -190,6 +190,10 @@ fn subscribe(
             forward(subscription_with::<TwistStamped>(&mut ros.node, name, pkg, ty, qos)?, topic, tx)
         }
         Recordable::Clock => forward(subscription_with::<Clock>(&mut ros.node, name, pkg, ty, qos)?, topic, tx),
+        Recordable::Tf => forward(subscription_with::<TfMessage>(&mut ros.node, name, pkg, ty, qos)?, topic, tx),
+        Recordable::Diagnostics => {
+            forward(subscription_with::<DiagnosticArray>(&mut ros.node, name, pkg, ty, qos)?, topic, tx)
+        }
     }
     Ok(())
 }

@@ -32,17 +32,45 @@ fn definition(text: &str) -> Vec<String> {
         .collect()
 }
 
+/// tf2_msgs is not on PyPI, so no venv installs it: its one type is checked
+/// against the definitions the `rosbags` reader carries for each distro.
+const NOT_ON_PYPI: &str = "tf2_msgs";
+
+/// What `rosbags` knows of a type in a distro's store: its definition (the
+/// first part of the full text rosbag2 writes) and its RIHS01 hash.
+fn rosbags_type(distro: &str, type_name: &str) -> (String, String) {
+    let script = format!(
+        "from rosbags.typesys import Stores, get_typestore\n\
+         ts = get_typestore(Stores.ROS2_{})\n\
+         print(ts.hash_rihs01('{type_name}'))\n\
+         print(ts.generate_msgdef('{type_name}')[0].split('=' * 80)[0], end='')\n",
+        distro.to_uppercase()
+    );
+    let out = std::process::Command::new(venv_python("kilted")).args(["-c", &script]).output().expect("python");
+    assert!(out.status.success(), "rosbags: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).expect("utf8");
+    let (hash, definition) = text.split_once('\n').expect("two parts");
+    (hash.to_owned(), definition.to_owned())
+}
+
 /// `msgs/` holds Kilted's text exactly. Jazzy ships the same definitions, but
 /// some comments differ (builtin_interfaces/Time explains negative times in
 /// Kilted only), so against Jazzy the definitions are compared without comments.
 #[test]
 fn every_msgs_file_matches_the_installed_definition_of_both_distros() {
     let files = msg_files();
-    assert!(files.len() >= 12, "msgs/ holds {} files", files.len());
+    assert!(files.len() >= 18, "msgs/ holds {} files", files.len());
     for distro in DISTROS {
         let share = venv_python(distro).parent().and_then(Path::parent).expect("venv").join("share");
         for f in &files {
             let rel = f.strip_prefix(root().join("msgs")).expect("under msgs/");
+            if rel.starts_with(NOT_ON_PYPI) {
+                let name = rel.with_extension("").display().to_string();
+                let (_, theirs) = rosbags_type(distro, &name);
+                let ours = std::fs::read_to_string(f).expect("ours");
+                assert_eq!(definition(&ours), definition(&theirs), "{distro}: msgs/{} against rosbags", rel.display());
+                continue;
+            }
             let installed = share.join(rel);
             let ours = std::fs::read_to_string(f).expect("ours");
             let theirs = std::fs::read_to_string(&installed)
@@ -88,6 +116,12 @@ fn rust_types_mirror_the_definitions_field_by_field() {
         ("geometry_msgs/msg/TwistWithCovariance.msg", rust_fields(msg::TwistWithCovariance::default())),
         ("nav_msgs/msg/Odometry.msg", rust_fields(msg::Odometry::default())),
         ("rosgraph_msgs/msg/Clock.msg", rust_fields(msg::Clock::default())),
+        ("geometry_msgs/msg/Transform.msg", rust_fields(msg::Transform::default())),
+        ("geometry_msgs/msg/TransformStamped.msg", rust_fields(msg::TransformStamped::default())),
+        ("tf2_msgs/msg/TFMessage.msg", rust_fields(msg::TfMessage::default())),
+        ("diagnostic_msgs/msg/KeyValue.msg", rust_fields(msg::KeyValue::default())),
+        ("diagnostic_msgs/msg/DiagnosticStatus.msg", rust_fields(msg::DiagnosticStatus::default())),
+        ("diagnostic_msgs/msg/DiagnosticArray.msg", rust_fields(msg::DiagnosticArray::default())),
     ];
     for (rel, ours) in cases {
         assert_eq!(ours, fields(rel), "{rel}");
@@ -112,6 +146,16 @@ fn type_hashes_equal_the_installed_interfaces_of_both_distros() {
         for name in convoy_bag::msgdef::known_types() {
             let canonical = convoy_bag::msgdef::canonical_type_name(name);
             let json = share.join(format!("{canonical}.json"));
+            if canonical.starts_with(NOT_ON_PYPI) {
+                let (theirs, _) = rosbags_type(distro, &canonical);
+                assert_eq!(
+                    convoy_bag::msgdef::type_hash(name).expect("hash"),
+                    theirs,
+                    "{distro}: {canonical} (rosbags)"
+                );
+                checked += 1;
+                continue;
+            }
             if !json.exists() {
                 // Services ship no .msg JSON; they are not message types in a bag.
                 assert!(canonical.contains("/srv/"), "{distro}: {} is missing", json.display());
@@ -131,6 +175,6 @@ fn type_hashes_equal_the_installed_interfaces_of_both_distros() {
             assert_eq!(ours, theirs, "{distro}: {canonical}");
             checked += 1;
         }
-        assert!(checked >= 12, "{distro}: only {checked} types checked");
+        assert!(checked >= 18, "{distro}: only {checked} types checked");
     }
 }

@@ -173,3 +173,102 @@ fn on_simulated_time_the_plant_publishes_clock_and_the_convoy_runs_on_it() {
         assert!(f["spacing_error_max_m"].as_f64().expect("max") < 0.01, "on simulated time: {f}");
     }
 }
+
+/// What both independent bag readers (rosbags, mcap) decoded (tests/interop/bag_read.py).
+fn read_bag_with_python(bag: &std::path::Path) -> serde_json::Value {
+    let out = std::process::Command::new(common::venv_python("kilted"))
+        .arg(common::root().join("tests/interop/bag_read.py"))
+        .arg(bag)
+        .output()
+        .expect("python runs");
+    assert!(out.status.success(), "bag_read.py: {}", common::stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("json")
+}
+
+#[test]
+fn plants_and_followers_report_on_diagnostics_and_each_plant_broadcasts_its_frame_on_tf() {
+    let _serial = serial();
+    let ros = Ros::new(28);
+    let text = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
+    let cfg = ros.write("diag.yaml", &text.replace("robots: 6", "robots: 3"));
+    let bag = ros.path("bag");
+    let mut launch = ros.convoy(
+        "launch",
+        &[
+            "launch",
+            cfg.to_str().expect("utf8"),
+            "--plant-per-robot",
+            "--duration",
+            "14",
+            "--record",
+            bag.to_str().expect("utf8"),
+        ],
+    );
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    for distro in DISTROS {
+        let seen = ros.peer(distro, &["diagnostics", "--secs", "3.5"], 60.0);
+        let statuses = &seen["statuses"];
+        for i in 1..3 {
+            let s = &statuses[format!("follower_{i}: control loop")];
+            assert_eq!(s["level"], 0, "{distro}: follower {i}: {s}");
+            assert_eq!(s["message"], "following", "{distro}: {s}");
+            assert_eq!(s["hardware_id"], format!("robot{i}"));
+            let v = &s["values"];
+            let age: f64 = v["leader_age_s"].as_str().and_then(|a| a.parse().ok()).expect("age");
+            assert!(age < 0.1, "{distro}: leader age {age} s");
+            // One host, one clock: the plants' clocks read the follower's, less a fraction of a millisecond.
+            for source in ["leader", "own"] {
+                assert_eq!(v[format!("{source}_clock_estimate")], "reliable", "{distro}: {v}");
+                let offset: f64 =
+                    v[format!("{source}_clock_offset_s")].as_str().and_then(|o| o.parse().ok()).expect("offset");
+                assert!(offset.abs() < 0.01, "{distro}: {source} offset {offset} s");
+            }
+            for key in ["leader_non_finite_rejected", "own_backwards_rejected"] {
+                assert_eq!(v[key], "0", "{distro}: {key}");
+            }
+            assert!(
+                seen["counts"][format!("follower_{i}: control loop")].as_u64() >= Some(2),
+                "{distro}: 1 Hz: {seen}"
+            );
+        }
+        for i in 0..3 {
+            let s = &statuses[format!("plant_{i}: robot {i}")];
+            assert_eq!(s["level"], 0, "{distro}: plant {i}: {s}");
+            assert_eq!(s["message"], "moving on cmd_vel");
+            assert_eq!(s["values"]["non_finite_cmd_vel_rejected"], "0");
+        }
+    }
+    assert!(launch.wait_for(60.0).expect("ends after --duration").success(), "{}", launch.log_text());
+
+    // The bag holds /tf and /diagnostics, and both readers decode them: each
+    // robot's frame is where its odometry says, at the same stamp.
+    let read = read_bag_with_python(&bag);
+    for reader in ["rosbags", "mcap"] {
+        let topics = &read[reader];
+        let tf = topics["/tf"]["values"].as_array().unwrap_or_else(|| panic!("{reader}: no /tf"));
+        assert!(tf.len() > 100, "{reader}: {} /tf messages", tf.len());
+        assert!(topics["/diagnostics"]["count"].as_u64() >= Some(10), "{reader}: {}", topics["/diagnostics"]);
+        for i in 0..3 {
+            let odom = topics[format!("/robot{i}/odom")]["values"].as_array().expect("odometry");
+            let by_stamp: std::collections::HashMap<i64, &serde_json::Value> =
+                odom.iter().map(|o| (o[1].as_i64().expect("stamp"), o)).collect();
+            let frames: Vec<&serde_json::Value> = tf
+                .iter()
+                .flat_map(|m| m.as_array().expect("row")[1..].iter())
+                .filter(|t| t[2] == format!("robot{i}/base_link"))
+                .collect();
+            assert!(frames.len() > 100, "{reader}: robot {i}: {} frames", frames.len());
+            let mut matched = 0;
+            for t in frames {
+                assert_eq!(t[1], "odom");
+                if let Some(o) = by_stamp.get(&t[0].as_i64().expect("stamp")) {
+                    for (tf_field, odom_field) in [(3, 2), (4, 3), (5, 4), (6, 5)] {
+                        assert_eq!(t[tf_field].as_f64(), o[odom_field].as_f64(), "{reader}: robot {i}: {t} vs {o}");
+                    }
+                    matched += 1;
+                }
+            }
+            assert!(matched > 100, "{reader}: robot {i}: {matched} frames matched odometry");
+        }
+    }
+}

@@ -100,7 +100,7 @@ fn node_specs(
     // The recorder starts first, so that it is subscribed before the plant's first sample.
     if let Some(dir) = record {
         let mut args: Vec<String> = vec!["record".into(), "-o".into(), dir.into(), "--config".into(), config.into()];
-        args.extend(crate::bag_topics::convoy_topics(cfg.robots()).into_iter().map(|(name, _)| name));
+        args.extend(crate::bag_topics::live_topics(cfg.robots()).into_iter().map(|(name, _)| name));
         specs.push(NodeSpec { name: "record".into(), args, respawn: false });
     }
     if plant_per_robot {

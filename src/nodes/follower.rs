@@ -3,17 +3,20 @@
 //! sample with its receive time to the core's [`FollowerLoop`] (the loop the
 //! offline simulator runs), and publishes the command it returns on its
 //! `cmd_vel`. Its law, spacing, gains, noise and filter are ROS parameters.
+//! Every second it reports its state, its leader's age, each source's clock
+//! offset estimate and the samples it rejected on `/diagnostics`.
 
+use super::{diagnostic_array, diagnostics_publisher, kv, DIAGNOSTICS_PERIOD};
 use super::{publisher, shutdown_signal, start_node, subscription};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{
-    Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, OdomSample,
-    OffsetChange, Rejection,
+    Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, LoopState,
+    OdomSample, OffsetChange, Rejection, Source,
 };
 use convoy_ros::args::RosArgs;
-use convoy_ros::msg::{Odometry, Twist, TwistStamped};
+use convoy_ros::msg::{DiagnosticStatus, Odometry, Twist, TwistStamped};
 use convoy_ros::names;
 use convoy_ros::params::FollowerSettings;
 use futures::{FutureExt, StreamExt};
@@ -111,6 +114,68 @@ impl Emulation {
     }
 }
 
+/// The follower's diagnostic status at `now` (its loop's clock);
+/// `wall_minus_now` turns clock offsets into offsets from this host's wall clock.
+fn status(
+    i: usize,
+    control: &FollowerLoop,
+    now: i64,
+    wall_minus_now: i64,
+    lost: Option<(u64, u64)>,
+) -> DiagnosticStatus {
+    let (level, message) = match control.state() {
+        LoopState::Waiting => (DiagnosticStatus::WARN, "waiting for leader odometry; commanding zero"),
+        LoopState::Following => (DiagnosticStatus::OK, "following"),
+        LoopState::Stale => (DiagnosticStatus::ERROR, "leader odometry stale; commanding zero"),
+        LoopState::LawRefused => (DiagnosticStatus::ERROR, "law refused; commanding zero"),
+    };
+    let p = control.params();
+    let s = control.settings();
+    let r = control.rejections();
+    let mut values = vec![
+        kv("state", format!("{:?}", control.state()).to_lowercase()),
+        kv("law", p.law.law.name()),
+        kv("spacing_m", p.law.spacing_m),
+        kv(
+            "leader_age_s",
+            control.leader_age_nanos(now).map_or("none".to_string(), |a| format!("{:.3}", a as f64 * 1e-9)),
+        ),
+        kv("stale_timeout_s", s.stale_timeout_secs),
+        kv("predict", s.predict),
+        kv("min_delay_s", s.min_delay_secs),
+    ];
+    for source in [Source::Leader, Source::Own] {
+        let c = control.clock(source);
+        let name = source.name();
+        // The source's clock, as seen from this host's wall clock, less the minimum delay.
+        let offset =
+            c.estimate_nanos().map_or("none".to_string(), |e| format!("{:+.6}", -(e + wall_minus_now) as f64 * 1e-9));
+        values.push(kv(&format!("{name}_clock_offset_s"), offset));
+        values.push(kv(&format!("{name}_clock_estimate"), c.status().name()));
+        values.push(kv(
+            &format!("{name}_clock_drift_ppm"),
+            c.drift_ppm().map_or("none".to_string(), |d| format!("{:+.0}", -d)),
+        ));
+    }
+    values.extend([
+        kv("leader_non_finite_rejected", r.leader_non_finite),
+        kv("leader_backwards_rejected", r.leader_backwards),
+        kv("own_non_finite_rejected", r.own_non_finite),
+        kv("own_backwards_rejected", r.own_backwards),
+    ]);
+    if let Some((lost, thinned)) = lost {
+        values.push(kv("emulated_lost", lost));
+        values.push(kv("emulated_thinned", thinned));
+    }
+    DiagnosticStatus {
+        level,
+        name: format!("{}: control loop", names::follower_node(i)),
+        message: message.to_owned(),
+        hardware_id: format!("robot{i}"),
+        values,
+    }
+}
+
 /// "Now" on this follower's clock: its monotonic clock (which no NTP step
 /// or wall-clock change moves), or on simulated time the last /clock
 /// (`before_first_clock` until one came).
@@ -190,6 +255,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         None
     };
     let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
+    let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     let mut sim_now: Option<i64> = None;
     info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m);
 
@@ -275,6 +342,16 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         });
         tokio::select! {
             why = &mut shutdown => break why?,
+            _ = diagnostics_ticker.tick() => {
+                let now = clock_nanos(sim, sim_now, 0, epoch);
+                let now = emulation
+                    .as_ref()
+                    .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
+                    .unwrap_or(now);
+                let lost = emulation.as_ref().map(|em| em.inbound.counts());
+                let stamp = if sim { now } else { now + wall_minus_now };
+                let _ = diagnostics_pub.publish(diagnostic_array(stamp, vec![status(i, &control, now, wall_minus_now, lost)]));
+            }
             Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
             Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
                 let sample = odom.to_sample();

@@ -160,6 +160,33 @@ pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::ms
     subscription_with(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", convoy_ros::qos::clock())
 }
 
+/// How often plants and followers publish `/diagnostics`, as diagnostic_updater does.
+pub const DIAGNOSTICS_PERIOD: Duration = Duration::from_secs(1);
+
+/// The `/diagnostics` publisher (diagnostic_msgs/DiagnosticArray).
+pub fn diagnostics_publisher(node: &mut Node) -> Result<Publisher<convoy_ros::msg::DiagnosticArray>> {
+    publisher_with(node, names::DIAGNOSTICS_TOPIC, "diagnostic_msgs", "DiagnosticArray", convoy_ros::qos::diagnostics())
+}
+
+/// One key and value of a diagnostic status.
+pub fn kv(key: &str, value: impl std::fmt::Display) -> convoy_ros::msg::KeyValue {
+    convoy_ros::msg::KeyValue { key: key.to_owned(), value: value.to_string() }
+}
+
+/// A diagnostic array stamped `stamp_nanos` holding `status`.
+pub fn diagnostic_array(
+    stamp_nanos: i64,
+    status: Vec<convoy_ros::msg::DiagnosticStatus>,
+) -> convoy_ros::msg::DiagnosticArray {
+    convoy_ros::msg::DiagnosticArray {
+        header: convoy_ros::msg::Header {
+            stamp: convoy_ros::msg::Time::from_nanos(stamp_nanos),
+            frame_id: String::new(),
+        },
+        status,
+    }
+}
+
 /// Resolves when the process should stop: SIGINT, SIGTERM, or (under
 /// `convoy launch`) the launcher gone.
 pub async fn shutdown_signal() -> Result<&'static str> {

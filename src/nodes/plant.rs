@@ -1,13 +1,22 @@
 //! `convoy plant`: runs the core's [`Plant`] (limits, command timeout,
 //! non-finite rejection, exact integration; the plant the offline simulator
-//! runs) at the launch file's rate, publishes every robot's odometry each
-//! step, and serves `/reset`.
+//! runs) at the launch file's rate, publishes every robot's odometry and its
+//! frame on `/tf` (odom → robotI/base_link) each step, as a diff-drive base
+//! driver does, reports each robot on `/diagnostics` every second, and
+//! serves `/reset`. With `--robots` it hosts only the robots named: one
+//! plant per robot, each on its robot's computer and clock.
 
-use super::{now_nanos, publisher, shutdown_signal, start_node, subscription};
+use super::{
+    diagnostic_array, diagnostics_publisher, kv, now_nanos, publisher, publisher_with, shutdown_signal, start_node,
+    subscription, DIAGNOSTICS_PERIOD,
+};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
-use convoy_core::{initial_line, Limits, Plant, PlantEvent, Rejected};
-use convoy_ros::msg::{Clock, EmptyRequest, EmptyResponse, Odometry, Time, Twist, TwistStamped};
+use convoy_core::{initial_line, Limits, Plant, PlantEvent, PlantRobot, Rejected};
+use convoy_ros::msg::{
+    Clock, DiagnosticStatus, EmptyRequest, EmptyResponse, Odometry, TfMessage, Time, TransformStamped, Twist,
+    TwistStamped,
+};
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
 use ros2_client::{Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
@@ -85,6 +94,33 @@ impl Published {
     }
 }
 
+/// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
+fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64) -> DiagnosticStatus {
+    let age_secs = r.received_nanos.map(|at| (now_nanos - at) as f64 * 1e-9);
+    let (level, message) = match (age_secs, r.timed_out) {
+        (None, _) => (DiagnosticStatus::WARN, "waiting for cmd_vel; stopped".to_string()),
+        (Some(a), true) => (DiagnosticStatus::WARN, format!("no cmd_vel for {a:.1} s; stopped")),
+        (Some(_), false) => (DiagnosticStatus::OK, "moving on cmd_vel".to_string()),
+    };
+    DiagnosticStatus {
+        level,
+        name: format!("{node}: robot {i}"),
+        message,
+        hardware_id: names::base_frame(i).replace("/base_link", ""),
+        values: vec![
+            kv("cmd_vel_age_s", age_secs.map_or("none".to_string(), |a| format!("{a:.3}"))),
+            kv("non_finite_cmd_vel_rejected", r.rejected),
+            kv("saturated_commands", r.saturated_count),
+            kv("x_m", format!("{:.4}", r.pose.x_m)),
+            kv("y_m", format!("{:.4}", r.pose.y_m)),
+            kv("theta_rad", format!("{:.4}", r.pose.theta_rad)),
+            kv("v_mps", format!("{:.4}", r.applied.v_mps)),
+            kv("omega_radps", format!("{:.4}", r.applied.omega_radps)),
+            kv("steps", steps),
+        ],
+    }
+}
+
 /// The robots `--robots` names, checked against the launch file; `None`
 /// when it names none (every robot).
 fn hosted_robots(named: &[usize], cfg: &LaunchConfig) -> Result<Option<Vec<usize>>> {
@@ -141,6 +177,10 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
     }
     let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
+    let tf_pub = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
+    let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
+    let node_name = names::plant_node(hosted.as_deref());
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     let bench = args.bench_report.is_some();
     anyhow::ensure!(!(bench && hosted.is_some()), "--bench-report needs a plant that hosts every robot");
     let mut stamped_subs = Vec::new();
@@ -214,6 +254,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             _ = ticker.tick() => {
                 let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
                 let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
+                let mut frames = Vec::with_capacity(n);
                 plant.tick(mono_nanos(), |k, r, event| {
                     let i = robots[k];
                     match event {
@@ -222,6 +263,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                         None => {}
                     }
                     let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
+                    frames.push(TransformStamped::robot(i, &r.pose, Time::from_nanos(stamp)));
                     if bench {
                         at.push(Instant::now());
                     }
@@ -229,6 +271,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                         warn!("robot {i}: odometry not published: {e:?}");
                     }
                 });
+                if let Err(e) = tf_pub.publish(TfMessage { transforms: frames }) {
+                    warn!("/tf not published: {e:?}");
+                }
                 if bench {
                     published.push(stamp, at);
                     if n >= 2 {
@@ -268,6 +313,12 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     None => report.unmatched += 1,
                 }
             },
+            _ = diagnostics_ticker.tick() => {
+                let now = mono_nanos();
+                let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
+                let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { now_nanos(&ros.node) };
+                let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
+            }
             Some(req) = resets.next() => match req {
                 Ok((id, _)) => {
                     plant.reset();

@@ -25,6 +25,13 @@ def row(type_name, msg):
         return [stamp, msg.twist.linear.x, msg.twist.angular.z]
     if t == "rosgraph_msgs/Clock":
         return [msg.clock.sec * 1_000_000_000 + msg.clock.nanosec]
+    if t == "tf2_msgs/TFMessage":
+        return [[tf.header.stamp.sec * 1_000_000_000 + tf.header.stamp.nanosec, tf.header.frame_id, tf.child_frame_id,
+                 tf.transform.translation.x, tf.transform.translation.y, tf.transform.rotation.z,
+                 tf.transform.rotation.w] for tf in msg.transforms]
+    if t == "diagnostic_msgs/DiagnosticArray":
+        return [[s.name, int(s.level[0]) if isinstance(s.level, (bytes, bytearray)) else int(s.level), s.message]
+                for s in msg.status]
     raise SystemExit(f"unexpected type {type_name}")
 
 

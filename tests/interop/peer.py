@@ -363,6 +363,27 @@ def record(node, a):
     print(json.dumps({"ok": True, "samples": sum(len(v) for v in odoms.msgs.values()), "secs": time.monotonic() - t0}))
 
 
+def diagnostics(node, a):
+    """Listens to /diagnostics for --secs (as rqt_robot_monitor would) and prints the
+    latest status of each name, with its values, and how many arrays each name came in."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    latest, counts = {}, {}
+
+    def take(m):
+        for s in m.status:
+            latest[s.name] = {"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                              "message": s.message, "hardware_id": s.hardware_id,
+                              "values": {kv.key: kv.value for kv in s.values},
+                              "stamp_s": stamp_s(m)}
+            counts[s.name] = counts.get(s.name, 0) + 1
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", take, QOS)
+    spin_for(node, a.secs)
+    check(latest, "no /diagnostics in %s s" % a.secs)
+    print(json.dumps({"ok": True, "statuses": latest, "counts": counts}))
+
+
 def count_pub(node, a):
     """Publishes Twist k (linear.x = k, angular.z = k / 1000) at --rate once a subscriber
     is matched, writing "k,epoch_secs" to --out as each one goes, until --secs pass or a
@@ -443,6 +464,8 @@ def main():
     p.add_argument("--robots", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
     p.add_argument("--out", required=True)
+    p = sub.add_parser("diagnostics")
+    p.add_argument("--secs", type=float, default=3.0)
     p = sub.add_parser("count-pub")
     p.add_argument("--topic", required=True)
     p.add_argument("--secs", type=float, required=True)
@@ -458,7 +481,7 @@ def main():
     try:
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
          "nan-cmd": nan_cmd, "clock": clock, "record": record,
-         "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
+         "diagnostics": diagnostics, "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

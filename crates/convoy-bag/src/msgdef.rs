@@ -15,10 +15,15 @@ use crate::error::{Error, Result};
 /// `(type name, .msg text)` for every message type convoy carries.
 const DEFINITIONS: &[(&str, &str)] = &[
     ("builtin_interfaces/msg/Time", include_str!("../../../msgs/builtin_interfaces/msg/Time.msg")),
+    ("diagnostic_msgs/msg/DiagnosticArray", include_str!("../../../msgs/diagnostic_msgs/msg/DiagnosticArray.msg")),
+    ("diagnostic_msgs/msg/DiagnosticStatus", include_str!("../../../msgs/diagnostic_msgs/msg/DiagnosticStatus.msg")),
+    ("diagnostic_msgs/msg/KeyValue", include_str!("../../../msgs/diagnostic_msgs/msg/KeyValue.msg")),
     ("geometry_msgs/msg/Point", include_str!("../../../msgs/geometry_msgs/msg/Point.msg")),
     ("geometry_msgs/msg/Pose", include_str!("../../../msgs/geometry_msgs/msg/Pose.msg")),
     ("geometry_msgs/msg/PoseWithCovariance", include_str!("../../../msgs/geometry_msgs/msg/PoseWithCovariance.msg")),
     ("geometry_msgs/msg/Quaternion", include_str!("../../../msgs/geometry_msgs/msg/Quaternion.msg")),
+    ("geometry_msgs/msg/Transform", include_str!("../../../msgs/geometry_msgs/msg/Transform.msg")),
+    ("geometry_msgs/msg/TransformStamped", include_str!("../../../msgs/geometry_msgs/msg/TransformStamped.msg")),
     ("geometry_msgs/msg/Twist", include_str!("../../../msgs/geometry_msgs/msg/Twist.msg")),
     ("geometry_msgs/msg/TwistStamped", include_str!("../../../msgs/geometry_msgs/msg/TwistStamped.msg")),
     ("geometry_msgs/msg/TwistWithCovariance", include_str!("../../../msgs/geometry_msgs/msg/TwistWithCovariance.msg")),
@@ -26,6 +31,7 @@ const DEFINITIONS: &[(&str, &str)] = &[
     ("nav_msgs/msg/Odometry", include_str!("../../../msgs/nav_msgs/msg/Odometry.msg")),
     ("rosgraph_msgs/msg/Clock", include_str!("../../../msgs/rosgraph_msgs/msg/Clock.msg")),
     ("std_msgs/msg/Header", include_str!("../../../msgs/std_msgs/msg/Header.msg")),
+    ("tf2_msgs/msg/TFMessage", include_str!("../../../msgs/tf2_msgs/msg/TFMessage.msg")),
 ];
 
 const PRIMITIVES: &[&str] = &[

@@ -2,7 +2,7 @@
 //! files in `msgs/` field by field (CDR serialises fields in order), and
 //! their conversions to and from the core's types.
 
-use crate::{Result, RosError};
+use crate::{names, Result, RosError};
 use convoy_core::{Command, Pose};
 use ros2_client::Message;
 use serde::de::{Error as _, SeqAccess, Visitor};
@@ -321,6 +321,96 @@ pub struct Clock {
 }
 
 impl Message for Clock {}
+
+/// `geometry_msgs/msg/Transform`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation, metres.
+    pub translation: Vector3,
+    /// Rotation.
+    pub rotation: Quaternion,
+}
+
+/// `geometry_msgs/msg/TransformStamped`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// The parent frame and the time.
+    pub header: Header,
+    /// The frame the transform points to.
+    pub child_frame_id: String,
+    /// The child frame's pose in the parent frame.
+    pub transform: Transform,
+}
+
+impl TransformStamped {
+    /// Robot `i`'s body frame in the odometry frame, as a diff-drive base
+    /// driver broadcasts it.
+    pub fn robot(i: usize, pose: &Pose, stamp: Time) -> Self {
+        Self {
+            header: Header { stamp, frame_id: names::ODOM_FRAME.into() },
+            child_frame_id: names::base_frame(i),
+            transform: Transform {
+                translation: Vector3 { x: pose.x_m, y: pose.y_m, z: 0.0 },
+                rotation: Quaternion::from_yaw(pose.theta_rad),
+            },
+        }
+    }
+}
+
+/// `tf2_msgs/msg/TFMessage`: what `/tf` carries.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TfMessage {
+    /// The transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+impl Message for TfMessage {}
+
+/// `diagnostic_msgs/msg/KeyValue`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// What the value is.
+    pub key: String,
+    /// The value, as text.
+    pub value: String,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// [`DiagnosticStatus::OK`], `WARN`, `ERROR` or `STALE`.
+    pub level: u8,
+    /// What is reported on, `node: part` as diagnostic_updater names it.
+    pub name: String,
+    /// A one-line summary.
+    pub message: String,
+    /// The hardware it is about (the robot).
+    pub hardware_id: String,
+    /// The details.
+    pub values: Vec<KeyValue>,
+}
+
+impl DiagnosticStatus {
+    /// All is well.
+    pub const OK: u8 = 0;
+    /// Something needs attention.
+    pub const WARN: u8 = 1;
+    /// Not working.
+    pub const ERROR: u8 = 2;
+    /// No news.
+    pub const STALE: u8 = 3;
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`: what `/diagnostics` carries.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// When.
+    pub header: Header,
+    /// One status per part reported on.
+    pub status: Vec<DiagnosticStatus>,
+}
+
+impl Message for DiagnosticArray {}
 
 /// `std_srvs/srv/Empty` request (ROS gives an empty structure one byte).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

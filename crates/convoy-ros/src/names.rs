@@ -10,6 +10,10 @@ pub const MONITOR_NODE: &str = "convoy_launch";
 pub const ODOM_FRAME: &str = "odom";
 /// Simulated time, when the plant runs on it.
 pub const CLOCK_TOPIC: &str = "/clock";
+/// Every frame, as tf2 broadcasts them.
+pub const TF_TOPIC: &str = "/tf";
+/// The nodes' health, as diagnostic_updater publishes it.
+pub const DIAGNOSTICS_TOPIC: &str = "/diagnostics";
 /// The plant's reset service (std_srvs/Empty), as turtlesim's.
 pub const RESET_SERVICE: &str = "/reset";
 

@@ -56,6 +56,22 @@ pub fn clock() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 1 })
 }
 
+/// `/tf`: reliable, keep-last 100, volatile, as tf2_ros's broadcasters offer it.
+pub fn tf() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Wait(Duration::from_millis(10)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 100 })
+}
+
+/// `/diagnostics`: reliable, keep-last 10, volatile (ROS's default profile).
+pub fn diagnostics() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Wait(Duration::from_millis(10)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
 /// Services (the plant's reset).
 pub fn service() -> QosProfile {
     QosProfile::publisher_default()
