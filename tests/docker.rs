@@ -374,3 +374,44 @@ fn control_qos_under_loss() {
     }
     println!("{table}");
 }
+
+/// The compose files stay valid for Debian's docker-compose 1.29, alone and
+/// with the plant-per-robot override, whose robots each run their plant and
+/// follower; followers.sh writes further robots either way.
+#[test]
+fn the_compose_files_deploy_one_plant_or_one_plant_per_robot() {
+    let dir = common::root().join("docker");
+    let config = |files: &[&str]| {
+        let mut cmd = std::process::Command::new("docker-compose");
+        for f in files {
+            cmd.args(["-f", f]);
+        }
+        let out = cmd.arg("config").current_dir(&dir).output().expect("docker-compose runs");
+        assert!(out.status.success(), "{files:?}: {}", common::stderr(&out));
+        common::stdout(&out)
+    };
+    let one = config(&["docker-compose.yml"]);
+    assert!(one.contains("- plant,leader") && !one.contains("--plant-per-robot"), "{one}");
+    let per_robot = config(&["docker-compose.yml", "plant-per-robot.yml"]);
+    assert!(per_robot.contains("- plant_0,leader"), "{per_robot}");
+    for i in 1..=4 {
+        assert!(per_robot.contains(&format!("- plant_{i},follower_{i}")), "robot {i}: {per_robot}");
+    }
+    let tmp = tempfile::tempdir().expect("tmp");
+    for f in ["docker-compose.yml", "plant-per-robot.yml", "followers.sh"] {
+        std::fs::copy(dir.join(f), tmp.path().join(f)).expect("copy");
+    }
+    let written = std::process::Command::new(tmp.path().join("followers.sh"))
+        .args(["6", "--plant-per-robot"])
+        .output()
+        .expect("followers.sh runs");
+    assert!(written.status.success(), "{}", common::stderr(&written));
+    let mut cmd = std::process::Command::new("docker-compose");
+    cmd.args(["-f", "docker-compose.yml", "-f", "plant-per-robot.yml", "-f", "followers.yml", "config"]);
+    let out = cmd.current_dir(tmp.path()).output().expect("docker-compose runs");
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(common::stdout(&out).contains("- plant_6,follower_6"), "{}", common::stdout(&out));
+    let bad =
+        std::process::Command::new(tmp.path().join("followers.sh")).args(["6", "--plants"]).output().expect("runs");
+    assert!(!bad.status.success() && common::stderr(&bad).contains("allowed --plant-per-robot"));
+}

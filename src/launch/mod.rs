@@ -231,7 +231,14 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     }
 
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
-    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref())?;
+    // One launcher per robot computer (each with --nodes plant_I,follower_I)
+    // gives each monitor its own name; the one that runs the leader keeps the usual one.
+    let monitor_name = if args.nodes.is_empty() || args.nodes.iter().any(|n| n == names::LEADER_NODE) {
+        names::MONITOR_NODE.to_string()
+    } else {
+        format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_"))
+    };
+    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref(), &monitor_name)?;
     let subs = std::mem::take(&mut monitor.subs);
     let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
     let mut cmds = futures::stream::select_all(

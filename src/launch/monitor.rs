@@ -30,9 +30,10 @@ pub struct Monitor {
 }
 
 impl Monitor {
-    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>) -> Result<Self> {
+    /// A monitor node named `name` (launchers on several computers each need their own).
+    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str) -> Result<Self> {
         let n = cfg.robots();
-        let mut ros = start_node(names::MONITOR_NODE, NodeOptions::new().start_parameter_services(false))?;
+        let mut ros = start_node(name, NodeOptions::new().start_parameter_services(false))?;
         let mut subs = Vec::with_capacity(n);
         let mut cmd_subs = Vec::with_capacity(n);
         for i in 0..n {
