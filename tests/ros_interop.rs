@@ -199,7 +199,7 @@ fn plants_and_followers_report_on_diagnostics_and_each_plant_broadcasts_its_fram
             cfg.to_str().expect("utf8"),
             "--plant-per-robot",
             "--duration",
-            "14",
+            "24",
             "--record",
             bag.to_str().expect("utf8"),
         ],
@@ -237,6 +237,12 @@ fn plants_and_followers_report_on_diagnostics_and_each_plant_broadcasts_its_fram
             assert_eq!(s["message"], "moving on cmd_vel");
             assert_eq!(s["values"]["non_finite_cmd_vel_rejected"], "0");
         }
+    }
+    // One /reset call reaches every plant, and each resets the robot it hosts.
+    assert_eq!(ros.peer("kilted", &["reset"], 60.0)["ok"], true);
+    for i in 0..3 {
+        let said = format!("reset: robot {i} back in the initial convoy");
+        assert!(common::log_contains(&launch, &said, 5.0), "plant_{i}: {}", launch.log_text());
     }
     assert!(launch.wait_for(60.0).expect("ends after --duration").success(), "{}", launch.log_text());
 

@@ -384,6 +384,16 @@ def diagnostics(node, a):
     print(json.dumps({"ok": True, "statuses": latest, "counts": counts}))
 
 
+def reset(node, a):
+    """Calls /reset (std_srvs/Empty) once, as `ros2 service call /reset` does."""
+    from std_srvs.srv import Empty
+
+    client = node.create_client(Empty, "/reset")
+    check(client.wait_for_service(timeout_sec=20.0), "no /reset service")
+    call(node, client, Empty.Request(), "/reset")
+    print(json.dumps({"ok": True}))
+
+
 def count_pub(node, a):
     """Publishes Twist k (linear.x = k, angular.z = k / 1000) at --rate once a subscriber
     is matched, writing "k,epoch_secs" to --out as each one goes, until --secs pass or a
@@ -466,6 +476,7 @@ def main():
     p.add_argument("--out", required=True)
     p = sub.add_parser("diagnostics")
     p.add_argument("--secs", type=float, default=3.0)
+    sub.add_parser("reset")
     p = sub.add_parser("count-pub")
     p.add_argument("--topic", required=True)
     p.add_argument("--secs", type=float, required=True)
@@ -481,7 +492,7 @@ def main():
     try:
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
          "nan-cmd": nan_cmd, "clock": clock, "record": record,
-         "diagnostics": diagnostics, "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
+         "diagnostics": diagnostics, "reset": reset, "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
