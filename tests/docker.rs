@@ -415,3 +415,49 @@ fn the_compose_files_deploy_one_plant_or_one_plant_per_robot() {
         std::process::Command::new(tmp.path().join("followers.sh")).args(["6", "--plants"]).output().expect("runs");
     assert!(!bad.status.success() && common::stderr(&bad).contains("allowed --plant-per-robot"));
 }
+
+/// A robot's network that comes back changed: follower 2's container is taken
+/// off the convoy network and put back (its interface returns, here under
+/// another name). The follower notices its interfaces changed while it hears
+/// nothing, rebuilds its DDS participant with its state kept, and follows
+/// again within 10 s of the link's return, without a restart.
+#[test]
+fn a_follower_whose_network_comes_back_changed_rebuilds_its_participant_and_follows_again() {
+    let _serial = serial();
+    let mut dep = Deployment::new("rejoin", 53, 53);
+    dep.create();
+    dep.up(&["core", "follower1", "follower2"]);
+    let following = |log: &str| log.matches("following").count();
+    let t0 = epoch_secs();
+    while following(&dep.logs("follower2")) == 0 {
+        assert!(epoch_secs() - t0 < 60.0, "follower 2 never followed:\n{}", dep.logs("follower2"));
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    let before = dep.interfaces("follower2");
+    dep.disconnect("follower2");
+    std::thread::sleep(Duration::from_secs(4));
+    let ip = format!("{}.12", dep.prefix);
+    dep.connect("follower2", &ip);
+    let back_at = epoch_secs();
+    let after = dep.interfaces("follower2");
+    // The plant (in core) says when robot 2's commands stopped and when they come again.
+    let moving = |log: &str| log.matches("robot 2: cmd_vel received; moving").count();
+    let resumed = moving(&dep.logs("core")) + 1;
+    let mut rejoined_after = None;
+    while epoch_secs() - back_at < 20.0 {
+        if moving(&dep.logs("core")) >= resumed {
+            rejoined_after = Some(epoch_secs() - back_at);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let log = dep.logs("follower2");
+    dep.teardown();
+    eprintln!("interfaces {before:?} then {after:?}; rejoined after {rejoined_after:?} s");
+    let after_secs = rejoined_after.unwrap_or_else(|| panic!("follower 2 did not rejoin within 20 s:\n{log}"));
+    assert!(after_secs <= 10.0, "rejoined {after_secs} s after the link's return\n{log}");
+    assert!(log.contains("network changed"), "the follower says what it did:\n{log}");
+    assert!(log.contains("rebuilt its DDS participant"), "{log}");
+    assert_eq!(log.matches("robot 2 follows robot 1").count(), 1, "restarted instead of rebuilt:\n{log}");
+}

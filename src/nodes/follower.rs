@@ -7,7 +7,7 @@
 //! offset estimate and the samples it rejected on `/diagnostics`.
 
 use super::{diagnostic_array, diagnostics_publisher, kv, DIAGNOSTICS_PERIOD};
-use super::{publisher, shutdown_signal, start_node, subscription};
+use super::{publisher, shutdown_signal, start_node_in, subscription, NetWatch};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
@@ -187,6 +187,31 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
     }
 }
 
+/// The node's options: its parameters as they are now, checked by the
+/// core's validation, and applied to the shared settings.
+fn node_options(shared: &Arc<Shared>) -> NodeOptions {
+    let mut options = NodeOptions::new();
+    for (name, value) in lock(shared).to_ros() {
+        options = options.declare_parameter(name, value);
+    }
+    let check = Arc::clone(shared);
+    let apply = Arc::clone(shared);
+    options
+        .parameter_validator(Box::new(move |name, value| lock(&check).clone().set(name, value)))
+        .parameter_set_action(Box::new(move |name, value| {
+            let mut settings = lock(&apply);
+            let before = settings.clone();
+            settings.set(name, value)?;
+            // ros2-client also calls this for every declared value at start-up;
+            // only a real change is news.
+            if *settings != before {
+                apply.version.fetch_add(1, Ordering::SeqCst);
+                info!("parameter {name} = {value:?}; takes effect on the next cycle");
+            }
+            Ok(())
+        }))
+}
+
 pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     anyhow::ensure!(
         args.robot >= 1,
@@ -218,48 +243,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let params = settings.to_params().map_err(|e| anyhow::anyhow!(e))?;
     let shared = Arc::new(Shared { settings: Mutex::new(settings.clone()), version: AtomicU64::new(0) });
 
-    let mut options = NodeOptions::new();
-    for (name, value) in settings.to_ros() {
-        options = options.declare_parameter(name, value);
-    }
-    let check = Arc::clone(&shared);
-    let apply = Arc::clone(&shared);
-    options = options
-        .parameter_validator(Box::new(move |name, value| lock(&check).clone().set(name, value)))
-        .parameter_set_action(Box::new(move |name, value| {
-            let mut settings = lock(&apply);
-            let before = settings.clone();
-            settings.set(name, value)?;
-            // ros2-client also calls this for every declared value at start-up;
-            // only a real change is news.
-            if *settings != before {
-                apply.version.fetch_add(1, Ordering::SeqCst);
-                info!("parameter {name} = {value:?}; takes effect on the next cycle");
-            }
-            Ok(())
-        }));
-
     let i = args.robot;
-    let mut ros = start_node(&names::follower_node(i), options)?;
-    let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
-    let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
-    let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
-    let stamped_pub = if args.stamped_cmd {
-        Some(publisher::<TwistStamped>(
-            &mut ros.node,
-            &names::cmd_vel_stamped_topic(i),
-            "geometry_msgs",
-            "TwistStamped",
-        )?)
-    } else {
-        None
-    };
-    let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
-    let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    let mut sim_now: Option<i64> = None;
     info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m);
-
     let loop_settings = |s: &FollowerSettings| LoopSettings {
         stale_timeout_secs: s.stale_timeout_secs,
         predict: cfg.as_ref().is_none_or(|c| c.predict),
@@ -287,41 +272,68 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         Emulation { inbound: Inbound::new(link, clock, seed, i), start_nanos: None }
     });
     let mut seen_version = 0;
-    // Both odometry streams as one, each sample tagged with its link.
-    let odometry = futures::stream::select(
-        leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),
-        own_sub.async_stream().map(|m| (LinkKind::Own, m)),
-    );
-    let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
-    futures::pin_mut!(odometry, clock_stream);
+    let mut sim_now: Option<i64> = None;
+    let mut events = Vec::new();
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
-
     // The loop runs on the monotonic clock from `epoch` (or on /clock).
     let epoch = std::time::Instant::now();
-    let wall_minus_now = if args.sim_time { 0 } else { super::now_nanos(&ros.node) };
-    // Feeds one delivered sample to the loop and publishes the command due.
-    let mut events = Vec::new();
-    let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
-        if kind == LinkKind::Leader {
-            control.on_leader(sample, now, &mut events);
-            events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-            return;
+    let mut wall_minus_now = None;
+    let mut env = convoy_ros::RosEnv::from_env()?;
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
+    let mut rebuilds = 0u32;
+
+    // The node and its DDS participant, built again (with the loop's state
+    // kept) when the network changed under it and it hears nothing.
+    let (reason, cmd_pub, mut ros) = 'rebuild: loop {
+        let mut ros = start_node_in(&env, &names::follower_node(i), node_options(&shared))?;
+        if rebuilds > 0 {
+            info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
         }
-        let version = shared.version.load(Ordering::SeqCst);
-        if version != seen_version {
-            seen_version = version;
-            let s = lock(&shared).clone();
-            // Valid by construction: every change passed the validator.
-            if let Ok(p) = s.to_params() {
-                control.set_params(p, loop_settings(&s));
+        let wall_minus_now = *wall_minus_now.get_or_insert(if args.sim_time { 0 } else { super::now_nanos(&ros.node) });
+        let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
+        let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
+        let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
+        let stamped_pub = if args.stamped_cmd {
+            Some(publisher::<TwistStamped>(
+                &mut ros.node,
+                &names::cmd_vel_stamped_topic(i),
+                "geometry_msgs",
+                "TwistStamped",
+            )?)
+        } else {
+            None
+        };
+        let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
+        let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
+        let mut watch = NetWatch::new(&env, epoch);
+        // Both odometry streams as one, each sample tagged with its link.
+        let odometry = futures::stream::select(
+            leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),
+            own_sub.async_stream().map(|m| (LinkKind::Own, m)),
+        );
+        let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
+        futures::pin_mut!(odometry, clock_stream);
+
+        // Feeds one delivered sample to the loop and publishes the command due.
+        let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
+            if kind == LinkKind::Leader {
+                control.on_leader(sample, now, &mut events);
+                events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
+                return;
             }
-        }
-        let cycle = control.on_own(sample, now, &mut events);
-        events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-        match cycle {
-            None => {}
-            Some(cycle) => {
+            let version = shared.version.load(Ordering::SeqCst);
+            if version != seen_version {
+                seen_version = version;
+                let s = lock(&shared).clone();
+                // Valid by construction: every change passed the validator.
+                if let Ok(p) = s.to_params() {
+                    control.set_params(p, loop_settings(&s));
+                }
+            }
+            let cycle = control.on_own(sample, now, &mut events);
+            events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
+            if let Some(cycle) = cycle {
                 let twist = Twist::from_command(cycle.command);
                 let _ = cmd_pub.publish(twist);
                 if let Some(p) = &stamped_pub {
@@ -330,46 +342,62 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     let _ = p.publish(TwistStamped { header, twist });
                 }
             }
-        }
-    };
+        };
 
-    let reason = loop {
         let sim = args.sim_time;
-        // Held samples are due from their arrival (at once, on simulated time before the first /clock).
-        let due = emulation.as_ref().and_then(|em| {
-            let next = em.inbound.next_arrival_nanos()?;
-            em.next_due(clock_nanos(sim, sim_now, next, epoch))
-        });
-        tokio::select! {
-            why = &mut shutdown => break why?,
-            _ = diagnostics_ticker.tick() => {
-                let now = clock_nanos(sim, sim_now, 0, epoch);
-                let now = emulation
-                    .as_ref()
-                    .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
-                    .unwrap_or(now);
-                let lost = emulation.as_ref().map(|em| em.inbound.counts());
-                let stamp = if sim { now } else { now + wall_minus_now };
-                let _ = diagnostics_pub.publish(diagnostic_array(stamp, vec![status(i, &control, now, wall_minus_now, lost)]));
-            }
-            Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
-            Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
-                let sample = odom.to_sample();
-                let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
-                match &mut emulation {
-                    None => deliver(&mut control, kind, sample, now),
-                    Some(em) => { em.inbound.send(kind, sample, now); }
-                }
-            },
-            () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
-                if let Some(em) = &mut emulation {
-                    let now = clock_nanos(sim, sim_now, i64::MAX, epoch);
-                    while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
-                        let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, epoch));
-                        deliver(&mut control, kind, sample, local);
+        let outcome = loop {
+            // Held samples are due from their arrival (at once, on simulated time before the first /clock).
+            let due = emulation.as_ref().and_then(|em| {
+                let next = em.inbound.next_arrival_nanos()?;
+                em.next_due(clock_nanos(sim, sim_now, next, epoch))
+            });
+            tokio::select! {
+                why = &mut shutdown => break Err(why),
+                _ = diagnostics_ticker.tick() => {
+                    let now = clock_nanos(sim, sim_now, 0, epoch);
+                    let now = emulation
+                        .as_ref()
+                        .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
+                        .unwrap_or(now);
+                    let lost = emulation.as_ref().map(|em| em.inbound.counts());
+                    let stamp = if sim { now } else { now + wall_minus_now };
+                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, vec![status(i, &control, now, wall_minus_now, lost)]));
+                    if let Some(next) = watch.check(&env) {
+                        break Ok(next);
                     }
                 }
-            },
+                Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
+                Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
+                    watch.heard();
+                    let sample = odom.to_sample();
+                    let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
+                    match &mut emulation {
+                        None => deliver(&mut control, kind, sample, now),
+                        Some(em) => { em.inbound.send(kind, sample, now); }
+                    }
+                },
+                () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
+                    if let Some(em) = &mut emulation {
+                        let now = clock_nanos(sim, sim_now, i64::MAX, epoch);
+                        while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
+                            let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, epoch));
+                            deliver(&mut control, kind, sample, local);
+                        }
+                    }
+                },
+            }
+        };
+        match outcome {
+            Err(why) => {
+                drop(deliver);
+                break 'rebuild (why?, cmd_pub, ros);
+            }
+            Ok(next) => {
+                // The old node's readers and writers go with this scope.
+                ros.stop().await;
+                env = next;
+                rebuilds += 1;
+            }
         }
     };
     let _ = cmd_pub.publish(Twist::from_command(Command::STOP));

@@ -69,7 +69,11 @@ impl RosNode {
 /// A node on the domain and network the environment names, with its
 /// spinner (parameter services, graph information) running.
 pub fn start_node(name: &str, options: NodeOptions) -> Result<RosNode> {
-    let env = RosEnv::from_env()?;
+    start_node_in(&RosEnv::from_env()?, name, options)
+}
+
+/// A node on the domain and network of `env`, with its spinner running.
+pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<RosNode> {
     let context = env.context()?;
     let node_name = NodeName::new("/", name).map_err(|e| anyhow::anyhow!("node name {name:?}: {e:?}"))?;
     let mut node = context.new_node(node_name, options).map_err(|e| anyhow::anyhow!("creating node {name}: {e:?}"))?;
@@ -158,6 +162,94 @@ pub fn clock_publisher(node: &mut Node) -> Result<Publisher<convoy_ros::msg::Clo
 /// A subscription to `/clock` (rosgraph_msgs/Clock), for nodes on simulated time.
 pub fn clock_subscription(node: &mut Node) -> Result<Subscription<convoy_ros::msg::Clock>> {
     subscription_with(node, names::CLOCK_TOPIC, "rosgraph_msgs", "Clock", convoy_ros::qos::clock())
+}
+
+/// How long a node must have heard nothing, after its interfaces changed,
+/// before it rebuilds its DDS participant.
+pub const REBUILD_AFTER_QUIET: Duration = Duration::from_secs(2);
+
+/// Notices that the network a node's DDS participant was built on changed
+/// (an interface gone, or back under another name or index, as a robot's
+/// Wi-Fi can) while the node hears nothing: RustDDS's sockets and multicast
+/// memberships stay on the interface they were made for, so such a node is
+/// deaf for good unless it builds its participant again.
+pub struct NetWatch {
+    built_on: convoy_ros::NetworkSnapshot,
+    /// A changed network seen at the last check: it must hold still for one
+    /// more check (an interface that just came back may not carry multicast
+    /// yet, and a participant built then would announce itself to no one).
+    candidate: Option<convoy_ros::NetworkSnapshot>,
+    last_heard: std::time::Instant,
+    said: bool,
+}
+
+impl NetWatch {
+    /// Watches the interfaces `env` uses, as they are now.
+    pub fn new(env: &RosEnv, _epoch: std::time::Instant) -> Self {
+        Self { built_on: env.interfaces(), candidate: None, last_heard: std::time::Instant::now(), said: false }
+    }
+
+    /// The node heard something.
+    pub fn heard(&mut self) {
+        self.last_heard = std::time::Instant::now();
+    }
+
+    /// Called now and then: the environment to rebuild the participant on,
+    /// when the interfaces changed and nothing was heard for
+    /// [`REBUILD_AFTER_QUIET`]; says what it found and does.
+    pub fn check(&mut self, env: &RosEnv) -> Option<RosEnv> {
+        let quiet = self.last_heard.elapsed();
+        if quiet < REBUILD_AFTER_QUIET {
+            return None;
+        }
+        let now = env.interfaces();
+        if now == self.built_on {
+            self.candidate = None;
+            return None;
+        }
+        if !now.usable() {
+            if !self.said {
+                tracing::warn!(
+                    "network changed (was {}, now {}) and nothing heard; waiting for it to return",
+                    self.built_on,
+                    now
+                );
+                self.said = true;
+            }
+            self.candidate = None;
+            return None;
+        }
+        if self.candidate.as_ref() != Some(&now) {
+            self.candidate = Some(now);
+            return None;
+        }
+        match env.again() {
+            Ok((next, moved)) => {
+                let on = match (moved, next.address) {
+                    (Some(name), Some(a)) => format!(" on {name}, which now holds {a}"),
+                    _ => String::new(),
+                };
+                tracing::warn!(
+                    "network changed (was {}, now {}) and nothing heard for {:.1} s; rebuilding the DDS participant{on}",
+                    self.built_on,
+                    now,
+                    quiet.as_secs_f64()
+                );
+                Some(next)
+            }
+            Err(e) => {
+                if !self.said {
+                    tracing::warn!(
+                        "network changed (was {}, now {}) and nothing heard; waiting for it to return: {e}",
+                        self.built_on,
+                        now
+                    );
+                    self.said = true;
+                }
+                None
+            }
+        }
+    }
 }
 
 /// How often plants and followers publish `/diagnostics`, as diagnostic_updater does.

@@ -138,6 +138,38 @@ impl Deployment {
         ]));
     }
 
+    /// The compose network's name on the engine.
+    pub fn network(&self) -> String {
+        format!("{}_convoy", self.project)
+    }
+
+    /// Takes a container off the convoy network (`docker network disconnect`):
+    /// its interface is gone, as a robot's Wi-Fi that drops out.
+    pub fn disconnect(&self, service: &str) {
+        ok(Command::new("docker").args(["network", "disconnect", &self.network(), &self.container(service)]));
+    }
+
+    /// Puts it back with the same address (`docker network connect --ip`):
+    /// the interface returns, possibly under another name.
+    pub fn connect(&self, service: &str, ip: &str) {
+        ok(Command::new("docker").args(["network", "connect", "--ip", ip, &self.network(), &self.container(service)]));
+    }
+
+    /// The names of a container's interfaces with an IPv4 address, loopback aside.
+    pub fn interfaces(&self, service: &str) -> Vec<String> {
+        self.exec(service, &["ip", "-o", "-4", "addr", "show"])
+            .lines()
+            .filter_map(|l| l.split_whitespace().nth(1).map(str::to_owned))
+            .filter(|n| n != "lo")
+            .collect()
+    }
+
+    /// A container's output so far (`docker logs`).
+    pub fn logs(&self, service: &str) -> String {
+        let out = run(Command::new("docker").args(["logs", &self.container(service)]));
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+    }
+
     /// Drops `percent` % of the UDP packets a container receives, at random (nftables).
     pub fn loss(&self, service: &str, percent: u32) {
         self.clear_loss(service);

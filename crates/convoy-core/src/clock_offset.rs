@@ -208,7 +208,16 @@ impl ClockOffset {
     /// at `received_nanos` (ours); returns what changed, if anything.
     pub fn observe(&mut self, stamp_nanos: i64, received_nanos: i64) -> Option<OffsetChange> {
         let d = received_nanos.saturating_sub(stamp_nanos);
+        let silent = received_nanos - self.last_received > 2 * self.window_nanos;
         self.last_received = received_nanos;
+        // After a silence longer than two windows (a source that stopped, a
+        // network that came back), the old windows say nothing of the new
+        // samples, whose first ones may come in a burst: start again.
+        if silent && self.window_start.is_some() {
+            self.restart(d, received_nanos);
+            self.status = OffsetStatus::Estimating;
+            return None;
+        }
         let Some(start) = self.window_start else {
             self.restart(d, received_nanos);
             self.status = OffsetStatus::Estimating;
@@ -324,19 +333,35 @@ mod tests {
     fn a_step_of_either_clock_is_said_once_and_prediction_waits_until_two_windows_agree() {
         let mut c = ClockOffset::new(OffsetSettings::default());
         feed(&mut c, 0, 3000, 0, 0.0);
-        // Our clock steps 2 s ahead: every sample now looks 2 s late.
-        let changes = feed_stepped(&mut c, 3000..7000, 0, 0.0, 2000 * MS);
-        assert!(matches!(changes[0], OffsetChange::Jumped { by_secs } if (by_secs - 2.0).abs() < 0.01), "{changes:?}");
+        // Our clock steps 1 s ahead: every sample now looks 1 s late, noticed
+        // at the end of the next window. (A step of more than two windows
+        // looks like a silence, after which the estimate starts again.)
+        let changes = feed_stepped(&mut c, 3000..7000, 0, 0.0, 1000 * MS);
+        assert!(matches!(changes[0], OffsetChange::Jumped { by_secs } if (by_secs - 1.0).abs() < 0.01), "{changes:?}");
         assert!(matches!(changes[1], OffsetChange::Settled { .. }), "{changes:?}");
-        assert_eq!(c.usable_nanos(), Some(2000 * MS + MS));
-        // A sample 2 ms later than the fastest is 2 ms of excess delay; one 2 s late is unknown.
-        assert_eq!(c.excess_delay_nanos(0, 2003 * MS), Some(2 * MS));
-        assert_eq!(c.excess_delay_nanos(0, 4003 * MS), None);
+        assert_eq!(c.usable_nanos(), Some(1000 * MS + MS));
+        // A sample 2 ms later than the fastest is 2 ms of excess delay; one 1 s late is unknown.
+        assert_eq!(c.excess_delay_nanos(0, 1003 * MS), Some(2 * MS));
+        assert_eq!(c.excess_delay_nanos(0, 2003 * MS), None);
         // The source's clock steps 1 s ahead: a sample below any delay, noticed at once.
         let ours = 7000 * MS;
-        let change = c.observe(ours + 1000 * MS, ours + 2000 * MS + MS);
-        assert!(matches!(change, Some(OffsetChange::Jumped { by_secs }) if (by_secs + 1.0).abs() < 0.01));
+        let change = c.observe(ours + 1000 * MS, ours + 1000 * MS + MS);
+        assert!(matches!(change, Some(OffsetChange::Jumped { by_secs }) if (by_secs + 1.0).abs() < 0.01), "{change:?}");
         assert_eq!(c.usable_nanos(), None);
+    }
+
+    #[test]
+    fn after_a_silence_the_estimate_starts_again_without_a_false_alarm() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        feed(&mut c, 0, 3000, 0, 0.0);
+        // 10 s of nothing, then samples that queued up arrive 20 ms late at first.
+        let changes: Vec<_> =
+            (0..5).filter_map(|k| c.observe((13_000 + 10 * k) * MS, (13_021 + 10 * k) * MS)).collect();
+        assert!(changes.is_empty(), "{changes:?}");
+        assert_eq!(c.status(), OffsetStatus::Estimating);
+        let changes = feed(&mut c, 13_050, 16_000, 0, 0.0);
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert_eq!(c.usable_nanos(), Some(MS));
     }
 
     #[test]

@@ -134,6 +134,78 @@ impl RosEnv {
     }
 }
 
+impl RosEnv {
+    /// The environment again, for a participant rebuilt after the network
+    /// changed: as [`RosEnv::from_env`], except that when the interface
+    /// `CONVOY_NETWORK_INTERFACE` names is gone but another interface now
+    /// holds the address this one used (a link that came back under another
+    /// name), that address is kept. Returns the environment and, when it
+    /// kept the address that way, the interface that now holds it.
+    pub fn again(&self) -> Result<(Self, Option<String>)> {
+        match Self::from_env() {
+            Ok(env) => Ok((env, None)),
+            Err(e) => {
+                let Some(address) = self.address else { return Err(e) };
+                let holder = if_addrs::get_if_addrs()
+                    .ok()
+                    .and_then(|all| all.into_iter().find(|i| i.ip() == address).map(|i| i.name));
+                match holder {
+                    Some(name) => Ok((self.clone(), Some(name))),
+                    None => Err(e),
+                }
+            }
+        }
+    }
+
+    /// The interfaces this environment's DDS traffic depends on, as they are
+    /// now: every interface with an address when DDS may use all of them, the
+    /// ones holding the chosen address when it is confined to one, none on
+    /// loopback (which does not change).
+    pub fn interfaces(&self) -> NetworkSnapshot {
+        let watched = |ip: &IpAddr| match (self.range, self.address) {
+            (DiscoveryRange::Localhost | DiscoveryRange::Off, _) => false,
+            (_, Some(a)) => *ip == a,
+            (_, None) => !ip.is_loopback(),
+        };
+        let mut seen: Vec<(String, Option<u32>, IpAddr, bool)> = if_addrs::get_if_addrs()
+            .map(|all| {
+                all.into_iter()
+                    .filter(|i| watched(&i.ip()))
+                    .map(|i| (i.name.clone(), i.index, i.ip(), i.is_oper_up()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        seen.sort();
+        NetworkSnapshot(seen)
+    }
+}
+
+/// Interfaces (name, index, address, up) at one moment; see [`RosEnv::interfaces`].
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct NetworkSnapshot(Vec<(String, Option<u32>, IpAddr, bool)>);
+
+impl NetworkSnapshot {
+    /// Whether a participant can be built on these interfaces: there are
+    /// some, and every one is up.
+    pub fn usable(&self) -> bool {
+        !self.0.is_empty() && self.0.iter().all(|i| i.3)
+    }
+}
+
+impl std::fmt::Display for NetworkSnapshot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_empty() {
+            return write!(f, "none");
+        }
+        let parts: Vec<String> = self
+            .0
+            .iter()
+            .map(|(n, i, a, up)| format!("{n} (#{}{}) {a}", i.unwrap_or(0), if *up { "" } else { ", down" }))
+            .collect();
+        write!(f, "{}", parts.join(", "))
+    }
+}
+
 /// The IPv4 address of the network interface `name`.
 fn interface_address(name: &str) -> Result<IpAddr> {
     let bad = |allowed: String| RosError::Env {
@@ -199,6 +271,16 @@ mod tests {
             .expect_err("refused")
             .to_string()
             .contains("ROS_STATIC_PEERS"));
+    }
+
+    #[test]
+    fn on_loopback_no_interface_is_watched_and_a_chosen_address_watches_its_own() {
+        let local = env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")]).expect("ok");
+        assert_eq!(local.interfaces(), NetworkSnapshot::default());
+        let lo = env(&[("CONVOY_NETWORK_ADDRESS", "127.0.0.1")]).expect("ok");
+        let seen = lo.interfaces();
+        assert_eq!(seen.0.len(), 1, "{seen}");
+        assert!(seen.to_string().contains("lo (#"), "{seen}");
     }
 
     #[test]

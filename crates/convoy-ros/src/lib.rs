@@ -31,7 +31,7 @@ pub mod qos;
 
 use thiserror::Error;
 
-pub use env::{DiscoveryRange, RosEnv};
+pub use env::{DiscoveryRange, NetworkSnapshot, RosEnv};
 
 /// What the ROS layer can refuse.
 #[derive(Debug, Error)]
