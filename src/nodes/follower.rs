@@ -388,10 +388,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             }
         };
         match outcome {
-            Err(why) => {
-                drop(deliver);
-                break 'rebuild (why?, cmd_pub, ros);
-            }
+            Err(why) => break 'rebuild (why?, cmd_pub, ros),
             Ok(next) => {
                 // The old node's readers and writers go with this scope.
                 ros.stop().await;
