@@ -418,13 +418,19 @@ fn the_compose_files_deploy_one_plant_or_one_plant_per_robot() {
 
 /// A robot's network that comes back changed: follower 2's container is taken
 /// off the convoy network and put back (its interface returns, here under
-/// another name). The follower notices its interfaces changed while it hears
-/// nothing, rebuilds its DDS participant with its state kept, and follows
-/// again within 10 s of the link's return, without a restart.
-#[test]
-fn a_follower_whose_network_comes_back_changed_rebuilds_its_participant_and_follows_again() {
+/// another name). Its nodes notice that their interfaces changed while they
+/// hear nothing, rebuild their DDS participants with their state kept, and
+/// robot 2 is driven again within 10 s of the link's return, without a
+/// restart: with the plant in core, and with robot 2's own plant in its
+/// container beside its follower (docker/plant-per-robot.yml).
+fn network_comes_back_changed(per_robot: bool) {
     let _serial = serial();
-    let mut dep = Deployment::new("rejoin", 53, 53);
+    let mut dep = Deployment::new(if per_robot { "rejoinpr" } else { "rejoin" }, 53, if per_robot { 54 } else { 53 });
+    if per_robot {
+        dep.overrides.push("plant-per-robot.yml".into());
+    }
+    // Where robot 2's plant runs, and so where its commands are seen.
+    let plant_of_2 = if per_robot { "follower2" } else { "core" };
     dep.create();
     dep.up(&["core", "follower1", "follower2"]);
     let following = |log: &str| log.matches("following").count();
@@ -443,10 +449,10 @@ fn a_follower_whose_network_comes_back_changed_rebuilds_its_participant_and_foll
     let after = dep.interfaces("follower2");
     // The plant (in core) says when robot 2's commands stopped and when they come again.
     let moving = |log: &str| log.matches("robot 2: cmd_vel received; moving").count();
-    let resumed = moving(&dep.logs("core")) + 1;
+    let resumed = moving(&dep.logs(plant_of_2)) + 1;
     let mut rejoined_after = None;
     while epoch_secs() - back_at < 20.0 {
-        if moving(&dep.logs("core")) >= resumed {
+        if moving(&dep.logs(plant_of_2)) >= resumed {
             rejoined_after = Some(epoch_secs() - back_at);
             break;
         }
@@ -460,4 +466,21 @@ fn a_follower_whose_network_comes_back_changed_rebuilds_its_participant_and_foll
     assert!(log.contains("network changed"), "the follower says what it did:\n{log}");
     assert!(log.contains("rebuilt its DDS participant"), "{log}");
     assert_eq!(log.matches("robot 2 follows robot 1").count(), 1, "restarted instead of rebuilt:\n{log}");
+    if per_robot {
+        assert_eq!(
+            log.matches("rebuilt its DDS participant (1 so far); its robots kept").count(),
+            1,
+            "plant_2:\n{log}"
+        );
+    }
+}
+
+#[test]
+fn a_follower_whose_network_comes_back_changed_rebuilds_its_participant_and_follows_again() {
+    network_comes_back_changed(false);
+}
+
+#[test]
+fn a_robot_with_its_own_plant_whose_network_comes_back_changed_rebuilds_both_and_drives_again() {
+    network_comes_back_changed(true);
 }

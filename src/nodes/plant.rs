@@ -7,8 +7,8 @@
 //! plant per robot, each on its robot's computer and clock.
 
 use super::{
-    diagnostic_array, diagnostics_publisher, kv, now_nanos, publisher, publisher_with, shutdown_signal, start_node,
-    subscription, DIAGNOSTICS_PERIOD,
+    diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
+    subscription, NetWatch, DIAGNOSTICS_PERIOD,
 };
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
@@ -53,6 +53,11 @@ pub struct PlantArgs {
     /// follower's spacing error.
     #[arg(long, hide = true)]
     pub bench_report: Option<PathBuf>,
+}
+
+/// Nanoseconds since the Unix epoch: the wall clock odometry is stamped on.
+fn wall_nanos() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
 }
 
 /// Seconds since the Unix epoch.
@@ -168,46 +173,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let epoch = Instant::now();
     let mono_nanos = || epoch.elapsed().as_nanos() as i64;
 
-    let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
-    let mut ros = start_node(&names::plant_node(hosted.as_deref()), options)?;
-    let mut odom_pubs = Vec::with_capacity(n);
-    let mut cmd_subs = Vec::with_capacity(n);
-    for &i in &robots {
-        odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
-        cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
-    }
-    let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
-    let tf_pub = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
-    let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-    let node_name = names::plant_node(hosted.as_deref());
-    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    let bench = args.bench_report.is_some();
-    anyhow::ensure!(!(bench && hosted.is_some()), "--bench-report needs a plant that hosts every robot");
-    let mut stamped_subs = Vec::new();
-    if bench {
-        for i in 1..n {
-            stamped_subs.push(subscription::<TwistStamped>(
-                &mut ros.node,
-                &names::cmd_vel_stamped_topic(i),
-                "geometry_msgs",
-                "TwistStamped",
-            )?);
-        }
-    }
-    let mut report = BenchReport { robots: n, first_cmd_epoch_secs: vec![None; n], ..Default::default() };
-    let mut published = Published::default();
-    let mut all_commanding = false;
-    let reset_server = ros
-        .node
-        .create_server::<EmptyRequest, EmptyResponse>(
-            ServiceMapping::Enhanced,
-            &Name::new("/", "reset").map_err(|e| anyhow::anyhow!("{e:?}"))?,
-            &ServiceTypeName::new("std_srvs", "Empty"),
-            qos::service(),
-            qos::service(),
-        )
-        .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
-
     let which = match &hosted {
         None => format!("{n} robots"),
         Some(r) => format!(
@@ -222,19 +187,18 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         cmd_timeout,
         if args.sim_time { "simulated" } else { "wall-clock" }
     );
-    let mut cmds = futures::stream::select_all(
-        cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
-    );
-    let mut stamped = futures::stream::select_all(
-        stamped_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i + 1, m)))),
-    );
-    let resets = reset_server.receive_request_stream();
-    futures::pin_mut!(resets);
+    let node_name = names::plant_node(hosted.as_deref());
+    let bench = args.bench_report.is_some();
+    anyhow::ensure!(!(bench && hosted.is_some()), "--bench-report needs a plant that hosts every robot");
+    let mut report = BenchReport { robots: n, first_cmd_epoch_secs: vec![None; n], ..Default::default() };
+    let mut published = Published::default();
+    let mut all_commanding = false;
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     // Odometry is stamped on the plant's own time base, start + k·dt, the
     // time its exact integration is in; on wall-clock time the start is now,
     // or for a plant of some robots the next multiple of the period, so that
     // plants on clocks that agree stamp alike and their steps line up.
-    let now = now_nanos(&ros.node);
+    let now = wall_nanos();
     let period_nanos = (dt * 1e9).round() as i64;
     let start_nanos = match (args.sim_time, &hosted) {
         (true, _) => 0,
@@ -247,88 +211,152 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;
+    let mut env = convoy_ros::RosEnv::from_env()?;
+    let mut rebuilds = 0u32;
 
-    let reason = loop {
-        tokio::select! {
-            why = &mut shutdown => break why?,
-            _ = ticker.tick() => {
-                let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
-                let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
-                let mut frames = Vec::with_capacity(n);
-                plant.tick(mono_nanos(), |k, r, event| {
-                    let i = robots[k];
-                    match event {
-                        Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
-                        Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
-                        None => {}
-                    }
-                    let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
-                    frames.push(TransformStamped::robot(i, &r.pose, Time::from_nanos(stamp)));
-                    if bench {
-                        at.push(Instant::now());
-                    }
-                    if let Err(e) = odom_pubs[k].publish(odom) {
-                        warn!("robot {i}: odometry not published: {e:?}");
-                    }
-                });
-                if let Err(e) = tf_pub.publish(TfMessage { transforms: frames }) {
-                    warn!("/tf not published: {e:?}");
-                }
-                if bench {
-                    published.push(stamp, at);
-                    if n >= 2 {
-                        let r = plant.robots();
-                        let e = r[n - 1].pose.distance_to(&r[n - 2].pose) - cfg.spacing_m;
-                        report.last_spacing_error.push((epoch_secs(), e));
-                    }
-                }
-                if let Some(p) = &clock_pub {
-                    let _ = p.publish(Clock { clock: Time::from_nanos(stamp) });
-                }
-                step += 1;
+    // The node and its DDS participant, built again (the robots' state
+    // kept, and their steps going on) when the network changed under it
+    // and it hears no command.
+    let (reason, mut ros) = 'rebuild: loop {
+        let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
+        let mut ros = start_node_in(&env, &node_name, options)?;
+        if rebuilds > 0 {
+            info!("rebuilt its DDS participant ({rebuilds} so far); its robots kept, it listens again");
+        }
+        let mut odom_pubs = Vec::with_capacity(n);
+        let mut cmd_subs = Vec::with_capacity(n);
+        for &i in &robots {
+            odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
+            cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
+        }
+        let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
+        let tf_pub = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
+        let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
+        let mut stamped_subs = Vec::new();
+        if bench {
+            for i in 1..n {
+                stamped_subs.push(subscription::<TwistStamped>(
+                    &mut ros.node,
+                    &names::cmd_vel_stamped_topic(i),
+                    "geometry_msgs",
+                    "TwistStamped",
+                )?);
             }
-            Some((k, msg)) = cmds.next() => { let i = robots[k]; match msg {
-                Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), mono_nanos()) {
-                    Ok(()) => {
-                        if bench && report.first_cmd_epoch_secs[i].is_none() {
-                            report.first_cmd_epoch_secs[i] = Some(epoch_secs());
-                            if !all_commanding && report.first_cmd_epoch_secs[1..].iter().all(Option::is_some) {
-                                all_commanding = true;
-                                info!("every follower is commanding");
+        }
+        let reset_server = ros
+            .node
+            .create_server::<EmptyRequest, EmptyResponse>(
+                ServiceMapping::Enhanced,
+                &Name::new("/", "reset").map_err(|e| anyhow::anyhow!("{e:?}"))?,
+                &ServiceTypeName::new("std_srvs", "Empty"),
+                qos::service(),
+                qos::service(),
+            )
+            .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
+        let mut watch = NetWatch::new(&env, epoch);
+        let mut cmds = futures::stream::select_all(
+            cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
+        );
+        let mut stamped = futures::stream::select_all(
+            stamped_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i + 1, m)))),
+        );
+        let resets = reset_server.receive_request_stream();
+        futures::pin_mut!(resets);
+
+        let outcome = loop {
+            tokio::select! {
+                why = &mut shutdown => break Err(why),
+                _ = ticker.tick() => {
+                    let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
+                    let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
+                    let mut frames = Vec::with_capacity(n);
+                    plant.tick(mono_nanos(), |k, r, event| {
+                        let i = robots[k];
+                        match event {
+                            Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
+                            Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
+                            None => {}
+                        }
+                        let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
+                        frames.push(TransformStamped::robot(i, &r.pose, Time::from_nanos(stamp)));
+                        if bench {
+                            at.push(Instant::now());
+                        }
+                        if let Err(e) = odom_pubs[k].publish(odom) {
+                            warn!("robot {i}: odometry not published: {e:?}");
+                        }
+                    });
+                    if let Err(e) = tf_pub.publish(TfMessage { transforms: frames }) {
+                        warn!("/tf not published: {e:?}");
+                    }
+                    if bench {
+                        published.push(stamp, at);
+                        if n >= 2 {
+                            let r = plant.robots();
+                            let e = r[n - 1].pose.distance_to(&r[n - 2].pose) - cfg.spacing_m;
+                            report.last_spacing_error.push((epoch_secs(), e));
+                        }
+                    }
+                    if let Some(p) = &clock_pub {
+                        let _ = p.publish(Clock { clock: Time::from_nanos(stamp) });
+                    }
+                    step += 1;
+                }
+                Some((k, msg)) = cmds.next() => { let i = robots[k]; watch.heard(); match msg {
+                    Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), mono_nanos()) {
+                        Ok(()) => {
+                            if bench && report.first_cmd_epoch_secs[i].is_none() {
+                                report.first_cmd_epoch_secs[i] = Some(epoch_secs());
+                                if !all_commanding && report.first_cmd_epoch_secs[1..].iter().all(Option::is_some) {
+                                    all_commanding = true;
+                                    info!("every follower is commanding");
+                                }
                             }
                         }
-                    }
-                    Err(Rejected { count, .. }) => {
-                        if count == 1 || count % 100 == 0 {
-                            warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
+                        Err(Rejected { count, .. }) => {
+                            if count == 1 || count % 100 == 0 {
+                                warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
+                            }
                         }
+                    },
+                    Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
+                }},
+                Some((i, msg)) = stamped.next() => if let Ok((m, _)) = msg {
+                    let arrived = Instant::now();
+                    match published.find(m.header.stamp.to_nanos(), i) {
+                        Some(sent) => report.latency.push((epoch_secs(), i, arrived.duration_since(sent).as_micros() as u32)),
+                        None => report.unmatched += 1,
                     }
                 },
-                Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
-            }},
-            Some((i, msg)) = stamped.next() => if let Ok((m, _)) = msg {
-                let arrived = Instant::now();
-                match published.find(m.header.stamp.to_nanos(), i) {
-                    Some(sent) => report.latency.push((epoch_secs(), i, arrived.duration_since(sent).as_micros() as u32)),
-                    None => report.unmatched += 1,
-                }
-            },
-            _ = diagnostics_ticker.tick() => {
-                let now = mono_nanos();
-                let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
-                let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { now_nanos(&ros.node) };
-                let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
-            }
-            Some(req) = resets.next() => match req {
-                Ok((id, _)) => {
-                    plant.reset();
-                    info!("reset: {which} back in the initial convoy");
-                    if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
-                        warn!("reset response not sent: {e:?}");
+                _ = diagnostics_ticker.tick() => {
+                    let now = mono_nanos();
+                    let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
+                    let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { wall_nanos() };
+                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
+                    if let Some(next) = watch.check(&env) {
+                        break Ok(next);
                     }
                 }
-                Err(e) => warn!("reset request error: {e:?}"),
-            },
+                Some(req) = resets.next() => match req {
+                    Ok((id, _)) => {
+                        plant.reset();
+                        info!("reset: {which} back in the initial convoy");
+                        if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
+                            warn!("reset response not sent: {e:?}");
+                        }
+                    }
+                    Err(e) => warn!("reset request error: {e:?}"),
+                },
+            }
+        };
+        match outcome {
+            Err(why) => break 'rebuild (why?, ros),
+            Ok(next) => {
+                // The old node's readers and writers go with this scope.
+                ros.stop().await;
+                env = next;
+                rebuilds += 1;
+            }
         }
     };
     let rejected: Vec<String> = plant
@@ -342,8 +370,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",
         if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
     );
-    drop(cmds);
-    drop(stamped);
     if let Some(path) = &args.bench_report {
         std::fs::write(path, serde_json::to_vec(&report)?).with_context(|| format!("writing {}", path.display()))?;
     }

@@ -46,6 +46,8 @@ pub struct Deployment {
     pub out: tempfile::TempDir,
     /// Further variables for docker-compose.yml (CONVOY_CONFIG, CONVOY_CONTROL_QOS).
     pub vars: Vec<(String, String)>,
+    /// Override files in docker/ after docker-compose.yml (`plant-per-robot.yml`).
+    pub overrides: Vec<String>,
     netns: Option<String>,
 }
 
@@ -77,15 +79,19 @@ impl Deployment {
             domain,
             out,
             vars: Vec::new(),
+            overrides: Vec::new(),
             netns: None,
         }
     }
 
     /// `docker-compose -p PROJECT -f docker/docker-compose.yml ARGS` with this run's variables.
     pub fn compose(&self, args: &[&str]) -> Output {
-        run(Command::new("docker-compose")
-            .args(["-p", &self.project, "-f"])
-            .arg(root().join("docker/docker-compose.yml"))
+        let mut cmd = Command::new("docker-compose");
+        cmd.args(["-p", &self.project, "-f"]).arg(root().join("docker/docker-compose.yml"));
+        for file in &self.overrides {
+            cmd.arg("-f").arg(root().join("docker").join(file));
+        }
+        run(cmd
             .args(args)
             .env("CONVOY_IMAGE", &self.image)
             .env("ROS_DOMAIN_ID", self.domain.to_string())

@@ -45,11 +45,21 @@ pub const SAME_CLOCK_SECS: f64 = 1e-3;
 /// Samples per robot the pipeline looks at before it decides how to group.
 const DECIDE_AFTER: usize = 20;
 
+/// What the pipeline holds while it decides how to group: every input in
+/// order, so that commands count against the velocities they followed.
+#[derive(Debug, Clone)]
+enum Held {
+    /// Robot, stamp, receive time, sample.
+    Odometry(usize, i64, i64, RobotSample),
+    /// Robot, command.
+    Command(usize, Command),
+}
+
 /// How samples with receive times are grouped.
 #[derive(Debug, Clone)]
 enum Alignment {
-    /// Not decided yet: the first samples, held.
-    Undecided(Vec<(usize, i64, i64, RobotSample)>),
+    /// Not decided yet: the first inputs, held.
+    Undecided(Vec<Held>),
     /// By stamp, as they are.
     Stamp,
     /// On the receiver's clock.
@@ -157,9 +167,15 @@ impl Pipeline {
                 self.odometry(robot, step, sample, on_set);
             }
             Alignment::Undecided(held) => {
-                held.push((robot, stamp_nanos, received_nanos, sample));
+                held.push(Held::Odometry(robot, stamp_nanos, received_nanos, sample));
                 let mut count = vec![0; self.n];
-                held.iter().filter(|h| h.0 < self.n).for_each(|h| count[h.0] += 1);
+                for h in held.iter() {
+                    if let Held::Odometry(r, ..) = h {
+                        if *r < self.n {
+                            count[*r] += 1;
+                        }
+                    }
+                }
                 if count.iter().all(|&c| c >= DECIDE_AFTER) || held.len() >= 100 * DECIDE_AFTER * self.n {
                     self.flush_dyn(on_set);
                 }
@@ -180,10 +196,14 @@ impl Pipeline {
         // Each robot's offset from the receiver: the minimum of received − stamp.
         let mut offsets: Vec<Option<i64>> = vec![None; n];
         let mut stamps: Vec<std::collections::BTreeSet<i64>> = vec![Default::default(); n];
-        for &(r, stamp, received, _) in held.iter().filter(|h| h.0 < n) {
-            let d = received.saturating_sub(stamp);
-            offsets[r] = Some(offsets[r].map_or(d, |o: i64| o.min(d)));
-            stamps[r].insert(stamp);
+        for h in &held {
+            if let Held::Odometry(r, stamp, received, _) = *h {
+                if r < n {
+                    let d = received.saturating_sub(stamp);
+                    offsets[r] = Some(offsets[r].map_or(d, |o: i64| o.min(d)));
+                    stamps[r].insert(stamp);
+                }
+            }
         }
         let same_clock = offsets
             .iter()
@@ -197,8 +217,11 @@ impl Pipeline {
         } else {
             Alignment::Receive(vec![ClockOffset::new(OffsetSettings::default()); n])
         };
-        for (r, stamp, received, sample) in held {
-            self.received_dyn(r, stamp, received, sample, on_set);
+        for h in held {
+            match h {
+                Held::Odometry(r, stamp, received, sample) => self.received_dyn(r, stamp, received, sample, on_set),
+                Held::Command(r, command) => self.command(r, command),
+            }
         }
     }
 
@@ -249,6 +272,14 @@ impl Pipeline {
     pub fn command(&mut self, robot: usize, command: Command) {
         if robot >= self.n || !command.is_finite() {
             return;
+        }
+        if let Alignment::Undecided(held) = &mut self.alignment {
+            // Only while samples with receive times are held (never for a
+            // trajectory.csv, which uses `odometry` and decides nothing).
+            if !held.is_empty() {
+                held.push(Held::Command(robot, command));
+                return;
+            }
         }
         self.commands_seen = true;
         self.saturated[robot] += u64::from(self.limits[robot].saturate(command, self.applied[robot], self.dt_secs).1);
