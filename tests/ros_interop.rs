@@ -239,7 +239,7 @@ fn plants_and_followers_report_on_diagnostics_and_each_plant_broadcasts_its_fram
         }
     }
     // One /reset call reaches every plant, and each resets the robot it hosts.
-    assert_eq!(ros.peer("kilted", &["reset"], 60.0)["ok"], true);
+    assert_eq!(ros.peer("kilted", &["reset", "--servers", "3"], 60.0)["servers"], 3);
     for i in 0..3 {
         let said = format!("reset: robot {i} back in the initial convoy");
         assert!(common::log_contains(&launch, &said, 5.0), "plant_{i}: {}", launch.log_text());

@@ -290,7 +290,14 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         if rebuilds > 0 {
             info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
         }
-        let wall_minus_now = *wall_minus_now.get_or_insert(if args.sim_time { 0 } else { super::now_nanos(&ros.node) });
+        // This host's wall clock minus the loop's clock, read at one instant.
+        let wall_minus_now = *wall_minus_now.get_or_insert_with(|| {
+            if args.sim_time {
+                0
+            } else {
+                super::now_nanos(&ros.node) - epoch.elapsed().as_nanos() as i64
+            }
+        });
         let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
         let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
         let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
@@ -306,7 +313,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         };
         let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
         let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-        let mut watch = NetWatch::new(&env, epoch);
+        let mut watch = NetWatch::new(&env);
         // Both odometry streams as one, each sample tagged with its link.
         let odometry = futures::stream::select(
             leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),

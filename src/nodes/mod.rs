@@ -185,7 +185,7 @@ pub struct NetWatch {
 
 impl NetWatch {
     /// Watches the interfaces `env` uses, as they are now.
-    pub fn new(env: &RosEnv, _epoch: std::time::Instant) -> Self {
+    pub fn new(env: &RosEnv) -> Self {
         Self { built_on: env.interfaces(), candidate: None, last_heard: std::time::Instant::now(), said: false }
     }
 
@@ -208,14 +208,7 @@ impl NetWatch {
             return None;
         }
         if !now.usable() {
-            if !self.said {
-                tracing::warn!(
-                    "network changed (was {}, now {}) and nothing heard; waiting for it to return",
-                    self.built_on,
-                    now
-                );
-                self.said = true;
-            }
+            self.waiting(&now, "");
             self.candidate = None;
             return None;
         }
@@ -238,16 +231,20 @@ impl NetWatch {
                 Some(next)
             }
             Err(e) => {
-                if !self.said {
-                    tracing::warn!(
-                        "network changed (was {}, now {}) and nothing heard; waiting for it to return: {e}",
-                        self.built_on,
-                        now
-                    );
-                    self.said = true;
-                }
+                self.waiting(&now, &format!(": {e}"));
                 None
             }
+        }
+    }
+
+    /// Says once that the network changed and the node waits for it.
+    fn waiting(&mut self, now: &convoy_ros::NetworkSnapshot, why: &str) {
+        if !self.said {
+            tracing::warn!(
+                "network changed (was {}, now {now}) and nothing heard; waiting for it to return{why}",
+                self.built_on
+            );
+            self.said = true;
         }
     }
 }

@@ -99,6 +99,25 @@ impl Published {
     }
 }
 
+/// When the plant's steps start and their ticker. Odometry is stamped on
+/// the plant's own time base, start + k·dt, the time its exact integration
+/// is in: from 0 on simulated time; on wall-clock time from now, or for a
+/// plant of some robots from the next multiple of the period, so that plants
+/// on clocks that agree stamp alike and their steps line up.
+fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, tokio::time::Interval) {
+    let now = wall_nanos();
+    let period_nanos = (dt * 1e9).round() as i64;
+    let start_nanos = match (sim_time, some_robots) {
+        (true, _) => 0,
+        (false, false) => now,
+        (false, true) => (now.div_euclid(period_nanos) + 1) * period_nanos,
+    };
+    let first_tick = tokio::time::Instant::now() + Duration::from_nanos((start_nanos - now).max(0) as u64);
+    let mut ticker = tokio::time::interval_at(first_tick, Duration::from_secs_f64(dt));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    (start_nanos, ticker)
+}
+
 /// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
 fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64) -> DiagnosticStatus {
     let age_secs = r.received_nanos.map(|at| (now_nanos - at) as f64 * 1e-9);
@@ -194,20 +213,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let mut published = Published::default();
     let mut all_commanding = false;
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    // Odometry is stamped on the plant's own time base, start + k·dt, the
-    // time its exact integration is in; on wall-clock time the start is now,
-    // or for a plant of some robots the next multiple of the period, so that
-    // plants on clocks that agree stamp alike and their steps line up.
-    let now = wall_nanos();
-    let period_nanos = (dt * 1e9).round() as i64;
-    let start_nanos = match (args.sim_time, &hosted) {
-        (true, _) => 0,
-        (false, None) => now,
-        (false, Some(_)) => (now.div_euclid(period_nanos) + 1) * period_nanos,
-    };
-    let first_tick = tokio::time::Instant::now() + Duration::from_nanos((start_nanos - now).max(0) as u64);
-    let mut ticker = tokio::time::interval_at(first_tick, Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    // The start of the steps and their ticker, once the first node is up.
+    let mut timing: Option<(i64, tokio::time::Interval)> = None;
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;
@@ -253,7 +260,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 qos::service(),
             )
             .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
-        let mut watch = NetWatch::new(&env, epoch);
+        let (start_nanos, ticker) = timing.get_or_insert_with(|| first_steps(args.sim_time, hosted.is_some(), dt));
+        let start_nanos = *start_nanos;
+        let mut watch = NetWatch::new(&env);
         let mut cmds = futures::stream::select_all(
             cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
         );

@@ -385,13 +385,16 @@ def diagnostics(node, a):
 
 
 def reset(node, a):
-    """Calls /reset (std_srvs/Empty) once, as `ros2 service call /reset` does."""
+    """Calls /reset (std_srvs/Empty) once, as `ros2 service call /reset` does, after
+    seeing --servers servers of it (one per plant): a request reaches only the servers
+    the caller has discovered."""
     from std_srvs.srv import Empty
 
     client = node.create_client(Empty, "/reset")
-    check(client.wait_for_service(timeout_sec=20.0), "no /reset service")
+    wait_for(node, lambda: node.count_services("/reset") >= a.servers, 20.0, f"{a.servers} /reset servers")
+    spin_for(node, 0.5)  # let the request writer match every server's reader
     call(node, client, Empty.Request(), "/reset")
-    print(json.dumps({"ok": True}))
+    print(json.dumps({"ok": True, "servers": node.count_services("/reset")}))
 
 
 def count_pub(node, a):
@@ -476,7 +479,8 @@ def main():
     p.add_argument("--out", required=True)
     p = sub.add_parser("diagnostics")
     p.add_argument("--secs", type=float, default=3.0)
-    sub.add_parser("reset")
+    p = sub.add_parser("reset")
+    p.add_argument("--servers", type=int, default=1)
     p = sub.add_parser("count-pub")
     p.add_argument("--topic", required=True)
     p.add_argument("--secs", type=float, required=True)
