@@ -256,7 +256,10 @@ fn a_node_that_dies_ends_the_launch_with_a_failure_unless_respawn_is_asked() {
 
 /// The launch file's network model, emulated at each follower's receive side
 /// in a live run, against the same model in the offline simulator: 50 ms of
-/// one-way latency and 10 % loss on Example 2's sinusoid, with prediction.
+/// one-way latency and 10 % loss on Example 2's sinusoid, with prediction on
+/// clocks that agree (`followers.clocks: synchronized`: one host, so the
+/// whole delay is seen, DDS's own included, as the offline model sees all of
+/// its own).
 /// The convoy's spacing RMS (over every follower's samples) within 20 %, and
 /// each follower's within 20 % or, where the error is at the level a perfect
 /// network leaves on this path (0.04 mm for R1), within 0.04 mm.
@@ -265,6 +268,8 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
     let _serial = serial();
     let ros = Ros::new(37);
     let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
+    let text = text.replace("followers:\n", "followers:\n  clocks: synchronized\n");
+    assert!(text.contains("clocks: synchronized"));
     let cfg = ros.write("net.yaml", &format!("{text}network: {{latency_secs: 0.05, loss: 0.1}}\n"));
     let cfg = cfg.to_str().expect("utf8");
     let live = ros.path("live");

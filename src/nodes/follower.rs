@@ -249,6 +249,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         stale_timeout_secs: s.stale_timeout_secs,
         predict: cfg.as_ref().is_none_or(|c| c.predict),
         min_delay_secs: cfg.as_ref().map_or(0.0, |c| c.min_delay_secs),
+        // Set once the wall clock's offset from the loop's is read (below).
+        known_offset_nanos: None,
         nominal_period_secs: 1.0 / cfg.as_ref().map_or(100.0, |c| c.rate_hz),
     };
     let mut control = FollowerLoop::new(params, loop_settings(&settings), robot_seed(seed, i));
@@ -282,6 +284,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut env = convoy_ros::RosEnv::from_env()?;
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     let mut rebuilds = 0u32;
+    let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
 
     // The node and its DDS participant, built again (with the loop's state
     // kept) when the network changed under it and it hears nothing.
@@ -298,6 +301,12 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 super::now_nanos(&ros.node) - epoch.elapsed().as_nanos() as i64
             }
         });
+        if clocks_synchronized && control.settings().known_offset_nanos.is_none() {
+            // The plants stamp on wall clocks that agree with this one.
+            let s = LoopSettings { known_offset_nanos: Some(-wall_minus_now), ..*control.settings() };
+            control.set_params(*control.params(), s);
+            info!("clocks synchronized (followers.clocks): prediction covers each sample's whole delay");
+        }
         let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
         let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
         let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
@@ -335,7 +344,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 let s = lock(&shared).clone();
                 // Valid by construction: every change passed the validator.
                 if let Ok(p) = s.to_params() {
-                    control.set_params(p, loop_settings(&s));
+                    let known_offset_nanos = control.settings().known_offset_nanos;
+                    control.set_params(p, LoopSettings { known_offset_nanos, ..loop_settings(&s) });
                 }
             }
             let cycle = control.on_own(sample, now, &mut events);

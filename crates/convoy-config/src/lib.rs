@@ -97,6 +97,8 @@ pub struct LaunchConfig {
     pub predict: bool,
     /// The one-way delay the followers' prediction adds, seconds (`followers.min_delay_secs`).
     pub min_delay_secs: f64,
+    /// The plants' clocks agree with the followers' (`followers.clocks: synchronized`).
+    pub clocks_synchronized: bool,
     /// The followers' staleness timeout, seconds (`followers.stale_timeout_secs`).
     pub stale_timeout_secs: f64,
     /// The network model (`network:`); `None`: a perfect network.
@@ -145,6 +147,7 @@ impl LaunchConfig {
             network: self.network.clone(),
             predict: self.predict,
             min_delay_secs: self.min_delay_secs,
+            clocks_synchronized: self.clocks_synchronized,
             stale_timeout_secs: self.stale_timeout_secs,
             cmd_timeout_secs: self.stale_timeout_secs,
         }

@@ -325,6 +325,10 @@ pub struct RawFollowers {
     /// delay, which no clock-independent estimate sees), seconds.
     #[serde(default)]
     pub min_delay_secs: Option<f64>,
+    /// `independent` (default: estimate each source's offset) or
+    /// `synchronized` (the plants' clocks agree with the followers').
+    #[serde(default)]
+    pub clocks: Option<String>,
     /// A leader whose odometry has not arrived for this long is stale, seconds.
     #[serde(default)]
     pub stale_timeout_secs: Option<f64>,

@@ -188,6 +188,28 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
             Some(d) => c.range("followers.min_delay_secs", d, 0.0, 1.0, false, "[0, 1] s")?,
             None => 0.0,
         },
+        clocks_synchronized: match f.clocks.as_deref() {
+            None | Some("independent") => false,
+            Some("synchronized") => {
+                if let Some(k) = network.as_ref().and_then(|n| {
+                    n.followers.iter().position(|(_, clock)| clock.offset_secs != 0.0 || clock.drift_ppm != 0.0)
+                }) {
+                    return Err(c.err(
+                        "followers.clocks",
+                        format!(
+                            "synchronized contradicts the network model, which gives follower {}'s clock an offset or drift; allowed independent there",
+                            k + 1
+                        ),
+                    ));
+                }
+                true
+            }
+            Some(other) => {
+                return Err(
+                    c.err("followers.clocks", format!("{other:?} is not allowed; allowed independent or synchronized"))
+                )
+            }
+        },
         stale_timeout_secs,
         network,
     })

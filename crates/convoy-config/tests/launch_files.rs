@@ -95,6 +95,13 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
         (with("k: 1.05", "k: 1.05\n  gains: {k_theta_per_s: -1}"), &["followers.gains.k_theta_per_s", "[0, 50]"]),
         (with("k: 1.05", "k: 1.05\n  limits: {v_max_mps: 0}"), &["followers.limits.v_max_mps", "(0, 100]"]),
         (with("k: 1.05", "k: 1.05\n  noise: {los: random}"), &["followers.noise.los_std_rad", "missing"]),
+        (with("k: 1.05", "k: 1.05\n  min_delay_secs: 2"), &["followers.min_delay_secs", "[0, 1] s"]),
+        (with("k: 1.05", "k: 1.05\n  clocks: ntp"), &["followers.clocks", "independent or synchronized"]),
+        (
+            with("k: 1.05", "k: 1.05\n  clocks: synchronized")
+                + "network:\n  overrides:\n    - {robot: 2, clock_offset_secs: 0.5}\n",
+            &["followers.clocks", "follower 2's clock"],
+        ),
         ("{name: [".to_string(), &["bad.yaml"]),
     ];
     for (text, needles) in cases {

@@ -52,6 +52,12 @@ pub struct LoopSettings {
     /// minimum delay, which no estimate without synchronised clocks sees
     /// (the link's latency across a network, if known; 0 on one host).
     pub min_delay_secs: f64,
+    /// When the plants' clocks are known to agree with the follower's: the
+    /// sources' clocks read the follower's clock minus this, nanoseconds, so
+    /// a sample's whole delay is `received − stamp − offset` and prediction
+    /// covers all of it, the minimum too (`min_delay_secs` is then not
+    /// added). `None`: each source's offset is estimated.
+    pub known_offset_nanos: Option<i64>,
     /// The time step given to the first cycle (the filter's prediction),
     /// seconds: the plant's period.
     pub nominal_period_secs: f64,
@@ -64,6 +70,7 @@ impl LoopSettings {
             stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
             predict: true,
             min_delay_secs: 0.0,
+            known_offset_nanos: None,
             nominal_period_secs: 1.0 / rate_hz,
         }
     }
@@ -307,7 +314,10 @@ impl FollowerLoop {
             if let Some(change) = clock.observe(sample.stamp_nanos, received_nanos) {
                 events.extend([Event::Offset { source, change }]);
             }
-            let excess_nanos = clock.excess_delay_nanos(sample.stamp_nanos, received_nanos);
+            let excess_nanos = match self.settings.known_offset_nanos {
+                Some(k) => Some((received_nanos - sample.stamp_nanos - k).max(0)),
+                None => clock.excess_delay_nanos(sample.stamp_nanos, received_nanos),
+            };
             *slot = Some(Track { sample, received_nanos, excess_nanos });
             return true;
         };
@@ -359,7 +369,7 @@ impl FollowerLoop {
         // by the time since each arrived, plus its delay beyond the fastest
         // recent sample when its source's offset estimate is usable, plus the
         // minimum delay the settings give; never backwards.
-        let min_delay = self.min_delay_nanos;
+        let min_delay = if self.settings.known_offset_nanos.is_some() { 0 } else { self.min_delay_nanos };
         let ahead = |t: &Track| {
             let excess = t.excess_nanos.map_or(0, |e| e + min_delay);
             let age = now_nanos - t.received_nanos + excess;
@@ -507,6 +517,15 @@ mod tests {
         assert!(c_on.command.v_mps > c_off.command.v_mps + 0.04, "{c_on:?} {c_off:?}");
         assert!((c_on.output.expect("ran").true_relative.range_m - 0.55).abs() < 1e-9);
         assert!((c_off.output.expect("ran").true_relative.range_m - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn with_clocks_known_to_agree_prediction_covers_the_whole_delay() {
+        let mut known = lp();
+        known.set_params(*known.params(), LoopSettings { known_offset_nanos: Some(0), ..*known.settings() });
+        // Every leader sample 1 ms late, the last 51 ms: the estimate sees 50 ms of it, the stamps all 51.
+        let c = late_leader(&mut known, 0);
+        assert!((c.output.expect("ran").true_relative.range_m - 0.551).abs() < 1e-9);
     }
 
     #[test]

@@ -114,6 +114,9 @@ pub struct SimOptions {
     pub predict: bool,
     /// The one-way delay prediction adds to what it measures, seconds.
     pub min_delay_secs: f64,
+    /// The plant's clock and the followers' agree (`followers.clocks:
+    /// synchronized`): prediction covers each sample's whole delay.
+    pub clocks_synchronized: bool,
     /// The followers' staleness timeout, seconds.
     pub stale_timeout_secs: f64,
     /// The plant stops a robot whose last command is older than this, seconds.
@@ -126,6 +129,7 @@ impl Default for SimOptions {
             network: None,
             predict: true,
             min_delay_secs: 0.0,
+            clocks_synchronized: false,
             stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
             cmd_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
         }
@@ -170,6 +174,7 @@ impl Simulation {
             stale_timeout_secs: options.stale_timeout_secs,
             predict: options.predict,
             min_delay_secs: options.min_delay_secs,
+            known_offset_nanos: options.clocks_synchronized.then_some(0),
             nominal_period_secs: 1.0 / rate_hz,
         };
         let loops = spec
