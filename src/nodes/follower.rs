@@ -123,14 +123,20 @@ fn status(
     wall_minus_now: i64,
     lost: Option<(u64, u64)>,
 ) -> DiagnosticStatus {
+    let s = control.settings();
+    // The loop's state changes on its own odometry; when that stops too, the
+    // leader's age still tells (the plant stops a robot whose commands stop).
+    let silent = control.leader_age_nanos(now).is_some_and(|a| a as f64 * 1e-9 > s.stale_timeout_secs);
     let (level, message) = match control.state() {
         LoopState::Waiting => (DiagnosticStatus::WARN, "waiting for leader odometry; commanding zero"),
+        LoopState::Following if silent => {
+            (DiagnosticStatus::ERROR, "no odometry for longer than the timeout; not commanding")
+        }
         LoopState::Following => (DiagnosticStatus::OK, "following"),
         LoopState::Stale => (DiagnosticStatus::ERROR, "leader odometry stale; commanding zero"),
         LoopState::LawRefused => (DiagnosticStatus::ERROR, "law refused; commanding zero"),
     };
     let p = control.params();
-    let s = control.settings();
     let r = control.rejections();
     let mut values = vec![
         kv("state", format!("{:?}", control.state()).to_lowercase()),

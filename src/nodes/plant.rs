@@ -130,7 +130,7 @@ fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64
         level,
         name: format!("{node}: robot {i}"),
         message,
-        hardware_id: names::base_frame(i).replace("/base_link", ""),
+        hardware_id: format!("robot{i}"),
         values: vec![
             kv("cmd_vel_age_s", age_secs.map_or("none".to_string(), |a| format!("{a:.3}"))),
             kv("non_finite_cmd_vel_rejected", r.rejected),
