@@ -58,8 +58,8 @@ enum Held {
 /// How samples with receive times are grouped.
 #[derive(Debug, Clone)]
 enum Alignment {
-    /// Not decided yet: the first inputs, held.
-    Undecided(Vec<Held>),
+    /// Not decided yet: the first inputs, held, and how many samples of each robot.
+    Undecided(Vec<Held>, Vec<usize>),
     /// By stamp, as they are.
     Stamp,
     /// On the receiver's clock.
@@ -116,7 +116,7 @@ impl Pipeline {
             gaps: Vec::new(),
             sets: 0,
             dropped: 0,
-            alignment: Alignment::Undecided(Vec::new()),
+            alignment: Alignment::Undecided(Vec::new(), vec![0; n]),
             period_nanos: ((1e9 / rate_hz).round() as i64).max(1),
         }
     }
@@ -125,7 +125,7 @@ impl Pipeline {
     /// grouped by stamp (`Some(false)`), or not decided yet.
     pub fn aligns_on_receive(&self) -> Option<bool> {
         match self.alignment {
-            Alignment::Undecided(_) => None,
+            Alignment::Undecided(..) => None,
             Alignment::Stamp => Some(false),
             Alignment::Receive(_) => Some(true),
         }
@@ -166,15 +166,10 @@ impl Pipeline {
                 }
                 self.odometry(robot, step, sample, on_set);
             }
-            Alignment::Undecided(held) => {
+            Alignment::Undecided(held, count) => {
                 held.push(Held::Odometry(robot, stamp_nanos, received_nanos, sample));
-                let mut count = vec![0; self.n];
-                for h in held.iter() {
-                    if let Held::Odometry(r, ..) = h {
-                        if *r < self.n {
-                            count[*r] += 1;
-                        }
-                    }
+                if let Some(c) = count.get_mut(robot) {
+                    *c += 1;
                 }
                 if count.iter().all(|&c| c >= DECIDE_AFTER) || held.len() >= 100 * DECIDE_AFTER * self.n {
                     self.flush_dyn(on_set);
@@ -190,7 +185,7 @@ impl Pipeline {
     }
 
     fn flush_dyn(&mut self, on_set: &mut dyn FnMut(f64, &[RobotSample])) {
-        let Alignment::Undecided(held) = &mut self.alignment else { return };
+        let Alignment::Undecided(held, _) = &mut self.alignment else { return };
         let held = std::mem::take(held);
         let n = self.n;
         // Each robot's offset from the receiver: the minimum of received − stamp.
@@ -273,7 +268,7 @@ impl Pipeline {
         if robot >= self.n || !command.is_finite() {
             return;
         }
-        if let Alignment::Undecided(held) = &mut self.alignment {
+        if let Alignment::Undecided(held, _) = &mut self.alignment {
             // Only while samples with receive times are held (never for a
             // trajectory.csv, which uses `odometry` and decides nothing).
             if !held.is_empty() {
