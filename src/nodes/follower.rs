@@ -58,6 +58,13 @@ fn lock(shared: &Shared) -> std::sync::MutexGuard<'_, FollowerSettings> {
     shared.settings.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// A source's clock minus this host's wall clock, less the minimum one-way
+/// delay, seconds, from its offset estimate (received − stamp on the loop's
+/// clock) and `wall_minus_now` (this host's wall clock minus the loop's).
+fn wall_offset_secs(estimate_nanos: i64, wall_minus_now: i64) -> f64 {
+    -(estimate_nanos + wall_minus_now) as f64 * 1e-9
+}
+
 /// Logs what the loop reports, as a ROS user expects: each change of state
 /// once, rejections the first time and every hundredth. `wall_minus_now`
 /// turns an offset from the loop's clock (monotonic) into one from this
@@ -80,11 +87,10 @@ fn log_event(event: &Event, wall_minus_now: i64) {
         Event::LawRefused(e) => error!("law refused: {e}; commanding zero while it refuses"),
         Event::LawResumed => info!("law computes again; following"),
         Event::Offset { source, change: OffsetChange::Settled { offset_secs } } => {
-            let behind = offset_secs + wall_minus_now as f64 * 1e-9;
+            let offset = wall_offset_secs((offset_secs * 1e9).round() as i64, wall_minus_now);
             info!(
-                "{} odometry: its clock reads {:+.6} s from this host's wall clock, less the minimum one-way delay; predicting",
-                source.name(),
-                -behind
+                "{} odometry: its clock reads {offset:+.6} s from this host's wall clock, less the minimum one-way delay; predicting",
+                source.name()
             )
         }
         Event::Offset { source, change } => warn!("{} odometry: {change}", source.name()),
@@ -155,7 +161,7 @@ fn status(
         let name = source.name();
         // The source's clock, as seen from this host's wall clock, less the minimum delay.
         let offset =
-            c.estimate_nanos().map_or("none".to_string(), |e| format!("{:+.6}", -(e + wall_minus_now) as f64 * 1e-9));
+            c.estimate_nanos().map_or("none".to_string(), |e| format!("{:+.6}", wall_offset_secs(e, wall_minus_now)));
         values.push(kv(&format!("{name}_clock_offset_s"), offset));
         values.push(kv(&format!("{name}_clock_estimate"), c.status().name()));
         values.push(kv(

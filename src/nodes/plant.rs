@@ -62,7 +62,7 @@ fn wall_nanos() -> i64 {
 
 /// Seconds since the Unix epoch.
 fn epoch_secs() -> f64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    wall_nanos() as f64 * 1e-9
 }
 
 /// What `--bench-report` collects.
