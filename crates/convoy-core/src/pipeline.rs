@@ -14,6 +14,11 @@
 //! robot on the receiver's clock (each source's offset estimated by
 //! [`ClockOffset`], the way followers do) and predicts each sample to the
 //! nearest step of the plant's period on that clock, so sets line up in time.
+//! While it groups by stamp it keeps estimating every robot's offset: plants
+//! whose clocks agreed at first but drift apart (any two crystals do, by
+//! tens of ppm) are moved onto the receiver's clock once they disagree by
+//! more than [`SAME_CLOCK_SECS`], before the pairing of stamps that no longer
+//! mean the same instant shows up as spacing error.
 
 use crate::angle::Unwrapper;
 use crate::clock_offset::{ClockOffset, OffsetSettings};
@@ -60,8 +65,8 @@ enum Held {
 enum Alignment {
     /// Not decided yet: the first inputs, held, and how many samples of each robot.
     Undecided(Vec<Held>, Vec<usize>),
-    /// By stamp, as they are.
-    Stamp,
+    /// By stamp, as they are, while every robot's clock (still estimated) agrees.
+    Stamp(Vec<ClockOffset>),
     /// On the receiver's clock.
     Receive(Vec<ClockOffset>),
 }
@@ -126,7 +131,7 @@ impl Pipeline {
     pub fn aligns_on_receive(&self) -> Option<bool> {
         match self.alignment {
             Alignment::Undecided(..) => None,
-            Alignment::Stamp => Some(false),
+            Alignment::Stamp(_) => Some(false),
             Alignment::Receive(_) => Some(true),
         }
     }
@@ -154,17 +159,22 @@ impl Pipeline {
         on_set: &mut dyn FnMut(f64, &[RobotSample]),
     ) {
         match &mut self.alignment {
-            Alignment::Stamp => self.odometry(robot, stamp_nanos, sample, on_set),
+            Alignment::Stamp(clocks) => {
+                let Some(clock) = clocks.get_mut(robot) else { return };
+                clock.observe(stamp_nanos, received_nanos);
+                match drifted_apart(clocks, self.period_nanos) {
+                    None => self.odometry(robot, stamp_nanos, sample, on_set),
+                    Some(shift) => {
+                        let clocks = std::mem::take(clocks);
+                        self.onto_receivers_clock(clocks, shift);
+                        self.on_receivers_clock(robot, stamp_nanos, received_nanos, sample, on_set);
+                    }
+                }
+            }
             Alignment::Receive(clocks) => {
                 let Some(clock) = clocks.get_mut(robot) else { return };
                 clock.observe(stamp_nanos, received_nanos);
-                let local = stamp_nanos + clock.estimate_at(received_nanos).unwrap_or(0);
-                let step = (local as f64 / self.period_nanos as f64).round() as i64 * self.period_nanos;
-                let mut sample = sample;
-                if sample.pose.is_finite() && sample.command.is_finite() {
-                    sample.pose = exact_step(&sample.pose, sample.command, (step - local) as f64 / 1e9);
-                }
-                self.odometry(robot, step, sample, on_set);
+                self.on_receivers_clock(robot, stamp_nanos, received_nanos, sample, on_set);
             }
             Alignment::Undecided(held, count) => {
                 held.push(Held::Odometry(robot, stamp_nanos, received_nanos, sample));
@@ -175,6 +185,38 @@ impl Pipeline {
                     self.flush_dyn(on_set);
                 }
             }
+        }
+    }
+
+    /// Takes a sample whose source's clock has observed it: predicted to the
+    /// nearest step of the period on the receiver's clock.
+    fn on_receivers_clock(
+        &mut self,
+        robot: usize,
+        stamp_nanos: i64,
+        received_nanos: i64,
+        sample: RobotSample,
+        on_set: &mut dyn FnMut(f64, &[RobotSample]),
+    ) {
+        let Alignment::Receive(clocks) = &self.alignment else { return };
+        let Some(clock) = clocks.get(robot) else { return };
+        let local = stamp_nanos + clock.estimate_at(received_nanos).unwrap_or(0);
+        let step = (local as f64 / self.period_nanos as f64).round() as i64 * self.period_nanos;
+        let mut sample = sample;
+        if sample.pose.is_finite() && sample.command.is_finite() {
+            sample.pose = exact_step(&sample.pose, sample.command, (step - local) as f64 / 1e9);
+        }
+        self.odometry(robot, step, sample, on_set);
+    }
+
+    /// From grouping by stamp to the receiver's clock, mid-run: the sets
+    /// waiting and the time origin move by `shift_nanos` (the reference
+    /// robot's offset, in whole periods), so the sets' times run on.
+    fn onto_receivers_clock(&mut self, clocks: Vec<ClockOffset>, shift_nanos: i64) {
+        self.alignment = Alignment::Receive(clocks);
+        self.pending = std::mem::take(&mut self.pending).into_iter().map(|(k, v)| (k + shift_nanos, v)).collect();
+        if let Some(first) = &mut self.first_key {
+            *first += shift_nanos;
         }
     }
 
@@ -208,7 +250,7 @@ impl Pipeline {
             .is_none_or(|(hi, lo)| ((hi - lo) as f64) < SAME_CLOCK_SECS * 1e9);
         let shared = stamps.iter().skip(1).all(|s| s.is_empty() || !s.is_disjoint(&stamps[0]));
         self.alignment = if same_clock && shared {
-            Alignment::Stamp
+            Alignment::Stamp(vec![ClockOffset::new(OffsetSettings::default()); n])
         } else {
             Alignment::Receive(vec![ClockOffset::new(OffsetSettings::default()); n])
         };
@@ -332,6 +374,21 @@ impl Pipeline {
     }
 }
 
+/// Whether the clocks of robots grouped by stamp now disagree by more than
+/// [`SAME_CLOCK_SECS`] (judged on estimates that two windows confirmed);
+/// if so, the first such robot's offset in whole `period_nanos`: what moves
+/// its stamps onto the receiver's clock.
+fn drifted_apart(clocks: &[ClockOffset], period_nanos: i64) -> Option<i64> {
+    let settled: Vec<i64> = clocks
+        .iter()
+        .filter(|c| c.status() == crate::clock_offset::OffsetStatus::Reliable)
+        .filter_map(ClockOffset::estimate_nanos)
+        .collect();
+    let (hi, lo) = (settled.iter().max()?, settled.iter().min()?);
+    ((hi - lo) as f64 >= SAME_CLOCK_SECS * 1e9)
+        .then(|| (settled[0] as f64 / period_nanos as f64).round() as i64 * period_nanos)
+}
+
 /// The robot a topic such as `/robot3/odom` belongs to.
 pub fn topic_robot(topic: &str) -> Option<usize> {
     topic.strip_prefix("/robot")?.split('/').next()?.parse().ok()
@@ -413,6 +470,38 @@ mod tests {
         assert_eq!(p.aligns_on_receive(), Some(false));
         assert_eq!(sets, 300);
         assert!(r.followers[0].spacing_error_max_m < 1e-12);
+    }
+
+    /// Two plants whose clocks agree at the start and drift apart by 500 ppm
+    /// (robot 1's runs slow; each stamps on its own clock's grid): grouped by
+    /// stamp at first, then on the receiver's clock once they disagree by
+    /// 1 ms, so the spacing error stays at that, where pairing stamps alone
+    /// would make it 15 mm by the end.
+    #[test]
+    fn plants_that_drift_apart_are_moved_onto_the_receivers_clock() {
+        let mut p = Pipeline::new(config(2), vec![Limits::UNLIMITED; 2], 100.0, 10);
+        let (ms, slow) = (1_000_000i64, 1.0 - 500e-6);
+        let mut sets = 0;
+        let mut last = 0.0;
+        for k in 0..3000i64 {
+            let t0 = k * 10 * ms;
+            p.odometry_received(0, t0, t0 + ms / 10, at(t0 as f64 * 1e-9, 0.0), |t, _| {
+                sets += 1;
+                last = t;
+            });
+            // Robot 1's k-th step, at true time kP / (1 − ε), stamped kP.
+            let t1 = (t0 as f64 / slow) as i64;
+            p.odometry_received(1, t0, t1 + ms / 10, at(t1 as f64 * 1e-9 - 1.0, 0.0), |t, _| {
+                sets += 1;
+                last = t;
+            });
+        }
+        let r = p.finish();
+        assert_eq!(p.aligns_on_receive(), Some(true));
+        assert!(sets >= 2990, "{sets}");
+        // The sets' times run on across the switch, one period apart.
+        assert!((last - 29.99).abs() < 0.02, "{last}");
+        assert!(r.followers[0].spacing_error_max_m < 1.6e-3, "{:?}", r.followers[0]);
     }
 
     #[test]
