@@ -1,6 +1,8 @@
 //! Propositions 1-9 as property tests: the bounds on ω (Props 1, 4, 7) and
 //! the tracking of heading and speed (Props 2, 3, 5, 6, 8, 9), each with the
-//! paper's pure law (zero gains) and with the feedback gains switched on.
+//! paper's pure law (zero gains) and with the feedback gains switched on; with
+//! the gains on, Props 1, 4, 7 are also checked off the manifold, where the
+//! feedback terms act.
 
 mod common;
 
@@ -59,27 +61,33 @@ fn deviation_and_k(law: Law, turned_rad: f64) -> (f64, f64) {
     }
 }
 
+/// A signed offset of magnitude in `lo..hi`: never zero, so a state drawn
+/// with it is off the manifold.
+fn off(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+    (lo..hi, any::<bool>()).prop_map(|(m, neg)| if neg { -m } else { m })
+}
+
 #[test]
 fn props_1_4_7_omega_is_bounded_on_the_constant_distance_manifold() {
     let strategy = (
-        strategies::law(),
-        strategies::gains(),
-        strategies::spacing_m(),
-        0.0..3.0_f64,  // leader speed (any, the bound is in |v_i|)
-        -PI..PI,       // σ at the start
-        -1.5..1.5_f64, // how far σ has turned since the start (PN's ψ = M·turn ≤ 0.15 rad)
-        -PI..PI,       // δ_i, the leader's angle to the line of sight
+        (strategies::law(), strategies::gains(), strategies::spacing_m()),
+        0.0..3.0_f64,                     // leader speed (any, the bound is in |v_i|)
+        -PI..PI,                          // σ at the start
+        -1.5..1.5_f64,                    // how far σ has turned since the start (PN's ψ = M·turn ≤ 0.15 rad)
+        -PI..PI,                          // δ_i, the leader's angle to the line of sight
+        (off(0.05, 0.3), off(0.05, 0.5)), // off the manifold: (r − d)/d and θ − θ_ref
     );
     deterministic_runner(512)
-        .run(&strategy, |(law, gains, d, v_l, sigma0, turn, delta_l)| {
+        .run(&strategy, |((law, gains, d), v_l, sigma0, turn, delta_l, (e_r, e_theta))| {
             let params = LawParams::new(law, d, gains).expect("valid");
             let mut g = Guidance::new(params);
-            let own = Pose::new(0.0, 0.0, 0.0);
-            let at = |sigma: f64, theta_own: f64| {
+            // The follower at the origin heading `theta_own`, its leader at
+            // range `r` along σ, at δ_i to the line of sight.
+            let at = |sigma: f64, r: f64, theta_own: f64| {
                 (
                     Pose::new(0.0, 0.0, theta_own),
                     LeaderObservation {
-                        pose: Pose::new(d * sigma.cos(), d * sigma.sin(), sigma + delta_l),
+                        pose: Pose::new(r * sigma.cos(), r * sigma.sin(), sigma + delta_l),
                         v_mps: v_l,
                         omega_radps: 0.0,
                     },
@@ -92,7 +100,7 @@ fn props_1_4_7_omega_is_bounded_on_the_constant_distance_manifold() {
                 let turned = turn * f64::from(s) / f64::from(steps);
                 let sigma = sigma0 + turned;
                 let (psi, k) = deviation_and_k(law, turned);
-                let (me, leader) = at(sigma, sigma + psi);
+                let (me, leader) = at(sigma, d, sigma + psi);
                 let out = g.command(&me, &leader, None).expect("law runs");
                 let bound = k * v_l.abs() / (d * psi.cos());
                 prop_assert!(
@@ -103,7 +111,32 @@ fn props_1_4_7_omega_is_bounded_on_the_constant_distance_manifold() {
                 prop_assert!((out.deviation_rad - psi).abs() < 1e-9);
                 prop_assert!(out.heading_error_rad.abs() < 1e-9);
             }
-            let _ = own;
+            if gains == Gains::PAPER {
+                return Ok(());
+            }
+            // With the gains on, off the manifold (r ≠ d, θ ≠ θ_ref) at the
+            // walk's last σ: the feedback terms are not zero, and the command
+            // is the law's feed-forward plus exactly those terms, each
+            // pulling back towards the manifold; |ω| stays within the bound
+            // that (16) gives anywhere, K (|v_i| + |v_{i+1}|)/r + k_θ |e|.
+            let sigma = sigma0 + turn;
+            let (psi, k) = deviation_and_k(law, turn);
+            let r = d * (1.0 + e_r);
+            let (me, leader) = at(sigma, r, sigma + psi + e_theta);
+            let out = g.command(&me, &leader, None).expect("law runs");
+            prop_assert!((out.spacing_error_m - d * e_r).abs() < 1e-9);
+            prop_assert!((wrap_to_pi(out.heading_error_rad + e_theta)).abs() < 1e-9);
+            let v_law = v_l * delta_l.cos() / psi.cos();
+            let v = out.command.v_mps;
+            prop_assert!((v - v_law - gains.k_r_per_s * d * e_r).abs() < 1e-9, "v = {v} for {law:?}, {gains:?}");
+            let los_rate = (v_l * delta_l.sin() - v * (psi + e_theta).sin()) / r;
+            let w = out.command.omega_radps;
+            let feedback = w - k * los_rate;
+            prop_assert!((feedback + gains.k_theta_per_s * e_theta).abs() < 1e-9, "ω = {w} for {law:?}, {gains:?}");
+            // Towards the manifold: the spacing term closes r − d, the heading term turns against e.
+            prop_assert!((v - v_law) * e_r >= 0.0 && feedback * e_theta <= 0.0);
+            let bound = k * (v_l.abs() + v.abs()) / r + gains.k_theta_per_s * e_theta.abs();
+            prop_assert!(w.abs() <= bound * (1.0 + 1e-9) + 1e-12, "|ω| = {w} > {bound}");
             Ok(())
         })
         .expect("Props 1, 4, 7");
