@@ -8,8 +8,14 @@ with velocity pursuit and the same feedback (k_theta = k_r = 1/s):
 
 computed on every sample of its own odometry, with both robots predicted from
 their stamps to now along their arcs, zero when the leader's odometry is older
-than 0.3 s. It publishes /robotI/cmd_vel and, for the latency measurement,
-/robotI/cmd_vel_stamped stamped with the odometry sample it answers.
+than 0.3 s. It publishes /robotI/cmd_vel and, for the benchmark's probe, echoes
+each command its law computed on /robotI/cmd_vel_stamped, stamped with the
+odometry sample it answers (a zero command while it waits echoes nothing).
+
+QoS: with `--qos convoy` (what `convoy bench` calls "rclpy") it subscribes as
+convoy's followers do, best effort keep-last 10, and publishes reliable
+keep-last 10; with `--qos defaults` it uses rclpy's default profile (reliable,
+keep-last 10) for its subscriptions too.
 """
 
 import argparse
@@ -22,7 +28,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+PUBLISH = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+SUBSCRIBE = {
+    "convoy": QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST),
+    "defaults": PUBLISH,
+}
 K_THETA, K_R, STALE_S = 1.0, 1.0, 0.3
 
 
@@ -47,14 +57,14 @@ def ahead(s, now):
 
 
 class Follower(Node):
-    def __init__(self, robot, spacing):
+    def __init__(self, robot, spacing, qos):
         super().__init__(f"follower_{robot}")
         self.d = spacing
         self.leader = None
-        self.cmd = self.create_publisher(Twist, f"/robot{robot}/cmd_vel", QOS)
-        self.stamped = self.create_publisher(TwistStamped, f"/robot{robot}/cmd_vel_stamped", QOS)
-        self.create_subscription(Odometry, f"/robot{robot - 1}/odom", self.on_leader, QOS)
-        self.create_subscription(Odometry, f"/robot{robot}/odom", self.on_own, QOS)
+        self.cmd = self.create_publisher(Twist, f"/robot{robot}/cmd_vel", PUBLISH)
+        self.stamped = self.create_publisher(TwistStamped, f"/robot{robot}/cmd_vel_stamped", PUBLISH)
+        self.create_subscription(Odometry, f"/robot{robot - 1}/odom", self.on_leader, SUBSCRIBE[qos])
+        self.create_subscription(Odometry, f"/robot{robot}/odom", self.on_own, SUBSCRIBE[qos])
 
     def on_leader(self, m):
         s = state(m)
@@ -67,6 +77,7 @@ class Follower(Node):
             return
         now = self.get_clock().now().nanoseconds * 1e-9
         out = Twist()
+        computed = False
         if self.leader is not None and now - self.leader[0] <= STALE_S:
             lx, ly, lth = ahead(self.leader, now)
             x, y, th = ahead(me, now)
@@ -79,7 +90,10 @@ class Follower(Node):
                 sigma_dot = (vl * math.sin(dl) - v * math.sin(df)) / r
                 out.linear.x = v
                 out.angular.z = sigma_dot + K_THETA * wrap(-df)
+                computed = True
         self.cmd.publish(out)
+        if not computed:
+            return
         echo = TwistStamped()
         echo.header = m.header
         echo.twist = out
@@ -90,9 +104,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--robot", type=int, required=True)
     ap.add_argument("--spacing", type=float, required=True)
+    ap.add_argument("--qos", choices=sorted(SUBSCRIBE), default="convoy")
     a = ap.parse_args()
     rclpy.init()
-    node = Follower(a.robot, a.spacing)
+    node = Follower(a.robot, a.spacing, a.qos)
     # Like convoy's own nodes: stop when the benchmark that started us is gone.
     parent = os.environ.get("CONVOY_LAUNCH_PID")
     if parent:

@@ -36,8 +36,13 @@ fn a_short_benchmark_run_measures_both_followers() {
         }
         assert!(s["last_spacing_rms_m"].as_f64().expect("spacing") < 0.05, "{s}");
     }
+    for s in summaries {
+        // The convoy moved: the probe saw the leader drive and the last follower follow.
+        assert!(s["leader_travelled_m"].as_f64().expect("travelled") > 1.0, "{s}");
+        assert!(s["last_travelled_fraction"].as_f64().expect("fraction") > 0.5, "{s}");
+    }
     assert!(json["runs"][0]["latency_samples"].as_u64().expect("samples") > 50);
-    assert_eq!(json["goals"].as_array().expect("goals").len(), 5);
+    assert_eq!(json["goals"].as_array().expect("goals").len(), 4);
     let text = std::fs::read_to_string(&md).expect("markdown");
     assert!(text.starts_with("# Benchmarks\n\nProse that the command keeps."));
     assert!(text.contains("<!-- convoy bench: begin -->") && text.contains("| 3 | 50 Hz | Rust |"), "{text}");

@@ -39,8 +39,9 @@ pub struct FollowerArgs {
     /// Take "now" from /clock (the plant's `--sim-time`) instead of the wall clock.
     #[arg(long)]
     pub sim_time: bool,
-    /// Also publish each command on /robotI/cmd_vel_stamped, stamped with the
-    /// odometry sample it answers, so `convoy bench` can measure the loop.
+    /// Also publish each command the law computed on /robotI/cmd_vel_stamped,
+    /// stamped with the own odometry sample it answers, so `convoy bench` can
+    /// measure the loop (and when each follower first answered its leader).
     #[arg(long, hide = true)]
     pub stamped_cmd: bool,
 }
@@ -365,7 +366,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             if let Some(cycle) = cycle {
                 let twist = Twist::from_command(cycle.command);
                 let _ = cmd_pub.publish(twist);
-                if let Some(p) = &stamped_pub {
+                // Echoed only when the law ran: a zero command while waiting
+                // or stale answers no leader sample.
+                if let Some(p) = stamped_pub.as_ref().filter(|_| cycle.output.is_some()) {
                     let stamp = convoy_ros::msg::Time::from_nanos(sample.stamp_nanos);
                     let header = convoy_ros::msg::Header { stamp, frame_id: convoy_ros::names::ODOM_FRAME.into() };
                     let _ = p.publish(TwistStamped { header, twist });

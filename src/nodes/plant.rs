@@ -10,12 +10,11 @@ use super::{
     diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
     subscription, NetWatch, DIAGNOSTICS_PERIOD,
 };
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 use convoy_config::LaunchConfig;
 use convoy_core::{initial_line, Limits, Plant, PlantEvent, PlantRobot, Rejected};
 use convoy_ros::msg::{
     Clock, DiagnosticStatus, EmptyRequest, EmptyResponse, Odometry, TfMessage, Time, TransformStamped, Twist,
-    TwistStamped,
 };
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
@@ -46,57 +45,11 @@ pub struct PlantArgs {
     /// of the plant's period.
     #[arg(long, value_delimiter = ',')]
     pub robots: Vec<usize>,
-    /// Measure the control loop for `convoy bench` and write the report here
-    /// on exit: the latency from publishing each robot's odometry to the
-    /// arrival of the command computed from it (matched by stamp on
-    /// /robotI/cmd_vel_stamped), each follower's first command, and the last
-    /// follower's spacing error.
-    #[arg(long, hide = true)]
-    pub bench_report: Option<PathBuf>,
 }
 
 /// Nanoseconds since the Unix epoch: the wall clock odometry is stamped on.
 fn wall_nanos() -> i64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
-}
-
-/// Seconds since the Unix epoch.
-fn epoch_secs() -> f64 {
-    wall_nanos() as f64 * 1e-9
-}
-
-/// What `--bench-report` collects.
-#[derive(Debug, Default, serde::Serialize)]
-struct BenchReport {
-    robots: usize,
-    /// When each robot's first cmd_vel arrived, epoch seconds.
-    first_cmd_epoch_secs: Vec<Option<f64>>,
-    /// Per answered odometry sample: arrival (epoch s), robot, latency (µs).
-    latency: Vec<(f64, usize, u32)>,
-    /// Per step: epoch s and the last follower's r − d, metres.
-    last_spacing_error: Vec<(f64, f64)>,
-    /// Stamped commands whose odometry sample was no longer known.
-    unmatched: u64,
-}
-
-/// The publication instants of the last steps, by stamp.
-#[derive(Debug, Default)]
-struct Published {
-    ticks: std::collections::VecDeque<(i64, Vec<Instant>)>,
-}
-
-impl Published {
-    const KEEP: usize = 1000;
-    fn push(&mut self, stamp: i64, at: Vec<Instant>) {
-        if self.ticks.len() == Self::KEEP {
-            self.ticks.pop_front();
-        }
-        self.ticks.push_back((stamp, at));
-    }
-    fn find(&self, stamp: i64, robot: usize) -> Option<Instant> {
-        let i = self.ticks.binary_search_by_key(&stamp, |(s, _)| *s).ok()?;
-        self.ticks[i].1.get(robot).copied()
-    }
 }
 
 /// When the plant's steps start and their ticker. Odometry is stamped on
@@ -207,11 +160,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         if args.sim_time { "simulated" } else { "wall-clock" }
     );
     let node_name = names::plant_node(hosted.as_deref());
-    let bench = args.bench_report.is_some();
-    anyhow::ensure!(!(bench && hosted.is_some()), "--bench-report needs a plant that hosts every robot");
-    let mut report = BenchReport { robots: n, first_cmd_epoch_secs: vec![None; n], ..Default::default() };
-    let mut published = Published::default();
-    let mut all_commanding = false;
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     // The start of the steps and their ticker, once the first node is up.
     let mut timing: Option<(i64, tokio::time::Interval)> = None;
@@ -239,17 +187,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
         let tf_pub = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
         let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-        let mut stamped_subs = Vec::new();
-        if bench {
-            for i in 1..n {
-                stamped_subs.push(subscription::<TwistStamped>(
-                    &mut ros.node,
-                    &names::cmd_vel_stamped_topic(i),
-                    "geometry_msgs",
-                    "TwistStamped",
-                )?);
-            }
-        }
         let reset_server = ros
             .node
             .create_server::<EmptyRequest, EmptyResponse>(
@@ -266,9 +203,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         let mut cmds = futures::stream::select_all(
             cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
         );
-        let mut stamped = futures::stream::select_all(
-            stamped_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i + 1, m)))),
-        );
         let resets = reset_server.receive_request_stream();
         futures::pin_mut!(resets);
 
@@ -277,7 +211,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = ticker.tick() => {
                     let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
-                    let mut at = if bench { Vec::with_capacity(n) } else { Vec::new() };
                     let mut frames = Vec::with_capacity(n);
                     plant.tick(mono_nanos(), |k, r, event| {
                         let i = robots[k];
@@ -288,23 +221,12 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                         }
                         let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
                         frames.push(TransformStamped::robot(i, &r.pose, Time::from_nanos(stamp)));
-                        if bench {
-                            at.push(Instant::now());
-                        }
                         if let Err(e) = odom_pubs[k].publish(odom) {
                             warn!("robot {i}: odometry not published: {e:?}");
                         }
                     });
                     if let Err(e) = tf_pub.publish(TfMessage { transforms: frames }) {
                         warn!("/tf not published: {e:?}");
-                    }
-                    if bench {
-                        published.push(stamp, at);
-                        if n >= 2 {
-                            let r = plant.robots();
-                            let e = r[n - 1].pose.distance_to(&r[n - 2].pose) - cfg.spacing_m;
-                            report.last_spacing_error.push((epoch_secs(), e));
-                        }
                     }
                     if let Some(p) = &clock_pub {
                         let _ = p.publish(Clock { clock: Time::from_nanos(stamp) });
@@ -313,15 +235,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 }
                 Some((k, msg)) = cmds.next() => { let i = robots[k]; watch.heard(); match msg {
                     Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), mono_nanos()) {
-                        Ok(()) => {
-                            if bench && report.first_cmd_epoch_secs[i].is_none() {
-                                report.first_cmd_epoch_secs[i] = Some(epoch_secs());
-                                if !all_commanding && report.first_cmd_epoch_secs[1..].iter().all(Option::is_some) {
-                                    all_commanding = true;
-                                    info!("every follower is commanding");
-                                }
-                            }
-                        }
+                        Ok(()) => {}
                         Err(Rejected { count, .. }) => {
                             if count == 1 || count % 100 == 0 {
                                 warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
@@ -330,13 +244,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     },
                     Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
                 }},
-                Some((i, msg)) = stamped.next() => if let Ok((m, _)) = msg {
-                    let arrived = Instant::now();
-                    match published.find(m.header.stamp.to_nanos(), i) {
-                        Some(sent) => report.latency.push((epoch_secs(), i, arrived.duration_since(sent).as_micros() as u32)),
-                        None => report.unmatched += 1,
-                    }
-                },
                 _ = diagnostics_ticker.tick() => {
                     let now = mono_nanos();
                     let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
@@ -379,9 +286,6 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",
         if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
     );
-    if let Some(path) = &args.bench_report {
-        std::fs::write(path, serde_json::to_vec(&report)?).with_context(|| format!("writing {}", path.display()))?;
-    }
     ros.stop().await;
     Ok(())
 }

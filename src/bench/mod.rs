@@ -3,25 +3,36 @@
 //! same run. For each convoy size and rate, each implementation runs
 //! `--runs` times; every figure is the median over those runs.
 //!
-//! * **Control-loop latency**: from the plant's publication of a robot's
-//!   odometry sample to the arrival at the plant of the command computed from
-//!   it. Followers echo each command on /robotI/cmd_vel_stamped with the
-//!   sample's stamp, so the plant matches them by identity, not by timing.
+//! What it measures comes from a probe node in this process ([`probe`]); the
+//! plant and the leader run exactly as in production, and each follower only
+//! adds a stamped echo of the commands its law computed.
+//!
+//! * **Control-loop latency**: from a step's `/tf` to the echo of the
+//!   command follower I computed from that step's odometry, both as the
+//!   probe receives them. The echo carries the sample's stamp, so the probe
+//!   matches them by identity, not by timing.
 //! * **Cost per process**: CPU (% of one core, from /proc utime + stime over
 //!   the measurement window) and peak RSS (VmHWM) of every follower and of the
 //!   plant.
 //! * **Start-up**: from starting the processes until every follower's first
-//!   command reached the plant (each follower commands only once it has its
-//!   leader's odometry, so this is DDS discovery plus the first sample).
-//! * **Quality**: the RMS spacing error of the last follower in the window.
+//!   command that answers its leader's odometry (a follower without its
+//!   leader commands zero and echoes nothing): DDS discovery of plant and
+//!   leader, plus the first samples.
+//! * **Quality**: the RMS spacing error of the last follower in the window,
+//!   and how far the leader and the last follower travelled by its end: a
+//!   convoy that never moved also rests at d, so "stable" needs both.
+//!
+//! The rclpy peer subscribes with the same QoS as convoy's followers (best
+//! effort, keep-last 10; publishes reliable, keep-last 10); `rclpy-defaults`
+//! runs it with rclpy's default, reliable subscriptions as well.
+
+mod probe;
 
 use anyhow::{bail, Context as _, Result};
 use rustix::process::{kill_process, Pid, Signal};
 use serde::{Deserialize, Serialize};
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Arguments of `convoy bench`.
@@ -39,7 +50,8 @@ pub struct BenchArgs {
     /// Length of each measurement window, seconds.
     #[arg(long, default_value_t = 6.0)]
     pub window_secs: f64,
-    /// Which followers to run: rust, rclpy.
+    /// Which followers to run: rust, rclpy (the same QoS as convoy's),
+    /// rclpy-defaults (rclpy's default, reliable subscriptions).
     #[arg(long, value_delimiter = ',', default_values = ["rust", "rclpy"])]
     pub impls: Vec<String>,
     /// The python of an rclpy venv (tests/interop/setup.sh makes .venv-kilted).
@@ -57,21 +69,32 @@ pub struct BenchArgs {
     /// First ROS_DOMAIN_ID to use; each run takes the next.
     #[arg(long, default_value_t = 150)]
     pub domain_base: u16,
-    /// Wait this long after every follower is commanding before measuring, so
+    /// Wait this long after every follower answered its leader before measuring, so
     /// the convoy has settled on its circle, seconds.
     #[arg(long, default_value_t = 5.0)]
     pub settle_secs: f64,
-    /// Give up on a run whose followers are not all commanding by then, seconds.
+    /// Give up on a run whose followers have not all answered their leaders by then, seconds.
     #[arg(long, default_value_t = 180.0)]
     pub startup_timeout_secs: f64,
 }
 
 /// Which follower implementation a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 enum Impl {
     Rust,
     Rclpy,
+    RclpyDefaults,
+}
+
+impl Impl {
+    fn name(self) -> &'static str {
+        match self {
+            Impl::Rust => "Rust",
+            Impl::Rclpy => "rclpy",
+            Impl::RclpyDefaults => "rclpy, reliable",
+        }
+    }
 }
 
 /// The measurements of one run.
@@ -89,6 +112,10 @@ struct Run {
     plant_rss_mb: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
+    /// How far the leader had travelled by the window's end, metres.
+    leader_travelled_m: f64,
+    /// How far the last follower had, as a fraction of the leader's distance.
+    last_travelled_fraction: f64,
     /// Why the run produced no figures, if it failed.
     error: Option<String>,
 }
@@ -110,6 +137,8 @@ impl Run {
             plant_rss_mb: nan,
             startup_secs: nan,
             last_spacing_rms_m: nan,
+            leader_travelled_m: nan,
+            last_travelled_fraction: nan,
             error: Some(error),
         }
     }
@@ -120,14 +149,6 @@ struct Percentiles {
     p50: f64,
     p99: f64,
     max: f64,
-}
-
-/// The plant's `--bench-report`.
-#[derive(Debug, Deserialize)]
-struct PlantReport {
-    first_cmd_epoch_secs: Vec<Option<f64>>,
-    latency: Vec<(f64, usize, u32)>,
-    last_spacing_error: Vec<(f64, f64)>,
 }
 
 fn epoch_secs() -> f64 {
@@ -187,21 +208,23 @@ impl Drop for Guard {
     }
 }
 
+/// The convoy's spacing d, metres.
+const SPACING_M: f64 = 0.5;
+
 fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16, dir: &Path) -> Result<Run> {
     std::fs::create_dir_all(dir)?;
     let cfg = dir.join("convoy.yaml");
-    // A circle wide enough for 50 robots 0.5 m apart under velocity pursuit
-    // (c0² > 49 d²), the feedback gains the rclpy follower also uses.
+    // A circle wide enough for 100 robots 0.5 m apart under velocity pursuit
+    // (c0² > 99 d²), the feedback gains the rclpy follower also uses.
     std::fs::write(
         &cfg,
         format!(
-            "name: bench\nduration_secs: 100000\nrate_hz: {rate_hz}\nrobots: {robots}\nspacing_m: 0.5\n\
+            "name: bench\nduration_secs: 100000\nrate_hz: {rate_hz}\nrobots: {robots}\nspacing_m: {SPACING_M}\n\
              initial: {{x_m: 0.0, y_m: 0.0, theta_rad: 0.0}}\nleader: {{trajectory: circle, v_mps: 1.0, omega_radps: 0.1}}\n\
              followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}}}}\n"
         ),
     )?;
     let cfg_s = cfg.to_str().context("path")?;
-    let report_path = dir.join("plant-report.json");
     let exe = std::env::current_exe()?;
     let env = |c: &mut Command| {
         c.env("ROS_DOMAIN_ID", domain.to_string())
@@ -211,21 +234,13 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             .env_remove("ROS_LOCALHOST_ONLY")
             .stdin(Stdio::null());
     };
+    // Listening before anything starts, so it hears every first answer.
+    let probe = probe::Probe::start(domain, robots, SPACING_M)?;
     let spawn_epoch = epoch_secs();
     let mut plant = Command::new(&exe);
-    plant.args(["plant", "--config", cfg_s, "--bench-report", report_path.to_str().context("path")?]);
+    plant.args(["plant", "--config", cfg_s]);
     env(&mut plant);
-    let mut plant = plant.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().context("starting the plant")?;
-    let stderr = plant.stderr.take().context("plant stderr")?;
-    let plant = Guard(plant);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if line.contains("every follower is commanding") {
-                let _ = tx.send(());
-            }
-        }
-    });
+    let plant = Guard(plant.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the plant")?);
     let mut leader = Command::new(&exe);
     leader.args(["leader", "--config", cfg_s]);
     env(&mut leader);
@@ -238,9 +253,10 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
                 c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd"]);
                 c
             }
-            Impl::Rclpy => {
+            Impl::Rclpy | Impl::RclpyDefaults => {
                 let mut c = Command::new(&args.python);
-                c.arg(&args.rclpy_follower).args(["--robot", &i.to_string(), "--spacing", "0.5"]);
+                c.arg(&args.rclpy_follower).args(["--robot", &i.to_string(), "--spacing", &SPACING_M.to_string()]);
+                c.args(["--qos", if imp == Impl::Rclpy { "convoy" } else { "defaults" }]);
                 c
             }
         };
@@ -249,9 +265,16 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().with_context(|| format!("starting follower {i}"))?,
         ));
     }
-    rx.recv_timeout(Duration::from_secs_f64(args.startup_timeout_secs)).with_context(|| {
-        format!("{imp:?} N={robots} {rate_hz} Hz: not every follower commanded within {} s", args.startup_timeout_secs)
-    })?;
+    if !probe.wait_until_answering(Duration::from_secs_f64(args.startup_timeout_secs)) {
+        let report = probe.finish()?;
+        let silent: Vec<String> =
+            (1..robots).filter(|&i| report.first_answer_epoch_secs[i].is_none()).map(|i| i.to_string()).collect();
+        bail!(
+            "{imp:?} N={robots} {rate_hz} Hz: not every follower answered its leader within {} s (silent: {})",
+            args.startup_timeout_secs,
+            silent.join(", ")
+        );
+    }
     std::thread::sleep(Duration::from_secs_f64(args.settle_secs));
     let pids: Vec<u32> = std::iter::once(plant.0.id()).chain(followers.iter().map(|f| f.0.id())).collect();
     let w0 = epoch_secs();
@@ -271,12 +294,10 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             _ => f64::NAN,
         })
         .collect();
+    let report = probe.finish()?;
     drop(followers);
     drop(_leader);
     drop(plant);
-    let report: PlantReport = serde_json::from_slice(
-        &std::fs::read(&report_path).with_context(|| format!("reading {}", report_path.display()))?,
-    )?;
     let mut lat: Vec<f64> = report
         .latency
         .iter()
@@ -287,7 +308,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let spacing: Vec<f64> =
         report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
     let startup =
-        report.first_cmd_epoch_secs[1..].iter().map(|t| t.map_or(f64::NAN, |t| t - spawn_epoch)).fold(0.0, f64::max);
+        report.first_answer_epoch_secs[1..].iter().map(|t| t.map_or(f64::NAN, |t| t - spawn_epoch)).fold(0.0, f64::max);
+    let travelled = report.travelled_m.iter().rev().find(|(at, _, _)| *at < w1).map(|&(_, l, t)| (l, t));
     let fcpu = &cpu[1..];
     Ok(Run {
         imp,
@@ -310,6 +332,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         } else {
             (spacing.iter().map(|e| e * e).sum::<f64>() / spacing.len() as f64).sqrt()
         },
+        leader_travelled_m: travelled.map_or(f64::NAN, |t| t.0),
+        last_travelled_fraction: travelled.map_or(f64::NAN, |(l, t)| if l > 0.0 { t / l } else { 0.0 }),
         error: None,
     })
 }
@@ -331,6 +355,8 @@ struct Summary {
     plant_rss_mb: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
+    leader_travelled_m: f64,
+    last_travelled_fraction: f64,
     /// Runs that failed (their reasons are in the runs).
     failed_runs: usize,
 }
@@ -352,6 +378,8 @@ fn summarise(runs: &[Run]) -> Summary {
         plant_rss_mb: m(|r| r.plant_rss_mb),
         startup_secs: m(|r| r.startup_secs),
         last_spacing_rms_m: m(|r| r.last_spacing_rms_m),
+        leader_travelled_m: m(|r| r.leader_travelled_m),
+        last_travelled_fraction: m(|r| r.last_travelled_fraction),
         failed_runs: runs.iter().filter(|r| r.error.is_some()).count(),
     }
 }
@@ -364,63 +392,69 @@ struct Goal {
     met: Option<bool>,
 }
 
+/// Whether a configuration's convoy held: every run produced figures, the
+/// last follower travelled at least 90 % of the leader's distance (a convoy
+/// that never moved also rests at d), and its spacing error RMS is under `rms_m`.
+fn held(s: &Summary, rms_m: f64) -> bool {
+    s.failed_runs == 0 && s.last_travelled_fraction >= 0.9 && s.last_spacing_rms_m < rms_m
+}
+
 fn goals(summaries: &[Summary]) -> Vec<Goal> {
     let find =
         |imp: Impl, n: usize, hz: f64| summaries.iter().find(|s| s.imp == imp && s.robots == n && s.rate_hz == hz);
-    let rust: Vec<&Summary> = summaries.iter().filter(|s| s.imp == Impl::Rust).collect();
+    let not_run = |goal: &str| Goal { goal: goal.into(), measured: "not run".into(), met: None };
     let mut out = Vec::new();
+    let goal = "at N = 25, 100 Hz: p99 loop latency ≤ 1.5 ms, follower CPU ≤ 1.0 % of a core, peak RSS ≤ 12 MB";
     out.push(match find(Impl::Rust, 25, 100.0) {
         Some(s) => Goal {
-            goal: "p99 control-loop latency ≤ 2 ms at N = 25, 100 Hz".into(),
-            measured: format!("{:.3} ms", s.latency_p99_ms),
-            met: Some(s.latency_p99_ms <= 2.0),
+            goal: goal.into(),
+            measured: format!("{:.3} ms, {:.2} %, {:.1} MB", s.latency_p99_ms, s.follower_cpu_pct, s.follower_rss_mb),
+            met: Some(s.latency_p99_ms <= 1.5 && s.follower_cpu_pct <= 1.0 && s.follower_rss_mb <= 12.0),
         },
-        None => Goal {
-            goal: "p99 control-loop latency ≤ 2 ms at N = 25, 100 Hz".into(),
-            measured: "not run".into(),
-            met: None,
-        },
+        None => not_run(goal),
     });
-    let rss = rust.iter().map(|s| s.follower_rss_mb).fold(f64::NAN, f64::max);
-    out.push(Goal {
-        goal: "follower peak RSS ≤ 15 MB".into(),
-        measured: format!("{rss:.1} MB (largest over all runs)"),
-        met: rss.is_finite().then_some(rss <= 15.0),
-    });
-    let cpu = rust.iter().filter(|s| s.rate_hz == 100.0).map(|s| s.follower_cpu_pct).fold(f64::NAN, f64::max);
-    out.push(Goal {
-        goal: "follower CPU ≤ 2 % of a core at 100 Hz".into(),
-        measured: format!("{cpu:.2} % (worst N)"),
-        met: cpu.is_finite().then_some(cpu <= 2.0),
-    });
+    let goal = "≥ 5× less CPU per follower than the rclpy peer with identical QoS, at N = 6 and N = 25";
     let mut ratios = Vec::new();
-    let mut lower_p99 = true;
-    for r in &rust {
-        // Only where both implementations produced figures.
-        if let Some(p) = find(Impl::Rclpy, r.robots, r.rate_hz)
-            .filter(|p| p.latency_p99_ms.is_finite() && r.latency_p99_ms.is_finite())
-        {
-            ratios.push(p.follower_cpu_pct / r.follower_cpu_pct);
-            lower_p99 &= r.latency_p99_ms < p.latency_p99_ms;
+    for n in [6, 25] {
+        for hz in [50.0, 100.0] {
+            if let (Some(r), Some(p)) = (find(Impl::Rust, n, hz), find(Impl::Rclpy, n, hz)) {
+                ratios.push((n, hz, p.follower_cpu_pct / r.follower_cpu_pct));
+            }
         }
     }
-    let worst = ratios.iter().copied().fold(f64::NAN, f64::min);
-    out.push(Goal {
-        goal: "≥ 5× less CPU per follower than rclpy, and lower p99 latency".into(),
-        measured: if ratios.is_empty() {
-            "rclpy not run".into()
-        } else {
-            format!("{worst:.1}× less CPU at worst; p99 lower in every configuration: {lower_p99}")
-        },
-        met: (!ratios.is_empty()).then_some(worst >= 5.0 && lower_p99),
+    out.push(if ratios.is_empty() {
+        not_run(goal)
+    } else {
+        Goal {
+            goal: goal.into(),
+            measured: ratios
+                .iter()
+                .map(|(n, hz, x)| format!("{x:.1}× at N = {n}, {hz} Hz"))
+                .collect::<Vec<_>>()
+                .join("; "),
+            met: Some(ratios.iter().all(|r| r.2 >= 5.0)),
+        }
     });
-    let n50: Vec<&&Summary> = rust.iter().filter(|s| s.robots == 50).collect();
-    let spacing = n50.iter().map(|s| s.last_spacing_rms_m).fold(f64::NAN, f64::max);
-    out.push(Goal {
-        goal: "stable at N = 50 (last follower's spacing error RMS < 5 cm)".into(),
-        measured: if n50.is_empty() { "not run".into() } else { format!("{:.2} mm", spacing * 1000.0) },
-        met: (!n50.is_empty()).then_some(spacing < 0.05),
-    });
+    for n in [50, 100] {
+        let goal = format!(
+            "N = {n}, 100 Hz: every run held (last follower travelled ≥ 90 % of the leader's distance, spacing RMS < 1 cm)"
+        );
+        out.push(match find(Impl::Rust, n, 100.0) {
+            Some(s) => Goal {
+                goal,
+                measured: format!(
+                    "{} of {} runs failed; travelled {:.0} % of the leader's {:.0} m; {:.2} mm",
+                    s.failed_runs,
+                    s.runs,
+                    s.last_travelled_fraction * 100.0,
+                    s.leader_travelled_m,
+                    s.last_spacing_rms_m * 1000.0
+                ),
+                met: Some(held(s, 0.01)),
+            },
+            None => Goal { goal, measured: "not run".into(), met: None },
+        });
+    }
     out
 }
 
@@ -440,14 +474,15 @@ fn machine() -> String {
 
 fn table(summaries: &[Summary]) -> String {
     let mut t = String::from(
-        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | start-up (s) | last spacing RMS (mm) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | start-up (s) | last spacing RMS (mm) | travelled: leader (m), last follower |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for s in summaries {
         t.push_str(&format!(
-            "| {} | {} Hz | {:?}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} |\n",
-            s.robots, s.rate_hz, s.imp, if s.failed_runs > 0 { format!(" ({} of {} runs failed)", s.failed_runs, s.runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
-            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.startup_secs, s.last_spacing_rms_m * 1000.0
+            "| {} | {} Hz | {}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} | {:.0}, {:.0} % |\n",
+            s.robots, s.rate_hz, s.imp.name(), if s.failed_runs > 0 { format!(" ({} of {} runs failed)", s.failed_runs, s.runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
+            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.startup_secs, s.last_spacing_rms_m * 1000.0,
+            s.leader_travelled_m, s.last_travelled_fraction * 100.0
         ));
     }
     let mut ratios = String::from("\n| N | rate | CPU per follower, rclpy / Rust | p99 latency, rclpy / Rust | start-up, rclpy / Rust |\n| --- | --- | --- | --- | --- |\n");
@@ -481,13 +516,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         impls.push(match i.as_str() {
             "rust" => Impl::Rust,
             "rclpy" => Impl::Rclpy,
-            other => bail!("--impls: {other:?} is unknown; allowed rust, rclpy"),
+            "rclpy-defaults" => Impl::RclpyDefaults,
+            other => bail!("--impls: {other:?} is unknown; allowed rust, rclpy, rclpy-defaults"),
         });
     }
     for n in &args.sizes {
         anyhow::ensure!(*n >= 2, "--sizes: {n} robots; allowed 2 or more");
     }
-    if impls.contains(&Impl::Rclpy) {
+    if impls.iter().any(|i| *i != Impl::Rust) {
         anyhow::ensure!(
             args.python.exists(),
             "{} not found: run tests/interop/setup.sh, or pass --python",
@@ -543,7 +579,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let json_path = args.out.join("benchmarks.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     let mut text = format!(
-        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower is commanding.\n\n",
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower answered its leader (latency, start-up, spacing and distance from a probe node in the bench process).\n\n",
         args.runs, args.window_secs, args.settle_secs
     );
     text.push_str(&table(&summaries));

@@ -1,0 +1,190 @@
+//! The benchmark's probe: a ROS node inside `convoy bench`, on the run's
+//! domain, that listens to the convoy as any tf-aware tool would. The
+//! plant and the followers run the same code as in production; the only
+//! thing a benchmark adds is the followers' stamped echo of each command
+//! their law computed (`--stamped-cmd`, `/robotI/cmd_vel_stamped`, stamped
+//! with the own odometry sample it answers).
+//!
+//! * **Latency**: from the probe's receipt of the plant's `/tf` for a step
+//!   (which the plant sends right after that step's odometry) to its receipt
+//!   of follower I's echo stamped with that step: the loop from odometry to
+//!   command, seen from one more subscriber on the same host.
+//! * **Start-up**: the first echo of each follower, i.e. the first command
+//!   its law computed from its leader's odometry (a follower that waits for
+//!   its leader commands zero and echoes nothing).
+//! * **Quality**: the last follower's r − d on each `/tf`, and the distance
+//!   the leader and the last follower travelled, from the same frames.
+
+use super::epoch_secs;
+use crate::nodes::{start_node_in, subscription_with};
+use anyhow::{Context as _, Result};
+use convoy_ros::msg::{TfMessage, TwistStamped};
+use convoy_ros::{names, DiscoveryRange, RosEnv};
+use futures::StreamExt;
+use ros2_client::NodeOptions;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+
+/// What the probe heard.
+#[derive(Debug, Default)]
+pub struct ProbeReport {
+    /// When each follower's first answering command arrived, epoch seconds (robot 0: none).
+    pub first_answer_epoch_secs: Vec<Option<f64>>,
+    /// Per echo matched to its step: arrival (epoch s), robot, latency (µs).
+    pub latency: Vec<(f64, usize, u32)>,
+    /// Per `/tf`: arrival (epoch s) and the last follower's r − d, metres.
+    pub last_spacing_error: Vec<(f64, f64)>,
+    /// Per `/tf`: arrival (epoch s), the distance the leader and the last
+    /// follower had travelled since the probe's first `/tf`, metres.
+    pub travelled_m: Vec<(f64, f64, f64)>,
+    /// Echoes whose step's `/tf` the probe did not hold (lost, or too old).
+    pub unmatched: u64,
+}
+
+/// A running probe.
+pub struct Probe {
+    stop: Arc<AtomicBool>,
+    answering: mpsc::Receiver<()>,
+    thread: std::thread::JoinHandle<Result<ProbeReport>>,
+}
+
+/// The `/tf` arrivals kept for matching echoes: 10 s at 100 Hz.
+const KEEP_STEPS: usize = 1000;
+
+/// Robot `i` of a `robotI/base_link` frame.
+fn frame_robot(frame: &str) -> Option<usize> {
+    frame.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()
+}
+
+fn distance(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).hypot(a.1 - b.1)
+}
+
+/// The path length a robot's frames have covered.
+#[derive(Debug, Default)]
+struct Odometer {
+    last: Option<(f64, f64)>,
+    metres: f64,
+}
+
+impl Odometer {
+    fn at(&mut self, position: Option<(f64, f64)>) {
+        let Some(p) = position else { return };
+        self.metres += self.last.map_or(0.0, |q| distance(p, q));
+        self.last = Some(p);
+    }
+}
+
+impl Probe {
+    /// Starts the probe of an `robots`-robot convoy `spacing_m` apart on
+    /// `domain`, confined to this host.
+    pub fn start(domain: u16, robots: usize, spacing_m: f64) -> Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, answering) = mpsc::channel();
+        let env = RosEnv { domain_id: domain, range: DiscoveryRange::Localhost, address: None };
+        let stopping = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("bench-probe".into())
+            .spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+                rt.block_on(listen(env, robots, spacing_m, stopping, tx))
+            })
+            .context("starting the probe")?;
+        Ok(Self { stop, answering, thread })
+    }
+
+    /// Waits until every follower has answered its leader, up to `timeout`.
+    pub fn wait_until_answering(&self, timeout: Duration) -> bool {
+        self.answering.recv_timeout(timeout).is_ok()
+    }
+
+    /// Stops the probe and returns what it heard.
+    pub fn finish(self) -> Result<ProbeReport> {
+        self.stop.store(true, Ordering::SeqCst);
+        self.thread.join().map_err(|_| anyhow::anyhow!("the probe panicked"))?
+    }
+}
+
+async fn listen(
+    env: RosEnv,
+    n: usize,
+    spacing_m: f64,
+    stop: Arc<AtomicBool>,
+    answering: mpsc::Sender<()>,
+) -> Result<ProbeReport> {
+    let mut ros = start_node_in(&env, "convoy_bench_probe", NodeOptions::new())?;
+    // Best effort, as convoy's followers subscribe: no acknowledgements to the plant.
+    let qos = convoy_ros::qos::control_subscription();
+    let tf = subscription_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos.clone())?;
+    let mut echoes = Vec::with_capacity(n.saturating_sub(1));
+    for i in 1..n {
+        let topic = names::cmd_vel_stamped_topic(i);
+        echoes.push(subscription_with::<TwistStamped>(
+            &mut ros.node,
+            &topic,
+            "geometry_msgs",
+            "TwistStamped",
+            qos.clone(),
+        )?);
+    }
+    let mut report = ProbeReport { first_answer_epoch_secs: vec![None; n], ..Default::default() };
+    let mut steps: VecDeque<(i64, Instant)> = VecDeque::with_capacity(KEEP_STEPS);
+    let mut told = false;
+    let (mut leader, mut tail) = (Odometer::default(), Odometer::default());
+    let mut poses: Vec<Option<(f64, f64)>> = vec![None; n];
+    let tf_stream = tf.async_stream();
+    let mut echo_stream = futures::stream::select_all(
+        echoes.iter().enumerate().map(|(k, s)| Box::pin(s.async_stream().map(move |m| (k + 1, m)))),
+    );
+    futures::pin_mut!(tf_stream);
+    let mut check = tokio::time::interval(Duration::from_millis(50));
+    loop {
+        tokio::select! {
+            Some(msg) = tf_stream.next() => if let Ok((frames, _)) = msg {
+                let at = Instant::now();
+                let epoch = epoch_secs();
+                let Some(stamp) = frames.transforms.first().map(|t| t.header.stamp.to_nanos()) else { continue };
+                if steps.len() == KEEP_STEPS {
+                    steps.pop_front();
+                }
+                steps.push_back((stamp, at));
+                poses.iter_mut().for_each(|p| *p = None);
+                for t in &frames.transforms {
+                    if let Some(p) = frame_robot(&t.child_frame_id).and_then(|i| poses.get_mut(i)) {
+                        *p = Some((t.transform.translation.x, t.transform.translation.y));
+                    }
+                }
+                if let (Some(a), Some(b)) = (poses[n - 1], poses[n - 2]) {
+                    report.last_spacing_error.push((epoch, distance(a, b) - spacing_m));
+                }
+                leader.at(poses[0]);
+                tail.at(poses[n - 1]);
+                report.travelled_m.push((epoch, leader.metres, tail.metres));
+            },
+            Some((i, msg)) = echo_stream.next() => if let Ok((echo, _)) = msg {
+                let at = Instant::now();
+                let epoch = epoch_secs();
+                let first = &mut report.first_answer_epoch_secs[i];
+                if first.is_none() {
+                    *first = Some(epoch);
+                    if !told && report.first_answer_epoch_secs[1..].iter().all(Option::is_some) {
+                        told = true;
+                        let _ = answering.send(());
+                    }
+                }
+                match steps.binary_search_by_key(&echo.header.stamp.to_nanos(), |(s, _)| *s) {
+                    Ok(k) => report.latency.push((epoch, i, at.duration_since(steps[k].1).as_micros() as u32)),
+                    Err(_) => report.unmatched += 1,
+                }
+            },
+            _ = check.tick() => if stop.load(Ordering::SeqCst) {
+                break;
+            },
+        }
+    }
+    drop(echo_stream);
+    ros.stop().await;
+    Ok(report)
+}
