@@ -28,9 +28,16 @@ fn a_short_benchmark_run_measures_both_followers() {
     let summaries = json["summaries"].as_array().expect("summaries");
     assert_eq!(summaries.len(), 2, "one Rust and one rclpy configuration");
     for s in summaries {
-        for key in
-            ["latency_p50_ms", "latency_p99_ms", "follower_cpu_pct", "follower_rss_mb", "plant_rss_mb", "startup_secs"]
-        {
+        for key in [
+            "latency_p50_ms",
+            "latency_p99_ms",
+            "follower_cpu_pct",
+            "follower_rss_mb",
+            "plant_rss_mb",
+            "startup_secs",
+            "follower_threads",
+            "follower_switches_per_cycle",
+        ] {
             let v = s[key].as_f64().unwrap_or(f64::NAN);
             assert!(v.is_finite() && v > 0.0, "{key} = {v} in {s}");
         }
@@ -40,6 +47,8 @@ fn a_short_benchmark_run_measures_both_followers() {
         // The convoy moved: the probe saw the leader drive and the last follower follow.
         assert!(s["leader_travelled_m"].as_f64().expect("travelled") > 1.0, "{s}");
         assert!(s["last_travelled_fraction"].as_f64().expect("fraction") > 0.5, "{s}");
+        // Every process exited on SIGINT.
+        assert_eq!(s["unclean_runs"], 0, "{s}");
     }
     assert!(json["runs"][0]["latency_samples"].as_u64().expect("samples") > 50);
     assert_eq!(json["goals"].as_array().expect("goals").len(), 4);

@@ -334,6 +334,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
 fn control_qos_under_loss() {
     let _serial = serial();
     let mut table = String::from("| control subscription | spacing RMS, no loss (mm) | spacing RMS, 30 % loss (mm) | max, 30 % loss (mm) |\n| --- | --- | --- | --- |\n");
+    let mut lossy_rms = std::collections::BTreeMap::new();
     for qos in ["best_effort:10", "best_effort:1", "reliable:10", "reliable:100"] {
         let mut dep = Deployment::new("qos", 52, 52);
         dep.vars.push(("CONVOY_CONFIG".into(), "example2-sinusoid-velocity-pursuit.yaml".into()));
@@ -364,6 +365,7 @@ fn control_qos_under_loss() {
             "{qos}: the spacing error reached {} m under loss",
             spacing_max(&lossy)
         );
+        lossy_rms.insert(qos, rms(&lossy));
         let _ = writeln!(
             table,
             "| `{qos}` | {:.3} | {:.3} | {:.3} |",
@@ -373,6 +375,14 @@ fn control_qos_under_loss() {
         );
     }
     println!("{table}");
+    // What the README concludes from it: reliable costs more under loss, at either depth.
+    let ratio = lossy_rms["reliable:10"] / lossy_rms["best_effort:10"];
+    println!("reliable:10 / best_effort:10 under 30 % loss: {ratio:.2}×");
+    assert!(
+        lossy_rms["reliable:10"] > lossy_rms["best_effort:10"]
+            && lossy_rms["reliable:100"] > lossy_rms["best_effort:10"],
+        "{table}"
+    );
 }
 
 /// The compose files stay valid for Debian's docker-compose 1.29, alone and

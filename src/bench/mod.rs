@@ -39,14 +39,18 @@ use std::time::{Duration, Instant};
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Convoy sizes N (robots, leader included).
-    #[arg(long, value_delimiter = ',', default_values_t = [6usize, 12, 25, 50])]
+    #[arg(long, value_delimiter = ',', default_values_t = [6usize, 25, 50, 100])]
     pub sizes: Vec<usize>,
     /// Plant rates, Hz.
-    #[arg(long, value_delimiter = ',', default_values_t = [50.0, 100.0])]
+    #[arg(long, value_delimiter = ',', default_values_t = [100.0])]
     pub rates: Vec<f64>,
     /// Runs per configuration; figures are medians over them.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 3)]
     pub runs: usize,
+    /// The largest N the rclpy followers run at: on two cores, dozens of
+    /// Python processes do not all start within the start-up timeout.
+    #[arg(long, default_value_t = 25)]
+    pub rclpy_max_size: usize,
     /// Length of each measurement window, seconds.
     #[arg(long, default_value_t = 6.0)]
     pub window_secs: f64,
@@ -110,12 +114,20 @@ struct Run {
     plant_cpu_pct: f64,
     follower_rss_mb_max: f64,
     plant_rss_mb: f64,
+    /// Threads of a follower process (the most of any).
+    follower_threads: f64,
+    /// Context switches of a follower's threads per control cycle (one
+    /// cycle: its own and its leader's sample in, its command and echo out),
+    /// the mean over followers.
+    follower_switches_per_cycle: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
     /// How far the leader had travelled by the window's end, metres.
     leader_travelled_m: f64,
     /// How far the last follower had, as a fraction of the leader's distance.
     last_travelled_fraction: f64,
+    /// The processes that did not exit within 10 s of SIGINT and were killed.
+    killed: Vec<String>,
     /// Why the run produced no figures, if it failed.
     error: Option<String>,
 }
@@ -135,10 +147,13 @@ impl Run {
             plant_cpu_pct: nan,
             follower_rss_mb_max: nan,
             plant_rss_mb: nan,
+            follower_threads: nan,
+            follower_switches_per_cycle: nan,
             startup_secs: nan,
             last_spacing_rms_m: nan,
             leader_travelled_m: nan,
             last_travelled_fraction: nan,
+            killed: Vec::new(),
             error: Some(error),
         }
     }
@@ -162,6 +177,26 @@ fn cpu_ticks(pid: u32) -> Option<u64> {
     let rest = stat.rsplit_once(')')?.1;
     let f: Vec<&str> = rest.split_whitespace().collect();
     Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// A process's threads and the context switches (voluntary + involuntary)
+/// all of them made so far: every wake-up of a thread that waited is one.
+fn threads_and_switches(pid: u32) -> Option<(usize, u64)> {
+    let mut threads = 0;
+    let mut switches = 0;
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.flatten() {
+        let status = std::fs::read_to_string(task.path().join("status")).ok()?;
+        threads += 1;
+        for line in status.lines() {
+            if let Some(v) = line
+                .strip_prefix("voluntary_ctxt_switches:")
+                .or_else(|| line.strip_prefix("nonvoluntary_ctxt_switches:"))
+            {
+                switches += v.trim().parse::<u64>().ok()?;
+            }
+        }
+    }
+    Some((threads, switches))
 }
 
 /// Peak resident set (VmHWM), MB.
@@ -188,6 +223,31 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// A child stopped with SIGINT (then SIGKILL) when dropped.
 struct Guard(Child);
+
+/// How long a process may take to exit after SIGINT before it is killed.
+const EXIT_GRACE: Duration = Duration::from_secs(10);
+
+/// Sends SIGINT to every process of `guards` at once, waits up to
+/// [`EXIT_GRACE`] for them all, and kills the rest: the processes that did
+/// not exit by themselves, by index.
+fn stop_all(guards: &mut [&mut Guard]) -> Vec<usize> {
+    for g in guards.iter() {
+        if let Some(pid) = i32::try_from(g.0.id()).ok().and_then(Pid::from_raw) {
+            let _ = kill_process(pid, Signal::INT);
+        }
+    }
+    let end = Instant::now() + EXIT_GRACE;
+    let mut running: Vec<usize> = (0..guards.len()).collect();
+    while !running.is_empty() && Instant::now() < end {
+        running.retain(|&k| !matches!(guards[k].0.try_wait(), Ok(Some(_))));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for &k in &running {
+        let _ = guards[k].0.kill();
+        let _ = guards[k].0.wait();
+    }
+    running
+}
 
 impl Drop for Guard {
     fn drop(&mut self) {
@@ -240,11 +300,11 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let mut plant = Command::new(&exe);
     plant.args(["plant", "--config", cfg_s]);
     env(&mut plant);
-    let plant = Guard(plant.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the plant")?);
+    let mut plant = Guard(plant.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the plant")?);
     let mut leader = Command::new(&exe);
     leader.args(["leader", "--config", cfg_s]);
     env(&mut leader);
-    let _leader = Guard(leader.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the leader")?);
+    let mut leader = Guard(leader.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the leader")?);
     let mut followers = Vec::with_capacity(robots - 1);
     for i in 1..robots {
         let mut c = match imp {
@@ -280,9 +340,18 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let w0 = epoch_secs();
     let t0 = Instant::now();
     let before: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
+    let switches_before: Vec<Option<(usize, u64)>> = pids.iter().map(|p| threads_and_switches(*p)).collect();
     std::thread::sleep(Duration::from_secs_f64(args.window_secs));
     let after: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
+    let switches_after: Vec<Option<(usize, u64)>> = pids.iter().map(|p| threads_and_switches(*p)).collect();
     let elapsed = t0.elapsed().as_secs_f64();
+    let cycles = rate_hz * elapsed;
+    let per_cycle: Vec<f64> = switches_before[1..]
+        .iter()
+        .zip(&switches_after[1..])
+        .filter_map(|(b, a)| Some((a.as_ref()?.1 - b.as_ref()?.1) as f64 / cycles))
+        .collect();
+    let threads = switches_after[1..].iter().flatten().map(|t| t.0).max().map_or(f64::NAN, |t| t as f64);
     let w1 = epoch_secs();
     let rss: Vec<f64> = pids.iter().map(|p| peak_rss_mb(*p).unwrap_or(f64::NAN)).collect();
     let hz = rustix::param::clock_ticks_per_second() as f64;
@@ -295,9 +364,21 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         })
         .collect();
     let report = probe.finish()?;
-    drop(followers);
-    drop(_leader);
-    drop(plant);
+    // A clean shutdown is part of the result: every process exits on SIGINT.
+    let mut all: Vec<&mut Guard> = vec![&mut plant, &mut leader];
+    all.extend(followers.iter_mut());
+    let killed = stop_all(&mut all);
+    let names: Vec<String> = killed
+        .iter()
+        .map(|&k| match k {
+            0 => "the plant".to_string(),
+            1 => "the leader".to_string(),
+            k => format!("follower {}", k - 1),
+        })
+        .collect();
+    if !names.is_empty() {
+        eprintln!("  did not exit within {} s of SIGINT, killed: {}", EXIT_GRACE.as_secs(), names.join(", "));
+    }
     let mut lat: Vec<f64> = report
         .latency
         .iter()
@@ -326,6 +407,12 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         plant_cpu_pct: cpu[0],
         follower_rss_mb_max: rss[1..].iter().copied().fold(0.0, f64::max),
         plant_rss_mb: rss[0],
+        follower_threads: threads,
+        follower_switches_per_cycle: if per_cycle.is_empty() {
+            f64::NAN
+        } else {
+            per_cycle.iter().sum::<f64>() / per_cycle.len() as f64
+        },
         startup_secs: startup,
         last_spacing_rms_m: if spacing.is_empty() {
             f64::NAN
@@ -334,6 +421,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         },
         leader_travelled_m: travelled.map_or(f64::NAN, |t| t.0),
         last_travelled_fraction: travelled.map_or(f64::NAN, |(l, t)| if l > 0.0 { t / l } else { 0.0 }),
+        killed: names,
         error: None,
     })
 }
@@ -353,12 +441,16 @@ struct Summary {
     plant_cpu_pct: f64,
     follower_rss_mb: f64,
     plant_rss_mb: f64,
+    follower_threads: f64,
+    follower_switches_per_cycle: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
     leader_travelled_m: f64,
     last_travelled_fraction: f64,
     /// Runs that failed (their reasons are in the runs).
     failed_runs: usize,
+    /// Runs in which a process had to be killed after SIGINT.
+    unclean_runs: usize,
 }
 
 fn summarise(runs: &[Run]) -> Summary {
@@ -376,11 +468,14 @@ fn summarise(runs: &[Run]) -> Summary {
         plant_cpu_pct: m(|r| r.plant_cpu_pct),
         follower_rss_mb: m(|r| r.follower_rss_mb_max),
         plant_rss_mb: m(|r| r.plant_rss_mb),
+        follower_threads: m(|r| r.follower_threads),
+        follower_switches_per_cycle: m(|r| r.follower_switches_per_cycle),
         startup_secs: m(|r| r.startup_secs),
         last_spacing_rms_m: m(|r| r.last_spacing_rms_m),
         leader_travelled_m: m(|r| r.leader_travelled_m),
         last_travelled_fraction: m(|r| r.last_travelled_fraction),
         failed_runs: runs.iter().filter(|r| r.error.is_some()).count(),
+        unclean_runs: runs.iter().filter(|r| !r.killed.is_empty()).count(),
     }
 }
 
@@ -392,11 +487,12 @@ struct Goal {
     met: Option<bool>,
 }
 
-/// Whether a configuration's convoy held: every run produced figures, the
+/// Whether a configuration's convoy held: every run produced figures and
+/// shut down cleanly, the
 /// last follower travelled at least 90 % of the leader's distance (a convoy
 /// that never moved also rests at d), and its spacing error RMS is under `rms_m`.
 fn held(s: &Summary, rms_m: f64) -> bool {
-    s.failed_runs == 0 && s.last_travelled_fraction >= 0.9 && s.last_spacing_rms_m < rms_m
+    s.failed_runs == 0 && s.unclean_runs == 0 && s.last_travelled_fraction >= 0.9 && s.last_spacing_rms_m < rms_m
 }
 
 fn goals(summaries: &[Summary]) -> Vec<Goal> {
@@ -437,15 +533,16 @@ fn goals(summaries: &[Summary]) -> Vec<Goal> {
     });
     for n in [50, 100] {
         let goal = format!(
-            "N = {n}, 100 Hz: every run held (last follower travelled ≥ 90 % of the leader's distance, spacing RMS < 1 cm)"
+            "N = {n}, 100 Hz: every run held (every follower answering, the last one travelled ≥ 90 % of the leader's distance, spacing RMS < 1 cm, a clean shutdown)"
         );
         out.push(match find(Impl::Rust, n, 100.0) {
             Some(s) => Goal {
                 goal,
                 measured: format!(
-                    "{} of {} runs failed; travelled {:.0} % of the leader's {:.0} m; {:.2} mm",
+                    "{} of {} runs failed, {} unclean; travelled {:.0} % of the leader's {:.0} m; {:.2} mm",
                     s.failed_runs,
                     s.runs,
+                    s.unclean_runs,
                     s.last_travelled_fraction * 100.0,
                     s.leader_travelled_m,
                     s.last_spacing_rms_m * 1000.0
@@ -474,14 +571,14 @@ fn machine() -> String {
 
 fn table(summaries: &[Summary]) -> String {
     let mut t = String::from(
-        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | start-up (s) | last spacing RMS (mm) | travelled: leader (m), last follower |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | follower threads, switches per cycle | start-up (s) | last spacing RMS (mm) | travelled: leader (m), last follower |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for s in summaries {
         t.push_str(&format!(
-            "| {} | {} Hz | {}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.2} | {:.3} | {:.0}, {:.0} % |\n",
-            s.robots, s.rate_hz, s.imp.name(), if s.failed_runs > 0 { format!(" ({} of {} runs failed)", s.failed_runs, s.runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
-            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.startup_secs, s.last_spacing_rms_m * 1000.0,
+            "| {} | {} Hz | {}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.0}, {:.1} | {:.2} | {:.3} | {:.0}, {:.0} % |\n",
+            s.robots, s.rate_hz, s.imp.name(), if s.failed_runs + s.unclean_runs > 0 { format!(" ({} of {} runs failed, {} unclean)", s.failed_runs, s.runs, s.unclean_runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
+            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.follower_threads, s.follower_switches_per_cycle, s.startup_secs, s.last_spacing_rms_m * 1000.0,
             s.leader_travelled_m, s.last_travelled_fraction * 100.0
         ));
     }
@@ -537,7 +634,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&args.out)?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    let total = args.sizes.len() * args.rates.len() * impls.len() * args.runs;
+    let runs_of = |n: usize| impls.iter().filter(|&&i| i == Impl::Rust || n <= args.rclpy_max_size).count();
+    let total = args.sizes.iter().map(|&n| runs_of(n)).sum::<usize>() * args.rates.len() * args.runs;
     let mut all = Vec::new();
     let mut summaries = Vec::new();
     let mut k = 0;
@@ -545,9 +643,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         for &hz in &args.rates {
             // Interleave the implementations run by run, so a slow drift of the
             // machine affects both alike.
-            let mut by_impl: Vec<Vec<Run>> = vec![Vec::new(); impls.len()];
+            let here: Vec<Impl> =
+                impls.iter().copied().filter(|&i| i == Impl::Rust || n <= args.rclpy_max_size).collect();
+            let mut by_impl: Vec<Vec<Run>> = vec![Vec::new(); here.len()];
             for run in 0..args.runs {
-                for (j, &imp) in impls.iter().enumerate() {
+                for (j, &imp) in here.iter().enumerate() {
                     k += 1;
                     let domain = args.domain_base + (k % 80) as u16;
                     let dir = args.out.join(format!("{imp:?}-n{n}-{hz}hz-run{run}").to_lowercase());
