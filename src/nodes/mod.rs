@@ -126,7 +126,44 @@ pub fn subscription<M: 'static>(node: &mut Node, name: &str, pkg: &str, ty: &str
     let t = topic(node, name, pkg, ty, &convoy_ros::qos::control())?;
     let qos = std::env::var(convoy_ros::qos::CONTROL_QOS_ENV).ok();
     let qos = convoy_ros::qos::control_subscription_from(qos.as_deref())?;
-    node.create_subscription(&t, Some(qos)).map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+    create_subscription(node, &t, name, qos)
+}
+
+/// How often a subscription is tried again while RustDDS's queue of new
+/// readers is full, and how long apart: up to 10 s in all.
+const READER_QUEUE_RETRIES: u32 = 500;
+const READER_QUEUE_WAIT: Duration = Duration::from_millis(20);
+
+/// Creates a reader, waiting while RustDDS's queue of readers to add is full.
+/// That queue holds 100 and its participant's event loop drains it; a node
+/// that makes more readers than that while the loop is starved of CPU (a
+/// plant of 100 robots, a monitor of 50, or the bench's probe, on two busy
+/// cores) got "Cannot add DataReader ... sending on a full channel" and
+/// failed to start. The reader that failed is dropped, which withdraws it
+/// from discovery again, so the same call is made again once the loop has
+/// had time to drain the queue.
+fn create_subscription<M: 'static>(
+    node: &mut Node,
+    topic: &ros2_client::dds::rustdds::Topic,
+    name: &str,
+    qos: ros2_client::QosProfile,
+) -> Result<Subscription<M>> {
+    let mut retries = 0;
+    loop {
+        match node.create_subscription(topic, Some(qos.clone())) {
+            Ok(s) => {
+                if retries > 0 {
+                    tracing::debug!("subscription to {name}: made after {retries} waits for RustDDS's reader queue");
+                }
+                return Ok(s);
+            }
+            Err(e) if retries < READER_QUEUE_RETRIES && format!("{e:?}").contains("full channel") => {
+                retries += 1;
+                std::thread::sleep(READER_QUEUE_WAIT);
+            }
+            Err(e) => anyhow::bail!("subscription to {name}: {e:?}"),
+        }
+    }
 }
 
 /// A subscription to `pkg/msg/Type` on `topic` with the given QoS (both the
@@ -139,7 +176,7 @@ pub fn subscription_with<M: 'static>(
     qos: ros2_client::QosProfile,
 ) -> Result<Subscription<M>> {
     let t = topic(node, name, pkg, ty, &qos)?;
-    node.create_subscription(&t, Some(qos)).map_err(|e| anyhow::anyhow!("subscription to {name}: {e:?}"))
+    create_subscription(node, &t, name, qos)
 }
 
 /// A publisher of `pkg/msg/Type` on `topic` with the given QoS.
