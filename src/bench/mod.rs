@@ -120,6 +120,10 @@ struct Run {
     /// cycle: its own and its leader's sample in, its command and echo out),
     /// the mean over followers.
     follower_switches_per_cycle: f64,
+    /// The share of a follower's CPU spent outside its main thread (the
+    /// node's executor): in the middleware's threads (RustDDS's, or those of
+    /// rclpy's Fast DDS), the mean over followers.
+    follower_middleware_cpu_share: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
     /// How far the leader had travelled by the window's end, metres.
@@ -149,6 +153,7 @@ impl Run {
             plant_rss_mb: nan,
             follower_threads: nan,
             follower_switches_per_cycle: nan,
+            follower_middleware_cpu_share: nan,
             startup_secs: nan,
             last_spacing_rms_m: nan,
             leader_travelled_m: nan,
@@ -172,31 +177,57 @@ fn epoch_secs() -> f64 {
 
 /// utime + stime of a process, in clock ticks.
 fn cpu_ticks(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat_ticks(&format!("/proc/{pid}/stat"))
+}
+
+/// A process's threads at one instant: per thread, whether it is the main
+/// thread (the node's executor, Rust and rclpy alike), its CPU ticks and its
+/// context switches (voluntary + involuntary: every wake-up of a thread that
+/// waited is one).
+#[derive(Debug, Clone, Default)]
+struct Threads(Vec<(bool, u64, u64)>);
+
+impl Threads {
+    fn of(pid: u32) -> Option<Self> {
+        let mut out = Vec::new();
+        for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.flatten() {
+            let main = task.file_name().to_str() == Some(&pid.to_string());
+            let Some(cpu) = task.path().join("stat").to_str().and_then(stat_ticks) else { continue };
+            let Ok(status) = std::fs::read_to_string(task.path().join("status")) else { continue };
+            let switches = status
+                .lines()
+                .filter_map(|l| {
+                    l.strip_prefix("voluntary_ctxt_switches:").or_else(|| l.strip_prefix("nonvoluntary_ctxt_switches:"))
+                })
+                .filter_map(|v| v.trim().parse::<u64>().ok())
+                .sum();
+            out.push((main, cpu, switches));
+        }
+        Some(Self(out))
+    }
+
+    /// CPU ticks of the main thread and of the others, and every thread's switches.
+    fn totals(&self) -> (u64, u64, u64) {
+        self.0.iter().fold(
+            (0, 0, 0),
+            |(m, o, s), &(main, cpu, sw)| {
+                if main {
+                    (m + cpu, o, s + sw)
+                } else {
+                    (m, o + cpu, s + sw)
+                }
+            },
+        )
+    }
+}
+
+/// utime + stime in a `/proc/…/stat` file, in clock ticks.
+fn stat_ticks(path: &str) -> Option<u64> {
+    let stat = std::fs::read_to_string(path).ok()?;
     // Fields after the command name, which is in parentheses and may hold spaces.
     let rest = stat.rsplit_once(')')?.1;
     let f: Vec<&str> = rest.split_whitespace().collect();
     Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
-}
-
-/// A process's threads and the context switches (voluntary + involuntary)
-/// all of them made so far: every wake-up of a thread that waited is one.
-fn threads_and_switches(pid: u32) -> Option<(usize, u64)> {
-    let mut threads = 0;
-    let mut switches = 0;
-    for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.flatten() {
-        let status = std::fs::read_to_string(task.path().join("status")).ok()?;
-        threads += 1;
-        for line in status.lines() {
-            if let Some(v) = line
-                .strip_prefix("voluntary_ctxt_switches:")
-                .or_else(|| line.strip_prefix("nonvoluntary_ctxt_switches:"))
-            {
-                switches += v.trim().parse::<u64>().ok()?;
-            }
-        }
-    }
-    Some((threads, switches))
 }
 
 /// Peak resident set (VmHWM), MB.
@@ -340,18 +371,32 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let w0 = epoch_secs();
     let t0 = Instant::now();
     let before: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
-    let switches_before: Vec<Option<(usize, u64)>> = pids.iter().map(|p| threads_and_switches(*p)).collect();
+    let threads_before: Vec<Option<Threads>> = pids.iter().map(|p| Threads::of(*p)).collect();
     std::thread::sleep(Duration::from_secs_f64(args.window_secs));
     let after: Vec<Option<u64>> = pids.iter().map(|p| cpu_ticks(*p)).collect();
-    let switches_after: Vec<Option<(usize, u64)>> = pids.iter().map(|p| threads_and_switches(*p)).collect();
+    let threads_after: Vec<Option<Threads>> = pids.iter().map(|p| Threads::of(*p)).collect();
     let elapsed = t0.elapsed().as_secs_f64();
     let cycles = rate_hz * elapsed;
-    let per_cycle: Vec<f64> = switches_before[1..]
+    // Per follower: switches per cycle, and the middleware threads' share of its CPU.
+    let (per_cycle, middleware): (Vec<f64>, Vec<f64>) = threads_before[1..]
         .iter()
-        .zip(&switches_after[1..])
-        .filter_map(|(b, a)| Some((a.as_ref()?.1 - b.as_ref()?.1) as f64 / cycles))
-        .collect();
-    let threads = switches_after[1..].iter().flatten().map(|t| t.0).max().map_or(f64::NAN, |t| t as f64);
+        .zip(&threads_after[1..])
+        .filter_map(|(b, a)| {
+            let ((m0, o0, s0), (m1, o1, s1)) = (b.as_ref()?.totals(), a.as_ref()?.totals());
+            let (main, others) = (m1.saturating_sub(m0), o1.saturating_sub(o0));
+            let share = if main + others > 0 { others as f64 / (main + others) as f64 } else { f64::NAN };
+            Some((s1.saturating_sub(s0) as f64 / cycles, share))
+        })
+        .unzip();
+    let mean = |v: &[f64]| {
+        let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let threads = threads_after[1..].iter().flatten().map(|t| t.0.len()).max().map_or(f64::NAN, |t| t as f64);
     let w1 = epoch_secs();
     let rss: Vec<f64> = pids.iter().map(|p| peak_rss_mb(*p).unwrap_or(f64::NAN)).collect();
     let hz = rustix::param::clock_ticks_per_second() as f64;
@@ -408,11 +453,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         follower_rss_mb_max: rss[1..].iter().copied().fold(0.0, f64::max),
         plant_rss_mb: rss[0],
         follower_threads: threads,
-        follower_switches_per_cycle: if per_cycle.is_empty() {
-            f64::NAN
-        } else {
-            per_cycle.iter().sum::<f64>() / per_cycle.len() as f64
-        },
+        follower_switches_per_cycle: mean(&per_cycle),
+        follower_middleware_cpu_share: mean(&middleware),
         startup_secs: startup,
         last_spacing_rms_m: if spacing.is_empty() {
             f64::NAN
@@ -443,6 +485,7 @@ struct Summary {
     plant_rss_mb: f64,
     follower_threads: f64,
     follower_switches_per_cycle: f64,
+    follower_middleware_cpu_share: f64,
     startup_secs: f64,
     last_spacing_rms_m: f64,
     leader_travelled_m: f64,
@@ -470,6 +513,7 @@ fn summarise(runs: &[Run]) -> Summary {
         plant_rss_mb: m(|r| r.plant_rss_mb),
         follower_threads: m(|r| r.follower_threads),
         follower_switches_per_cycle: m(|r| r.follower_switches_per_cycle),
+        follower_middleware_cpu_share: m(|r| r.follower_middleware_cpu_share),
         startup_secs: m(|r| r.startup_secs),
         last_spacing_rms_m: m(|r| r.last_spacing_rms_m),
         leader_travelled_m: m(|r| r.leader_travelled_m),
@@ -571,14 +615,14 @@ fn machine() -> String {
 
 fn table(summaries: &[Summary]) -> String {
     let mut t = String::from(
-        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | follower threads, switches per cycle | start-up (s) | last spacing RMS (mm) | travelled: leader (m), last follower |\n\
+        "| N | rate | follower | latency p50 / p99 / max (ms) | follower CPU (% core) | plant CPU | follower peak RSS (MB) | plant RSS | follower threads, switches per cycle, CPU outside the main thread | start-up (s) | last spacing RMS (mm) | travelled: leader (m), last follower |\n\
          | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for s in summaries {
         t.push_str(&format!(
-            "| {} | {} Hz | {}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.0}, {:.1} | {:.2} | {:.3} | {:.0}, {:.0} % |\n",
+            "| {} | {} Hz | {}{} | {:.3} / {:.3} / {:.3} | {:.2} (max {:.2}) | {:.1} | {:.1} | {:.1} | {:.0}, {:.1}, {:.0} % | {:.2} | {:.3} | {:.0}, {:.0} % |\n",
             s.robots, s.rate_hz, s.imp.name(), if s.failed_runs + s.unclean_runs > 0 { format!(" ({} of {} runs failed, {} unclean)", s.failed_runs, s.runs, s.unclean_runs) } else { String::new() }, s.latency_p50_ms, s.latency_p99_ms, s.latency_max_ms, s.follower_cpu_pct, s.follower_cpu_pct_max,
-            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.follower_threads, s.follower_switches_per_cycle, s.startup_secs, s.last_spacing_rms_m * 1000.0,
+            s.plant_cpu_pct, s.follower_rss_mb, s.plant_rss_mb, s.follower_threads, s.follower_switches_per_cycle, s.follower_middleware_cpu_share * 100.0, s.startup_secs, s.last_spacing_rms_m * 1000.0,
             s.leader_travelled_m, s.last_travelled_fraction * 100.0
         ));
     }
