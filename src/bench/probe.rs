@@ -43,11 +43,12 @@ pub struct ProbeReport {
     pub unmatched: u64,
 }
 
-/// A running probe.
+/// A running probe; dropped without [`Probe::finish`] (a run that failed to
+/// start), it stops all the same.
 pub struct Probe {
     stop: Arc<AtomicBool>,
     answering: mpsc::Receiver<()>,
-    thread: std::thread::JoinHandle<Result<ProbeReport>>,
+    thread: Option<std::thread::JoinHandle<Result<ProbeReport>>>,
 }
 
 /// The `/tf` arrivals kept for matching echoes: 10 s at 100 Hz.
@@ -92,7 +93,7 @@ impl Probe {
                 rt.block_on(listen(env, robots, spacing_m, stopping, tx))
             })
             .context("starting the probe")?;
-        Ok(Self { stop, answering, thread })
+        Ok(Self { stop, answering, thread: Some(thread) })
     }
 
     /// Waits until every follower has answered its leader, up to `timeout`.
@@ -101,9 +102,19 @@ impl Probe {
     }
 
     /// Stops the probe and returns what it heard.
-    pub fn finish(self) -> Result<ProbeReport> {
+    pub fn finish(mut self) -> Result<ProbeReport> {
         self.stop.store(true, Ordering::SeqCst);
-        self.thread.join().map_err(|_| anyhow::anyhow!("the probe panicked"))?
+        let thread = self.thread.take().context("the probe was finished twice")?;
+        thread.join().map_err(|_| anyhow::anyhow!("the probe panicked"))?
+    }
+}
+
+impl Drop for Probe {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
     }
 }
 

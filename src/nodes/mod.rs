@@ -207,9 +207,13 @@ pub const REBUILD_AFTER_QUIET: Duration = Duration::from_secs(2);
 
 /// Notices that the network a node's DDS participant was built on changed
 /// (an interface gone, or back under another name or index, as a robot's
-/// Wi-Fi can) while the node hears nothing: RustDDS's sockets and multicast
-/// memberships stay on the interface they were made for, so such a node is
-/// deaf for good unless it builds its participant again.
+/// Wi-Fi can): RustDDS's sockets and multicast memberships stay on the
+/// interface they were made for, so such a node is deaf (or mute: a node
+/// beside it on the same host may still reach it, while nobody else hears
+/// its announcements) for good unless it builds its participant again. It
+/// rebuilds once the new network has held still for one check, if an
+/// interface it was built on is gone, or if it heard nothing for
+/// [`REBUILD_AFTER_QUIET`] after any other change.
 pub struct NetWatch {
     built_on: convoy_ros::NetworkSnapshot,
     /// A changed network seen at the last check: it must hold still for one
@@ -232,16 +236,20 @@ impl NetWatch {
     }
 
     /// Called now and then: the environment to rebuild the participant on,
-    /// when the interfaces changed and nothing was heard for
-    /// [`REBUILD_AFTER_QUIET`]; says what it found and does.
+    /// when the interfaces changed (see the type's notes); says what it
+    /// found and does.
     pub fn check(&mut self, env: &RosEnv) -> Option<RosEnv> {
         let quiet = self.last_heard.elapsed();
-        if quiet < REBUILD_AFTER_QUIET {
-            return None;
-        }
         let now = env.interfaces();
         if now == self.built_on {
             self.candidate = None;
+            return None;
+        }
+        // A co-located node (its own plant) that rebuilt first is heard
+        // again, but a participant whose interface is gone stays mute to the
+        // rest of the network: that alone is reason enough.
+        let lost = now.lost_from(&self.built_on);
+        if quiet < REBUILD_AFTER_QUIET && !lost {
             return None;
         }
         if !now.usable() {
@@ -259,11 +267,15 @@ impl NetWatch {
                     (Some(name), Some(a)) => format!(" on {name}, which now holds {a}"),
                     _ => String::new(),
                 };
+                let why = if quiet >= REBUILD_AFTER_QUIET {
+                    format!("nothing heard for {:.1} s", quiet.as_secs_f64())
+                } else {
+                    "its interface is gone".to_string()
+                };
                 tracing::warn!(
-                    "network changed (was {}, now {}) and nothing heard for {:.1} s; rebuilding the DDS participant{on}",
+                    "network changed (was {}, now {}) and {why}; rebuilding the DDS participant{on}",
                     self.built_on,
-                    now,
-                    quiet.as_secs_f64()
+                    now
                 );
                 Some(next)
             }
@@ -277,10 +289,7 @@ impl NetWatch {
     /// Says once that the network changed and the node waits for it.
     fn waiting(&mut self, now: &convoy_ros::NetworkSnapshot, why: &str) {
         if !self.said {
-            tracing::warn!(
-                "network changed (was {}, now {now}) and nothing heard; waiting for it to return{why}",
-                self.built_on
-            );
+            tracing::warn!("network changed (was {}, now {now}); waiting for it to return{why}", self.built_on);
             self.said = true;
         }
     }

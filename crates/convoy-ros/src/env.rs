@@ -190,6 +190,17 @@ impl NetworkSnapshot {
     pub fn usable(&self) -> bool {
         !self.0.is_empty() && self.0.iter().all(|i| i.3)
     }
+
+    /// Whether an interface of `before` is gone from these, or down: the
+    /// same name, index and address no longer up. A participant built on
+    /// `before` then has multicast memberships and sockets on an interface
+    /// that no longer exists, whatever it still hears (a node beside it on
+    /// the same host may still reach it).
+    pub fn lost_from(&self, before: &NetworkSnapshot) -> bool {
+        before.0.iter().any(|(name, index, addr, _)| {
+            !self.0.iter().any(|(n, i, a, up)| n == name && i == index && a == addr && *up)
+        })
+    }
 }
 
 impl std::fmt::Display for NetworkSnapshot {
@@ -224,6 +235,20 @@ fn interface_address(name: &str) -> Result<IpAddr> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_interface_back_under_another_index_is_lost_from_the_old_snapshot() {
+        let ip: IpAddr = "172.28.54.12".parse().expect("ip");
+        let before = NetworkSnapshot(vec![("eth0".into(), Some(68), ip, true)]);
+        let back = NetworkSnapshot(vec![("eth1".into(), Some(70), ip, true)]);
+        assert!(back.lost_from(&before));
+        assert!(NetworkSnapshot::default().lost_from(&before));
+        // Down is lost too; the same interface, or one more beside it, is not.
+        assert!(NetworkSnapshot(vec![("eth0".into(), Some(68), ip, false)]).lost_from(&before));
+        assert!(!before.lost_from(&before));
+        let more = NetworkSnapshot(vec![("eth0".into(), Some(68), ip, true), ("eth2".into(), Some(71), ip, true)]);
+        assert!(!more.lost_from(&before));
+    }
     use std::collections::HashMap;
 
     fn env(pairs: &[(&str, &str)]) -> Result<RosEnv> {
