@@ -79,7 +79,7 @@ impl Odometer {
 }
 
 impl Probe {
-    /// Starts the probe of an `robots`-robot convoy `spacing_m` apart on
+    /// Starts the probe of a convoy of `robots` robots `spacing_m` apart on
     /// `domain`, confined to this host.
     pub fn start(domain: u16, robots: usize, spacing_m: f64) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
