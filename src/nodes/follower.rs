@@ -300,7 +300,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
 
     // The node and its DDS participant, built again (with the loop's state
-    // kept) when the network changed under it and it hears nothing.
+    // kept) when the network changed under it (see NetWatch).
     let (reason, cmd_pub, mut ros) = 'rebuild: loop {
         let mut ros = start_node_in(&env, &names::follower_node(i), node_options(&shared))?;
         if rebuilds > 0 {

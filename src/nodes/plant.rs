@@ -171,7 +171,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
 
     // The node and its DDS participant, built again (the robots' state
     // kept, and their steps going on) when the network changed under it
-    // and it hears no command.
+    // (see NetWatch).
     let (reason, mut ros) = 'rebuild: loop {
         let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
         let mut ros = start_node_in(&env, &node_name, options)?;

@@ -158,24 +158,7 @@ impl Pipeline {
         sample: RobotSample,
         on_set: &mut dyn FnMut(f64, &[RobotSample]),
     ) {
-        match &mut self.alignment {
-            Alignment::Stamp(clocks) => {
-                let Some(clock) = clocks.get_mut(robot) else { return };
-                clock.observe(stamp_nanos, received_nanos);
-                match drifted_apart(clocks, self.period_nanos) {
-                    None => self.odometry(robot, stamp_nanos, sample, on_set),
-                    Some(shift) => {
-                        let clocks = std::mem::take(clocks);
-                        self.onto_receivers_clock(clocks, shift);
-                        self.on_receivers_clock(robot, stamp_nanos, received_nanos, sample, on_set);
-                    }
-                }
-            }
-            Alignment::Receive(clocks) => {
-                let Some(clock) = clocks.get_mut(robot) else { return };
-                clock.observe(stamp_nanos, received_nanos);
-                self.on_receivers_clock(robot, stamp_nanos, received_nanos, sample, on_set);
-            }
+        let clocks = match &mut self.alignment {
             Alignment::Undecided(held, count) => {
                 held.push(Held::Odometry(robot, stamp_nanos, received_nanos, sample));
                 if let Some(c) = count.get_mut(robot) {
@@ -184,8 +167,22 @@ impl Pipeline {
                 if count.iter().all(|&c| c >= DECIDE_AFTER) || held.len() >= 100 * DECIDE_AFTER * self.n {
                     self.flush_dyn(on_set);
                 }
+                return;
+            }
+            Alignment::Stamp(clocks) | Alignment::Receive(clocks) => clocks,
+        };
+        let Some(clock) = clocks.get_mut(robot) else { return };
+        clock.observe(stamp_nanos, received_nanos);
+        if let Alignment::Stamp(clocks) = &mut self.alignment {
+            match drifted_apart(clocks, self.period_nanos) {
+                None => return self.odometry(robot, stamp_nanos, sample, on_set),
+                Some(shift) => {
+                    let clocks = std::mem::take(clocks);
+                    self.onto_receivers_clock(clocks, shift);
+                }
             }
         }
+        self.on_receivers_clock(robot, stamp_nanos, received_nanos, sample, on_set);
     }
 
     /// Takes a sample whose source's clock has observed it: predicted to the
