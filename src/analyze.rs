@@ -117,6 +117,9 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         pipeline.sets(),
         cfg.robots()
     );
+    if let Some(moved) = pipeline.moved_onto_receivers_clock().filter(|_| !args.quiet) {
+        eprintln!("convoy analyze: {}", crate::launch::monitor::moved_line(&moved, "the bag's log"));
+    }
     let result = pipeline.finish();
     let file =
         crate::sim_cmd::metrics_file(&cfg, &source, result.span_secs, result.sets, result.followers, result.gaps);

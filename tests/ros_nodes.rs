@@ -277,6 +277,8 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
     let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
     assert!(status.success(), "{}", launch.log_text());
     assert!(launch.log_text().contains("emulating the launch file's network"), "{}", launch.log_text());
+    // One plant stamps every robot on one clock: grouping by stamp must hold for the whole run.
+    assert!(!launch.log_text().contains("clocks disagree"), "{}", launch.log_text());
     let sim = ros.path("sim");
     let out =
         common::convoy(ros.dir.path(), &["sim", cfg, "--duration", "30", "-q", "--out", sim.to_str().expect("utf8")]);

@@ -6,7 +6,7 @@
 //! asks for `respawn: true`.
 
 mod console;
-mod monitor;
+pub(crate) mod monitor;
 
 use crate::nodes::{shutdown_signal, PARENT_PID_ENV};
 use anyhow::{Context as _, Result};
@@ -260,11 +260,14 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         tokio::select! {
             why = &mut shutdown => break why?.to_string(),
             () = &mut deadline => break format!("{} s elapsed", cfg.duration_secs),
-            Some((i, msg)) = odoms.next() => if let Ok((odom, _)) = msg {
-                monitor.take(i, &odom)?;
+            Some((i, msg)) = odoms.next() => if let Ok((odom, info)) = msg {
+                monitor.take(i, &odom, &info)?;
+                if let Some(news) = monitor.news() {
+                    console.line("monitor", &news, false);
+                }
             },
-            Some((i, msg)) = cmds.next() => if let Ok((twist, _)) = msg {
-                monitor.command(i, &twist);
+            Some((i, msg)) = cmds.next() => if let Ok((twist, info)) = msg {
+                monitor.command(i, &twist, &info);
             },
             _ = status_tick.tick() => if !args.quiet {
                 console.status(monitor::status_line(monitor.latest.as_ref()));

@@ -11,7 +11,7 @@ use convoy_config::LaunchConfig;
 use convoy_core::{metrics_config, Pipeline, PipelineResult, RobotSample};
 use convoy_ros::msg::{Odometry, Twist};
 use convoy_ros::names;
-use ros2_client::{NodeOptions, Subscription};
+use ros2_client::{MessageInfo, NodeOptions, Subscription};
 use std::io::Write;
 
 /// The monitor's state.
@@ -23,10 +23,11 @@ pub struct Monitor {
     pipeline: Pipeline,
     odom_topics: Vec<String>,
     cmd_topics: Vec<String>,
-    epoch: std::time::Instant,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     /// The last complete sample: time since the first, and r − d per follower.
     pub latest: Option<(f64, Vec<f64>)>,
+    /// Whether the move onto the monitor's clock was said.
+    said_moved: bool,
 }
 
 impl Monitor {
@@ -59,19 +60,25 @@ impl Monitor {
             pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
             odom_topics: (0..n).map(names::odom_topic).collect(),
             cmd_topics: (0..n).map(names::cmd_vel_topic).collect(),
-            epoch: std::time::Instant::now(),
             csv,
             latest: None,
+            said_moved: false,
         })
     }
 
-    fn received_nanos(&self) -> i64 {
-        self.epoch.elapsed().as_nanos() as i64
+    /// When a sample arrived: the time RustDDS received it (wall clock), so
+    /// that a monitor falling behind its queue does not look like clocks
+    /// that disagree; now, if DDS gave none.
+    fn received_nanos(info: &MessageInfo) -> i64 {
+        info.received_timestamp().map_or_else(
+            || std::time::SystemTime::UNIX_EPOCH.elapsed().map_or(0, |d| d.as_nanos() as i64),
+            |t| t.to_nanos(),
+        )
     }
 
     /// Takes robot `i`'s odometry; emits every sample set that is complete.
-    pub fn take(&mut self, i: usize, odom: &Odometry) -> Result<()> {
-        let at = self.received_nanos();
+    pub fn take(&mut self, i: usize, odom: &Odometry, info: &MessageInfo) -> Result<()> {
+        let at = Self::received_nanos(info);
         self.pipeline.heard(&self.odom_topics[i], at);
         let Ok(state) = odom.to_state() else { return Ok(()) };
         let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
@@ -94,9 +101,17 @@ impl Monitor {
         Ok(written?)
     }
 
+    /// What the monitor has to say, once: that it moved from grouping by
+    /// stamp onto its own clock (the robots' clocks drifted apart).
+    pub fn news(&mut self) -> Option<String> {
+        let moved = self.pipeline.moved_onto_receivers_clock().filter(|_| !self.said_moved)?;
+        self.said_moved = true;
+        Some(moved_line(&moved, "the monitor's"))
+    }
+
     /// Takes a command sent to robot `i` (for the saturation count).
-    pub fn command(&mut self, i: usize, twist: &Twist) {
-        let at = self.received_nanos();
+    pub fn command(&mut self, i: usize, twist: &Twist, info: &MessageInfo) {
+        let at = Self::received_nanos(info);
         self.pipeline.heard(&self.cmd_topics[i], at);
         if let Ok(c) = twist.to_command() {
             self.pipeline.command(i, c);
@@ -113,6 +128,16 @@ impl Monitor {
         }
         Ok(self.pipeline.finish())
     }
+}
+
+/// What a pipeline's move onto `whose` clock means, in one line.
+pub fn moved_line(moved: &convoy_core::Moved, whose: &str) -> String {
+    format!(
+        "the robots' clocks disagree by {:.2} ms at t = {:.1} s: sample sets are grouped on {whose} clock from here \
+         (each robot's offset estimated), no longer by stamp",
+        moved.spread_secs * 1e3,
+        moved.at_secs
+    )
 }
 
 /// The status line: time and each follower's spacing error.

@@ -166,6 +166,12 @@ impl ClockOffset {
         }
     }
 
+    /// The minimum `received − stamp` of each of the last complete windows,
+    /// oldest first, nanoseconds (what the estimate's line goes through).
+    pub fn window_minima_nanos(&self) -> impl DoubleEndedIterator<Item = i64> + '_ {
+        self.minima.iter().map(|m| m.d_nanos)
+    }
+
     /// The estimate at the last sample's arrival, nanoseconds.
     pub fn estimate_nanos(&self) -> Option<i64> {
         self.estimate_at(self.last_received)

@@ -68,7 +68,7 @@ pub use metrics::{
 };
 pub use network::{Burst, ClockParams, Inbound, Jitter, Link, LinkKind, LinkParams, NetworkParams};
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
-pub use pipeline::{Pipeline, PipelineResult};
+pub use pipeline::{Moved, Pipeline, PipelineResult};
 pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
 pub use sim::{initial_line, metrics_config, ConvoySpec, SimOptions, Simulation};
 pub use trajectory::{Segment, Trajectory};

@@ -94,6 +94,16 @@ pub struct Pipeline {
     dropped: u64,
     alignment: Alignment,
     period_nanos: i64,
+    moved: Option<Moved>,
+}
+
+/// When a pipeline that grouped by stamp moved onto the receiver's clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moved {
+    /// The sets' time then, seconds.
+    pub at_secs: f64,
+    /// How far apart the robots' clock estimates were, seconds.
+    pub spread_secs: f64,
 }
 
 impl Pipeline {
@@ -123,6 +133,7 @@ impl Pipeline {
             dropped: 0,
             alignment: Alignment::Undecided(Vec::new(), vec![0; n]),
             period_nanos: ((1e9 / rate_hz).round() as i64).max(1),
+            moved: None,
         }
     }
 
@@ -134,6 +145,12 @@ impl Pipeline {
             Alignment::Stamp(_) => Some(false),
             Alignment::Receive(_) => Some(true),
         }
+    }
+
+    /// When and why the pipeline moved from grouping by stamp onto the
+    /// receiver's clock, if it did.
+    pub fn moved_onto_receivers_clock(&self) -> Option<Moved> {
+        self.moved
     }
 
     /// Takes robot `robot`'s state stamped `stamp_nanos` (its plant's clock)
@@ -176,8 +193,9 @@ impl Pipeline {
         if let Alignment::Stamp(clocks) = &mut self.alignment {
             match drifted_apart(clocks, self.period_nanos) {
                 None => return self.odometry(robot, stamp_nanos, sample, on_set),
-                Some(shift) => {
+                Some((shift, spread_nanos)) => {
                     let clocks = std::mem::take(clocks);
+                    self.moved = Some(Moved { at_secs: self.last_t_secs, spread_secs: spread_nanos as f64 * 1e-9 });
                     self.onto_receivers_clock(clocks, shift);
                 }
             }
@@ -372,18 +390,25 @@ impl Pipeline {
 }
 
 /// Whether the clocks of robots grouped by stamp now disagree by more than
-/// [`SAME_CLOCK_SECS`] (judged on estimates that two windows confirmed);
-/// if so, the first such robot's offset in whole `period_nanos`: what moves
-/// its stamps onto the receiver's clock.
-fn drifted_apart(clocks: &[ClockOffset], period_nanos: i64) -> Option<i64> {
-    let settled: Vec<i64> = clocks
-        .iter()
-        .filter(|c| c.status() == crate::clock_offset::OffsetStatus::Reliable)
-        .filter_map(ClockOffset::estimate_nanos)
-        .collect();
-    let (hi, lo) = (settled.iter().max()?, settled.iter().min()?);
-    ((hi - lo) as f64 >= SAME_CLOCK_SECS * 1e9)
-        .then(|| (settled[0] as f64 / period_nanos as f64).round() as i64 * period_nanos)
+/// [`SAME_CLOCK_SECS`]: in each of the last two complete windows, the
+/// robots' minima of `received − stamp` spread that far (minima, not the
+/// extrapolated estimates, and twice, since a receiver that fell behind for
+/// a while delays samples, but only while it lasts, and drift goes on).
+/// If so, the first such robot's offset in whole `period_nanos` (what moves
+/// its stamps onto the receiver's clock) and the spread, nanoseconds.
+fn drifted_apart(clocks: &[ClockOffset], period_nanos: i64) -> Option<(i64, i64)> {
+    let settled: Vec<&ClockOffset> =
+        clocks.iter().filter(|c| c.status() == crate::clock_offset::OffsetStatus::Reliable).collect();
+    let spread = |back: usize| {
+        let minima: Vec<i64> = settled.iter().filter_map(|c| c.window_minima_nanos().rev().nth(back)).collect();
+        (minima.len() >= 2).then(|| minima.iter().max().copied().unwrap_or(0) - minima.iter().min().copied().unwrap_or(0))
+    };
+    let (now, before) = (spread(0)?, spread(1)?);
+    let apart = |s: i64| (s as f64) >= SAME_CLOCK_SECS * 1e9;
+    (apart(now) && apart(before)).then(|| {
+        let first = settled[0].estimate_nanos().unwrap_or(0);
+        ((first as f64 / period_nanos as f64).round() as i64 * period_nanos, now)
+    })
 }
 
 /// The robot a topic such as `/robot3/odom` belongs to.
@@ -471,9 +496,10 @@ mod tests {
 
     /// Two plants whose clocks agree at the start and drift apart by 500 ppm
     /// (robot 1's runs slow; each stamps on its own clock's grid): grouped by
-    /// stamp at first, then on the receiver's clock once they disagree by
-    /// 1 ms, so the spacing error stays at that, where pairing stamps alone
-    /// would make it 15 mm by the end.
+    /// stamp at first, then on the receiver's clock once they have disagreed
+    /// by 1 ms in two windows running (4 s in: 2 mm at 1 m/s), so the spacing
+    /// error stays at that, where pairing stamps alone would make it 15 mm
+    /// by the end.
     #[test]
     fn plants_that_drift_apart_are_moved_onto_the_receivers_clock() {
         let mut p = Pipeline::new(config(2), vec![Limits::UNLIMITED; 2], 100.0, 10);
@@ -498,7 +524,29 @@ mod tests {
         assert!(sets >= 2990, "{sets}");
         // The sets' times run on across the switch, one period apart.
         assert!((last - 29.99).abs() < 0.02, "{last}");
-        assert!(r.followers[0].spacing_error_max_m < 1.6e-3, "{:?}", r.followers[0]);
+        assert!(r.followers[0].spacing_error_max_m < 2.1e-3, "{:?}", r.followers[0]);
+    }
+
+    /// One plant, and a receiver that falls behind on robot 1's topic for
+    /// 1.5 s (every sample of it 3 ms late, a backlog, a whole window's
+    /// minimum among them): that is not clocks drifting apart, and the sets
+    /// stay grouped by stamp, exact.
+    #[test]
+    fn a_receiver_that_falls_behind_for_a_while_keeps_grouping_by_stamp() {
+        let mut p = Pipeline::new(config(2), vec![Limits::UNLIMITED; 2], 100.0, 10);
+        let ms = 1_000_000i64;
+        let mut sets = 0;
+        for k in 0..3000i64 {
+            let t = k * 10 * ms;
+            let late = if (10_000..11_500).contains(&(k * 10)) { 3 * ms } else { 0 };
+            p.odometry_received(0, t, t + ms / 10, at(t as f64 * 1e-9, 0.0), |_, _| sets += 1);
+            p.odometry_received(1, t, t + ms / 10 + late, at(t as f64 * 1e-9 - 1.0, 0.0), |_, _| sets += 1);
+        }
+        let r = p.finish();
+        assert_eq!(p.aligns_on_receive(), Some(false));
+        assert_eq!(p.moved_onto_receivers_clock(), None);
+        assert!(sets >= 2990, "{sets}");
+        assert!(r.followers[0].spacing_error_max_m < 1e-12, "{:?}", r.followers[0]);
     }
 
     #[test]
