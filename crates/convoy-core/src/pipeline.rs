@@ -401,7 +401,8 @@ fn drifted_apart(clocks: &[ClockOffset], period_nanos: i64) -> Option<(i64, i64)
         clocks.iter().filter(|c| c.status() == crate::clock_offset::OffsetStatus::Reliable).collect();
     let spread = |back: usize| {
         let minima: Vec<i64> = settled.iter().filter_map(|c| c.window_minima_nanos().rev().nth(back)).collect();
-        (minima.len() >= 2).then(|| minima.iter().max().copied().unwrap_or(0) - minima.iter().min().copied().unwrap_or(0))
+        (minima.len() >= 2)
+            .then(|| minima.iter().max().copied().unwrap_or(0) - minima.iter().min().copied().unwrap_or(0))
     };
     let (now, before) = (spread(0)?, spread(1)?);
     let apart = |s: i64| (s as f64) >= SAME_CLOCK_SECS * 1e9;
