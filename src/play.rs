@@ -30,6 +30,9 @@ pub struct PlayArgs {
     /// (time for subscribers to be discovered).
     #[arg(long, short, default_value_t = 0.0)]
     pub delay: f64,
+    /// Play only these topics (as `ros2 bag play --topics`); every topic of the bag if none.
+    #[arg(long, num_args = 1..)]
+    pub topics: Vec<String>,
 }
 
 enum Pub {
@@ -70,10 +73,17 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         args.delay
     );
     let bag = Bag::open(&args.bag)?;
-    let messages = bag.read_messages(|_, _| {})?;
+    let in_bag: Vec<&str> =
+        bag.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
+    if let Some(t) = args.topics.iter().find(|t| !in_bag.contains(&t.as_str())) {
+        anyhow::bail!("--topics {t}: {} has no such topic (it has {})", bag.dir().display(), in_bag.join(", "));
+    }
+    let wanted = |name: &str| args.topics.is_empty() || args.topics.iter().any(|t| t == name);
+    let mut messages = bag.read_messages(|_, _| {})?;
+    messages.retain(|m| wanted(&m.topic.name));
     let mut ros = start_node("convoy_play", NodeOptions::new().start_parameter_services(false))?;
     let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
-    for t in &bag.metadata().topics_with_message_count {
+    for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&t.topic_metadata.name)) {
         let m = &t.topic_metadata;
         let kind = Recordable::from_type_name(&m.type_name).with_context(|| {
             format!("{}: topic {} has type {}, which convoy cannot play", bag.dir().display(), m.name, m.type_name)
