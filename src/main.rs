@@ -7,6 +7,7 @@ mod analyze;
 mod bag_cmd;
 mod bag_topics;
 mod bench;
+mod keystore_cmd;
 mod launch;
 mod nodes;
 mod play;
@@ -51,6 +52,9 @@ enum Command {
     Bag(bag_cmd::BagCommand),
     /// Benchmark the distributed convoy against an rclpy follower: latency, CPU, memory, start-up.
     Bench(bench::BenchArgs),
+    /// Make or check an SROS2 keystore for a secured convoy (ROS_SECURITY_*).
+    #[command(subcommand)]
+    Keystore(keystore_cmd::KeystoreCommand),
     /// Validate launch files and print what they describe.
     Check {
         /// Launch files (launch_configs/*.yaml).
@@ -74,6 +78,7 @@ fn main() -> ExitCode {
         Command::Check { configs } => sim_cmd::check(&configs),
         Command::Bench(args) => bench::run(&args),
         Command::Bag(command) => bag_cmd::run(&command),
+        Command::Keystore(command) => keystore_cmd::run(&command),
         Command::Analyze(args) => analyze::run(&args),
         Command::Record(args) => ros_node_local(&ros_args, record::run(args)),
         Command::Play(args) => ros_node(&ros_args, play::run(args)),

@@ -84,7 +84,12 @@ impl Probe {
     pub fn start(domain: u16, robots: usize, spacing_m: f64) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, answering) = mpsc::channel();
-        let env = RosEnv { domain_id: domain, range: DiscoveryRange::Localhost, address: None };
+        let env = RosEnv {
+            domain_id: domain,
+            range: DiscoveryRange::Localhost,
+            address: None,
+            security: convoy_ros::security::SecurityEnv::OFF,
+        };
         let stopping = stop.clone();
         let thread = std::thread::Builder::new()
             .name("bench-probe".into())

@@ -137,7 +137,21 @@ impl Ros {
         cmd.env("ROS_DOMAIN_ID", self.domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("ROS_LOCALHOST_ONLY")
-            .env_remove("CONVOY_NETWORK_ADDRESS");
+            .env_remove("CONVOY_NETWORK_ADDRESS")
+            .env_remove("ROS_SECURITY_ENABLE")
+            .env_remove("ROS_SECURITY_STRATEGY")
+            .env_remove("ROS_SECURITY_KEYSTORE")
+            .env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE");
+    }
+
+    /// Runs `convoy ARGS` to its end in this test's directory and domain,
+    /// with extra environment variables; returns its output.
+    pub fn run(&self, args: &[&str], vars: &[(String, String)]) -> Output {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_convoy"));
+        cmd.args(args).current_dir(self.dir.path()).stdin(Stdio::null());
+        self.env(&mut cmd);
+        cmd.envs(vars.iter().map(|(k, v)| (k, v)));
+        cmd.output().expect("convoy runs")
     }
 
     /// A path in this test's directory.

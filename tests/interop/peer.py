@@ -439,6 +439,28 @@ def count_sub(node, a):
     print(json.dumps({"ok": True, "values": got}))
 
 
+def intrude(node, a):
+    """Publishes Twist(v = 0, omega = --omega) on /robot{--robot}/cmd_vel at --rate for
+    --secs, without waiting for anyone, and counts the odometry of that robot it
+    receives: against a secured convoy it should drive nothing and read nothing."""
+    pub = node.create_publisher(Twist, f"/robot{a.robot}/cmd_vel", QOS)
+    odom = []
+    node.create_subscription(Odometry, f"/robot{a.robot}/odom", odom.append, QOS)
+    msg = Twist()
+    msg.angular.z = a.omega
+    k = 0
+    period = 1.0 / a.rate
+    end = time.monotonic() + a.secs
+    next_at = time.monotonic()
+    while time.monotonic() < end:
+        pub.publish(msg)
+        k += 1
+        next_at += period
+        rclpy.spin_once(node, timeout_sec=max(0.0, next_at - time.monotonic()))
+    print(json.dumps({"ok": True, "published": k, "odom_received": len(odom),
+                      "cmd_vel_subscribers": pub.get_subscription_count()}))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -490,13 +512,19 @@ def main():
     p.add_argument("--topic", required=True)
     p.add_argument("--expect", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
+    p = sub.add_parser("intrude")
+    p.add_argument("--robot", type=int, required=True)
+    p.add_argument("--omega", type=float, default=2.0)
+    p.add_argument("--rate", type=float, default=300.0)
+    p.add_argument("--secs", type=float, required=True)
     a = ap.parse_args()
     rclpy.init()
     node = Node(f"peer_{a.cmd.replace('-', '_')}")
     try:
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
          "nan-cmd": nan_cmd, "clock": clock, "record": record,
-         "diagnostics": diagnostics, "reset": reset, "count-pub": count_pub, "count-sub": count_sub}[a.cmd](node, a)
+         "diagnostics": diagnostics, "reset": reset, "count-pub": count_pub, "count-sub": count_sub,
+         "intrude": intrude}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

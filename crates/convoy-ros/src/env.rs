@@ -16,9 +16,11 @@
 //! ros2-client's `Context::new()` always joins domain 0, so the context is
 //! built from a RustDDS participant made here.
 
+use crate::security::{Secured, SecurityEnv};
 use crate::{Result, RosError};
 use ros2_client::Context;
 use rustdds::DomainParticipantBuilder;
+use rustdds::DomainParticipantSecurityConfigFiles;
 use std::net::{IpAddr, Ipv4Addr};
 
 /// How far discovery reaches.
@@ -43,6 +45,8 @@ pub struct RosEnv {
     pub range: DiscoveryRange,
     /// The one address to use, if given.
     pub address: Option<IpAddr>,
+    /// The `ROS_SECURITY_*` variables.
+    pub security: SecurityEnv,
 }
 
 /// The largest domain id that maps to valid UDP ports on Linux.
@@ -106,7 +110,8 @@ impl RosEnv {
             (None, Some(name)) => Some(interface_address(&name)?),
             (None, None) => None,
         };
-        Ok(Self { domain_id, range, address })
+        let security = SecurityEnv::from_lookup(&lookup)?;
+        Ok(Self { domain_id, range, address, security })
     }
 
     /// The addresses DDS is confined to, or `None` for every interface.
@@ -119,18 +124,32 @@ impl RosEnv {
         }
     }
 
-    /// A ros2-client context on this domain, confined as the variables say.
-    pub fn context(&self) -> Result<Context> {
+    /// A ros2-client context on this domain for the node `node_name`,
+    /// confined as the variables say, secured with the node's enclave when
+    /// `ROS_SECURITY_ENABLE=true` (see [`SecurityEnv::decide`]); and how it
+    /// was secured.
+    pub fn context(&self, node_name: &str) -> Result<(Context, Secured)> {
         let mut builder = DomainParticipantBuilder::new(self.domain_id);
         if let Some(addrs) = self.only_networks() {
             builder = builder.with_only_networks(addrs);
         }
-        let participant = builder.build().map_err(|e| RosError::Create {
-            what: format!("DDS participant on domain {}", self.domain_id),
-            reason: format!("{e:?}"),
+        let secured = self.security.decide(node_name)?;
+        if let Secured::Enclave { dir, .. } = &secured {
+            builder = builder
+                .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(dir, String::new()));
+        }
+        let participant = builder.build().map_err(|e| match &secured {
+            Secured::Enclave { name, dir } => {
+                RosError::Security(format!("DDS Security refused the enclave {name} ({}): {e:?}", dir.display()))
+            }
+            _ => RosError::Create {
+                what: format!("DDS participant on domain {}", self.domain_id),
+                reason: format!("{e:?}"),
+            },
         })?;
-        Context::from_domain_participant(participant)
-            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
+        let context = Context::from_domain_participant(participant)
+            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })?;
+        Ok((context, secured))
     }
 }
 

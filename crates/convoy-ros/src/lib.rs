@@ -28,6 +28,7 @@ pub mod msg;
 pub mod names;
 pub mod params;
 pub mod qos;
+pub mod security;
 
 use thiserror::Error;
 
@@ -62,6 +63,9 @@ pub enum RosError {
         /// Its value.
         value: f64,
     },
+    /// DDS Security refused, or its files are missing (the message names them).
+    #[error("security: {0}")]
+    Security(String),
     /// A command-line ROS argument is malformed or unknown.
     #[error("--ros-args: {0}")]
     RosArgs(String),

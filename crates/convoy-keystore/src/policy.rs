@@ -1,0 +1,166 @@
+//! Who may publish and subscribe to what: least-privilege grants for every
+//! enclave of a convoy of `robots` robots, in DDS topic names (`rt/…` for
+//! topics, `rq/…Request` and `rr/…Reply` for services).
+//!
+//! | enclave | publishes | subscribes to |
+//! | --- | --- | --- |
+//! | `/convoy/plant` (every robot) | `/robotI/odom`, `/tf`, `/clock`, `/diagnostics`, `/reset`'s replies | `/robotI/cmd_vel`, `/reset`'s requests |
+//! | `/convoy/plant_I` (robot I alone) | as the plant, for robot I only | as the plant, for robot I only |
+//! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
+//! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom` |
+//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel` |
+//! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` |
+//! | `/convoy/convoy_play` | what it replays: the recorder's topics | nothing of the convoy's |
+//! | `/convoy/convoy_bench_probe` | nothing of the convoy's | `/tf` and every `/robotI/cmd_vel_stamped` |
+//!
+//! Every node also publishes and subscribes to the graph topic
+//! `ros_discovery_info`, publishes `/rosout` and `/parameter_events`, and
+//! subscribes to `/clock` (ros2-client's spinner reads it, for simulated
+//! time), as every ROS 2 node does; nodes that serve parameters (plant, leader,
+//! followers) answer their own parameter services, `rq/<node>/…` and
+//! `rr/<node>/…`, and nothing else's.
+
+use convoy_ros::names;
+
+/// What one enclave may do.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grant {
+    /// The enclave, `/convoy/follower_3`; the certificate's subject is `CN=` it.
+    pub enclave: String,
+    /// DDS topic names (or glob patterns) it may publish.
+    pub publish: Vec<String>,
+    /// DDS topic names (or glob patterns) it may subscribe to.
+    pub subscribe: Vec<String>,
+}
+
+/// The DDS topic of the ROS topic `/robot1/odom`: `rt/robot1/odom`.
+pub fn dds_topic(ros_topic: &str) -> String {
+    format!("rt/{}", ros_topic.trim_start_matches('/'))
+}
+
+/// The graph topic every node writes and reads.
+pub const GRAPH_TOPIC: &str = "ros_discovery_info";
+
+fn node(name: &str, serves_parameters: bool, publish: Vec<String>, subscribe: Vec<String>) -> Grant {
+    let mut grant = Grant {
+        enclave: convoy_ros::security::enclave_of(name),
+        publish: [GRAPH_TOPIC.to_string(), dds_topic("/rosout"), dds_topic("/parameter_events")]
+            .into_iter()
+            .chain(publish)
+            .collect(),
+        subscribe: [GRAPH_TOPIC.to_string(), dds_topic(names::CLOCK_TOPIC)].into_iter().chain(subscribe).collect(),
+    };
+    if serves_parameters {
+        grant.subscribe.push(format!("rq/{name}/*"));
+        grant.publish.push(format!("rr/{name}/*"));
+    }
+    grant
+}
+
+fn plant(name: &str, robots: &[usize]) -> Grant {
+    let mut publish: Vec<String> = robots.iter().map(|&i| dds_topic(&names::odom_topic(i))).collect();
+    publish.extend([names::TF_TOPIC, names::CLOCK_TOPIC, names::DIAGNOSTICS_TOPIC].map(dds_topic));
+    publish.push(format!("rr/{}Reply", names::RESET_SERVICE.trim_start_matches('/')));
+    let mut subscribe: Vec<String> = robots.iter().map(|&i| dds_topic(&names::cmd_vel_topic(i))).collect();
+    subscribe.push(format!("rq/{}Request", names::RESET_SERVICE.trim_start_matches('/')));
+    node(name, true, publish, subscribe)
+}
+
+/// Every topic a recording of the convoy takes (and a replay sends).
+fn recorded(robots: usize) -> Vec<String> {
+    let mut topics = Vec::new();
+    for i in 0..robots {
+        topics.push(dds_topic(&names::odom_topic(i)));
+        topics.push(dds_topic(&names::cmd_vel_topic(i)));
+        topics.push(dds_topic(&names::cmd_vel_stamped_topic(i)));
+    }
+    topics.extend([names::TF_TOPIC, names::CLOCK_TOPIC, names::DIAGNOSTICS_TOPIC].map(dds_topic));
+    topics
+}
+
+/// The grants of every enclave a convoy of `robots` robots (leader
+/// included) uses; see the module's table.
+pub fn grants(robots: usize) -> Vec<Grant> {
+    let all: Vec<usize> = (0..robots).collect();
+    let mut out = vec![plant(&names::plant_node(None), &all)];
+    out.extend(all.iter().map(|&i| plant(&names::plant_node(Some(&[i])), &[i])));
+    out.push(node(
+        names::LEADER_NODE,
+        true,
+        vec![dds_topic(&names::cmd_vel_topic(0))],
+        vec![dds_topic(&names::odom_topic(0))],
+    ));
+    for i in 1..robots {
+        out.push(node(
+            &names::follower_node(i),
+            true,
+            vec![
+                dds_topic(&names::cmd_vel_topic(i)),
+                dds_topic(&names::cmd_vel_stamped_topic(i)),
+                dds_topic(names::DIAGNOSTICS_TOPIC),
+            ],
+            vec![dds_topic(&names::odom_topic(i - 1)), dds_topic(&names::odom_topic(i))],
+        ));
+    }
+    let odom_and_cmd =
+        all.iter().flat_map(|&i| [dds_topic(&names::odom_topic(i)), dds_topic(&names::cmd_vel_topic(i))]).collect();
+    out.push(node(names::MONITOR_NODE, false, Vec::new(), odom_and_cmd));
+    out.push(node(RECORDER_NODE, false, Vec::new(), recorded(robots)));
+    out.push(node(PLAYER_NODE, false, recorded(robots), Vec::new()));
+    let mut probe = vec![dds_topic(names::TF_TOPIC)];
+    probe.extend((1..robots).map(|i| dds_topic(&names::cmd_vel_stamped_topic(i))));
+    out.push(node(PROBE_NODE, false, Vec::new(), probe));
+    out
+}
+
+/// The recorder's node name (`convoy record`).
+pub const RECORDER_NODE: &str = "convoy_record";
+/// The player's node name (`convoy play`).
+pub const PLAYER_NODE: &str = "convoy_play";
+/// The benchmark's probe node name (`convoy bench`).
+pub const PROBE_NODE: &str = "convoy_bench_probe";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grant<'a>(all: &'a [Grant], enclave: &str) -> &'a Grant {
+        all.iter().find(|g| g.enclave == enclave).unwrap_or_else(|| panic!("no {enclave}"))
+    }
+
+    #[test]
+    fn a_follower_commands_only_its_own_robot_and_reads_only_its_leader_and_itself() {
+        let all = grants(4);
+        let f3 = grant(&all, "/convoy/follower_3");
+        let cmd: Vec<&String> = f3.publish.iter().filter(|t| t.contains("cmd_vel")).collect();
+        assert_eq!(cmd, ["rt/robot3/cmd_vel", "rt/robot3/cmd_vel_stamped"]);
+        let odom: Vec<&String> = f3.subscribe.iter().filter(|t| t.contains("odom")).collect();
+        assert_eq!(odom, ["rt/robot2/odom", "rt/robot3/odom"]);
+        assert!(f3.subscribe.contains(&"rq/follower_3/*".to_string()));
+        assert!(!f3.publish.iter().chain(&f3.subscribe).any(|t| t.contains("follower_2")));
+    }
+
+    #[test]
+    fn the_plant_the_leader_and_the_readers_get_what_the_table_says() {
+        let all = grants(3);
+        assert_eq!(all.len(), 1 + 3 + 1 + 2 + 4);
+        let plant = grant(&all, "/convoy/plant");
+        for i in 0..3 {
+            assert!(plant.publish.contains(&format!("rt/robot{i}/odom")));
+            assert!(plant.subscribe.contains(&format!("rt/robot{i}/cmd_vel")));
+        }
+        assert!(!plant.publish.iter().any(|t| t.contains("cmd_vel")));
+        let p1 = grant(&all, "/convoy/plant_1");
+        assert!(p1.publish.contains(&"rt/robot1/odom".to_string()));
+        assert!(!p1.publish.contains(&"rt/robot0/odom".to_string()));
+        let leader = grant(&all, "/convoy/leader");
+        assert_eq!(
+            leader.publish.iter().filter(|t| t.starts_with("rt/robot")).collect::<Vec<_>>(),
+            ["rt/robot0/cmd_vel"]
+        );
+        for reader in ["/convoy/convoy_launch", "/convoy/convoy_record", "/convoy/convoy_bench_probe"] {
+            assert!(!grant(&all, reader).publish.iter().any(|t| t.starts_with("rt/robot")), "{reader}");
+        }
+        assert!(!grant(&all, "/convoy/convoy_play").subscribe.iter().any(|t| t.starts_with("rt/robot")));
+    }
+}

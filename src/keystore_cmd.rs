@@ -1,0 +1,68 @@
+//! `convoy keystore`: make and check SROS2 keystores for a convoy (the
+//! work is in `convoy-keystore`; this is its command line).
+
+use anyhow::{Context, Result};
+use clap::Subcommand;
+use convoy_config::LaunchConfig;
+use convoy_keystore::Plan;
+use std::path::PathBuf;
+
+/// `convoy keystore …`.
+#[derive(Debug, Subcommand)]
+pub enum KeystoreCommand {
+    /// Make an SROS2 keystore for the convoy a launch file describes: a CA, the governance, and one enclave per node with least-privilege permissions.
+    Create {
+        /// The keystore directory to make.
+        dir: PathBuf,
+        /// The launch file whose robots the enclaves are for.
+        #[arg(long)]
+        config: PathBuf,
+        /// The DDS domain the permissions allow [default: ROS_DOMAIN_ID, or 0].
+        #[arg(long)]
+        domain: Option<u16>,
+        /// How long the CA and identities are valid, days.
+        #[arg(long, default_value_t = 3650)]
+        valid_days: u32,
+    },
+    /// Validate a keystore: the CA, and every enclave's certificate, key and signed documents.
+    Check {
+        /// The keystore directory.
+        dir: PathBuf,
+    },
+}
+
+/// Runs `command`.
+pub fn run(command: &KeystoreCommand) -> Result<()> {
+    match command {
+        KeystoreCommand::Create { dir, config, domain, valid_days } => {
+            let cfg = LaunchConfig::load(config)?;
+            let domain_id = match domain {
+                Some(d) => *d,
+                None => convoy_ros::RosEnv::from_env()?.domain_id,
+            };
+            anyhow::ensure!(
+                domain_id <= convoy_ros::env::MAX_DOMAIN_ID,
+                "--domain {domain_id}: allowed 0 to {}",
+                convoy_ros::env::MAX_DOMAIN_ID
+            );
+            anyhow::ensure!(*valid_days >= 1, "--valid-days {valid_days}: allowed 1 or more");
+            let plan = Plan { robots: cfg.robots(), domain_id, valid_days: *valid_days };
+            let made =
+                convoy_keystore::create(dir, &plan).with_context(|| format!("creating keystore {}", dir.display()))?;
+            println!(
+                "convoy keystore: {} enclaves for {} robots on domain {domain_id} in {} (valid {valid_days} days); \
+                 use it with ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce ROS_SECURITY_KEYSTORE={}",
+                made.len(),
+                cfg.robots(),
+                dir.display(),
+                dir.display()
+            );
+            Ok(())
+        }
+        KeystoreCommand::Check { dir } => {
+            let enclaves = convoy_keystore::check(dir)?;
+            println!("convoy keystore: {} valid, {} enclaves: {}", dir.display(), enclaves.len(), enclaves.join(", "));
+            Ok(())
+        }
+    }
+}

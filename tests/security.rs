@@ -1,0 +1,333 @@
+//! SROS2 security end to end: a keystore made by `convoy keystore create`,
+//! a convoy launched, recorded and played under `ROS_SECURITY_STRATEGY=
+//! Enforce`, intruders that hold no credentials (an rclpy Kilted node and a
+//! convoy node) or the wrong ones (follower 3's enclave commanding robot 2),
+//! and credentials that must be refused. Each test has its own
+//! ROS_DOMAIN_ID, confined to loopback.
+
+mod common;
+
+use common::{launch_config, serial, Ros};
+use serde_json::Value;
+use std::path::Path;
+
+fn metrics(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json")).expect("json")
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))
+}
+
+/// The variables of a secured process using `keystore`.
+fn secured(keystore: &Path, strategy: &str) -> Vec<(String, String)> {
+    vec![
+        ("ROS_SECURITY_ENABLE".into(), "true".into()),
+        ("ROS_SECURITY_STRATEGY".into(), strategy.into()),
+        ("ROS_SECURITY_KEYSTORE".into(), keystore.to_str().expect("utf8").into()),
+    ]
+}
+
+fn keystore(ros: &Ros, cfg: &str) -> std::path::PathBuf {
+    let ks = ros.path("keystore");
+    let domain = ros.domain.to_string();
+    let out = common::convoy(
+        ros.dir.path(),
+        &["keystore", "create", ks.to_str().expect("utf8"), "--config", cfg, "--domain", &domain],
+    );
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let out = common::convoy(ros.dir.path(), &["keystore", "check", ks.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(common::stdout(&out).contains("/convoy/follower_5"), "{}", common::stdout(&out));
+    ks
+}
+
+/// Each follower's settled radius within 2 % of sqrt(c0² − i d²) and spacing
+/// RMS under 5 mm: Example 1 as an unsecured launch gives it (tests/ros_nodes.rs).
+fn settles_on_the_closed_form(what: &str, m: &Value) {
+    let fs = m["followers"].as_array().expect("followers");
+    assert_eq!(fs.len(), 5, "{m}");
+    for l in fs {
+        let robot = l["robot"].as_u64().expect("robot");
+        let closed = f(l, "closed_form_radius_m");
+        let radius = f(l, "steady_state_radius_m");
+        assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: {what} radius {radius} vs closed form {closed}");
+        assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: {what} spacing {}", l["spacing_error_rms_m"]);
+    }
+}
+
+/// One secured run of Example 1 (45 s) holds (a), (b) and (c):
+/// - (a) it settles on the closed-form radii, live and from its secured recording;
+/// - (b) an unsecured rclpy node and an unsecured `convoy play` publish
+///   /robot2/cmd_vel throughout the settled part (ω = 2 rad/s; a counter-
+///   clockwise convoy's commands) and robot 2 does not move off its circle,
+///   while neither of them, nor an unsecured `convoy record`, reads any odometry;
+/// - (c) `convoy play` holding follower 3's enclave is refused a writer on
+///   /robot2/cmd_vel, and says so.
+///
+/// Then the secured recording, played back secured at 3× into a secured
+/// recorder, arrives whole (99 % of every robot topic's messages or more).
+#[test]
+fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_drive_a_robot() {
+    let _serial = serial();
+    let ros = Ros::new(45);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let cfg = cfg.to_str().expect("utf8");
+    let ks = keystore(&ros, cfg);
+    let enforce = secured(&ks, "Enforce");
+
+    // The intruding convoy node's bag: the same convoy circling the other way.
+    let ccw = std::fs::read_to_string(cfg).expect("cfg").replace("omega_radps: -0.518534", "omega_radps: 0.518534");
+    assert!(ccw.contains("omega_radps: 0.518534"));
+    let ccw = ros.write("ccw.yaml", &ccw);
+    let ccw_bag = ros.path("ccw-bag");
+    let out = common::convoy(
+        ros.dir.path(),
+        &["sim", ccw.to_str().expect("utf8"), "--duration", "40", "-q", "--bag", ccw_bag.to_str().expect("utf8")],
+    );
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let ccw_bag = ccw_bag.to_str().expect("utf8");
+
+    let live = ros.path("live");
+    let bag = ros.path("secured-bag");
+    let mut launch = ros.convoy_with_env(
+        "launch",
+        &[
+            "launch",
+            cfg,
+            "--duration",
+            "45",
+            "--out",
+            live.to_str().expect("utf8"),
+            "--record",
+            bag.to_str().expect("utf8"),
+        ],
+        &enforce,
+    );
+    std::thread::sleep(std::time::Duration::from_secs(8));
+    let rclpy = ros.peer_start("kilted", &["intrude", "--robot", "2", "--secs", "30"]);
+    let player = ros.convoy("intruder-play", &["play", ccw_bag, "--topics", "/robot2/cmd_vel", "--loop"]);
+    let recorder_bag = ros.path("stranger-bag");
+    let recorder = ros.convoy(
+        "stranger-record",
+        &["record", "/robot1/odom", "/robot2/odom", "-o", recorder_bag.to_str().expect("utf8")],
+    );
+    let mut wrong = vec![("ROS_SECURITY_ENCLAVE_OVERRIDE".to_string(), "/convoy/follower_3".to_string())];
+    wrong.extend(enforce.iter().cloned());
+    let mut refused =
+        ros.convoy_with_env("wrong-enclave-play", &["play", ccw_bag, "--topics", "/robot2/cmd_vel"], &wrong);
+    let status = refused.wait_for(30.0).expect("the refused node ends");
+    assert!(!status.success(), "{}", refused.log_text());
+    let said = refused.log_text();
+    assert!(said.contains("rt/robot2/cmd_vel") && said.contains("not allowed by security"), "{said}");
+
+    let intruded = ros.peer_finish(rclpy, 60.0);
+    assert!(intruded["published"].as_u64().expect("published") > 3000, "{intruded}");
+    assert_eq!(intruded["odom_received"], 0, "{intruded}");
+    assert_eq!(intruded["cmd_vel_subscribers"], 0, "{intruded}");
+    let mut recorder = recorder;
+    let mut player = player;
+    assert!(recorder.interrupt(20.0).expect("the recorder stops").success(), "{}", recorder.log_text());
+    assert!(player.interrupt(20.0).is_some(), "{}", player.log_text());
+    let info = common::convoy(ros.dir.path(), &["bag", "info", recorder_bag.to_str().expect("utf8")]);
+    assert!(info.status.success(), "{}", common::stderr(&info));
+    let info = common::stdout(&info);
+    let count = info.lines().find_map(|l| l.strip_prefix("Messages:")).map(|n| n.trim().to_string());
+    assert_eq!(count.as_deref(), Some("0"), "the stranger recorded odometry: {info}");
+
+    let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
+    assert!(status.success(), "{}", launch.log_text());
+    assert!(launch.log_text().contains("DDS Security on: enclave /convoy/plant"), "{}", launch.log_text());
+    settles_on_the_closed_form("secured launch", &metrics(&live));
+    let report = ros.path("report");
+    let out = common::convoy(
+        ros.dir.path(),
+        &["analyze", bag.to_str().expect("utf8"), "--out", report.to_str().expect("utf8"), "-q"],
+    );
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    settles_on_the_closed_form("secured recording", &metrics(&report));
+
+    // The secured recording, played back secured at 3× into a secured recorder.
+    let replayed = ros.path("replayed-bag");
+    let topics: Vec<String> = (0..6).flat_map(|i| [format!("/robot{i}/odom"), format!("/robot{i}/cmd_vel")]).collect();
+    let mut args = vec!["record", "-o", replayed.to_str().expect("utf8"), "--config", cfg];
+    args.extend(topics.iter().map(String::as_str));
+    let mut rec = ros.convoy_with_env("record", &args, &enforce);
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let play = ros.run(&["play", bag.to_str().expect("utf8"), "--rate", "3", "--delay", "2"], &enforce);
+    assert!(play.status.success(), "{}", common::stderr(&play));
+    assert!(rec.interrupt(20.0).expect("stops").success(), "{}", rec.log_text());
+    let (recorded, replayed) = (counts(&ros, &bag), counts(&ros, &replayed));
+    for t in &topics {
+        let (a, b) = (recorded.get(t).copied().unwrap_or(0), replayed.get(t).copied().unwrap_or(0));
+        assert!(a > 3000 && b as f64 >= 0.99 * a as f64 && b <= a, "{t}: replayed {b} of {a}");
+    }
+}
+
+/// (d) Under Enforce a plant refuses to start, naming the file and what is
+/// wrong with it, when its permissions were altered after signing, its
+/// certificate expired, or its certificate comes from another CA; (e)
+/// Permissive with no keystore runs unsecured and says so.
+#[test]
+fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_warns() {
+    let _serial = serial();
+    let ros = Ros::new(46);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let cfg = cfg.to_str().expect("utf8");
+    let ks = keystore(&ros, cfg);
+    let plant = convoy_keystore_enclave(&ks, "plant");
+    let ca = convoy_keystore::pki::Ca {
+        cert: convoy_keystore::pki::read_cert(&ks.join("public/ca.cert.pem")).expect("ca"),
+        key: convoy_keystore::pki::read_key(&ks.join("private/ca.key.pem")).expect("key"),
+    };
+    let original: Vec<(String, Vec<u8>)> = ["permissions.p7s", "cert.pem", "key.pem"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read(plant.join(f)).expect("read")))
+        .collect();
+    let restore = || {
+        for (f, bytes) in &original {
+            std::fs::write(plant.join(f), bytes).expect("restore");
+        }
+    };
+    let write_identity = |cert: openssl::x509::X509, key: openssl::pkey::PKey<openssl::pkey::Private>| {
+        std::fs::write(plant.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
+        std::fs::write(plant.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+    };
+    let refused = |case: &str, file: &str, reason: &str| {
+        let out = ros.run(&["plant", "--config", cfg], &secured(&ks, "Enforce"));
+        let err = common::stderr(&out);
+        assert!(!out.status.success(), "{case}: the plant started: {err}");
+        assert!(err.contains(&format!("enclaves/convoy/plant/{file}")) && err.contains(reason), "{case}: {err}");
+    };
+
+    let p7s = std::fs::read_to_string(plant.join("permissions.p7s")).expect("read");
+    let altered = p7s.replace("<topic>rt/robot1/cmd_vel</topic>", "<topic>rt/robot*/cmd_vel</topic>");
+    assert_ne!(altered, p7s);
+    std::fs::write(plant.join("permissions.p7s"), altered).expect("w");
+    refused("permissions altered after signing", "permissions.p7s", "signature does not verify");
+    restore();
+
+    let past = convoy_keystore::pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
+    let (cert, key) = convoy_keystore::pki::issue(&ca, "/convoy/plant", past, 900).expect("issue");
+    write_identity(cert, key);
+    refused("an expired certificate", "cert.pem", "expired");
+    restore();
+
+    let other =
+        convoy_keystore::pki::new_ca("another CA", convoy_keystore::pki::Period::from_now_days(30)).expect("ca");
+    let (cert, key) =
+        convoy_keystore::pki::issue(&other, "/convoy/plant", convoy_keystore::pki::Period::from_now_days(30), 901)
+            .expect("issue");
+    write_identity(cert, key);
+    refused("a certificate from another CA", "cert.pem", "not issued by the identity CA");
+    restore();
+
+    // Enforce without the enclave's files at all.
+    let out = ros.run(&["plant", "--config", cfg], &secured(&ros.path("no-such-keystore"), "Enforce"));
+    assert!(!out.status.success());
+    assert!(common::stderr(&out).contains("no-such-keystore/enclaves/convoy/plant/"), "{}", common::stderr(&out));
+
+    // (e) Permissive, no keystore: runs, warns, and stops cleanly.
+    let vars = vec![("ROS_SECURITY_ENABLE".to_string(), "true".to_string())];
+    let mut p = ros.convoy_with_env("permissive-plant", &["plant", "--config", cfg], &vars);
+    assert!(common::log_contains(&p, "runs UNSECURED", 20.0), "{}", p.log_text());
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    assert!(p.interrupt(20.0).expect("stops").success(), "{}", p.log_text());
+    assert!(p.log_text().contains("ROS_SECURITY_KEYSTORE is not set"), "{}", p.log_text());
+}
+
+/// The same damage, given to RustDDS without convoy's own check first
+/// (`RosEnv::context` builds the participant directly): DDS Security itself
+/// refuses altered permissions and a certificate of another CA, so a node
+/// that skipped the check would still not join.
+///
+/// Upstream cause, pinned here: RustDDS 0.15.1 never checks a certificate's
+/// validity period (`security/certificate.rs` verifies signatures only), so
+/// an expired identity certificate is accepted, its own and, in the
+/// handshake, a peer's. What it does check is the permissions grant's
+/// validity, and `convoy keystore create` gives each grant its
+/// certificate's period: an expired identity of such a keystore comes with
+/// an expired grant, which RustDDS refuses (asserted). When this test's
+/// "accepted" assertion fails, upstream checks expiry itself.
+#[test]
+fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
+    let ros = Ros::new(47);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let ks = keystore(&ros, cfg.to_str().expect("utf8"));
+    let env = |keystore: &Path| convoy_ros::RosEnv {
+        domain_id: ros.domain,
+        range: convoy_ros::DiscoveryRange::Localhost,
+        address: None,
+        security: convoy_ros::security::SecurityEnv {
+            enabled: true,
+            strategy: convoy_ros::security::Strategy::Enforce,
+            keystore: Some(keystore.to_path_buf()),
+            enclave_override: None,
+        },
+    };
+    assert!(env(&ks).context("leader").is_ok(), "the intact enclave is accepted");
+    let ca = convoy_keystore::pki::Ca {
+        cert: convoy_keystore::pki::read_cert(&ks.join("public/ca.cert.pem")).expect("ca"),
+        key: convoy_keystore::pki::read_key(&ks.join("private/ca.key.pem")).expect("key"),
+    };
+    let enclave = convoy_keystore_enclave(&ks, "leader");
+    let keep: Vec<(&str, Vec<u8>)> = ["permissions.p7s", "cert.pem", "key.pem"]
+        .into_iter()
+        .map(|f| (f, std::fs::read(enclave.join(f)).expect("r")))
+        .collect();
+    let restore = || keep.iter().for_each(|(f, b)| std::fs::write(enclave.join(f), b).expect("w"));
+    let identity = |cert: openssl::x509::X509, key: openssl::pkey::PKey<openssl::pkey::Private>| {
+        std::fs::write(enclave.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
+        std::fs::write(enclave.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+    };
+    let refused = |case: &str| match env(&ks).context("leader") {
+        Ok(_) => panic!("{case}: RustDDS accepted it"),
+        Err(e) => eprintln!("{case}: {e}"),
+    };
+    let p7s = std::fs::read_to_string(enclave.join("permissions.p7s")).expect("read");
+    std::fs::write(enclave.join("permissions.p7s"), p7s.replace("rt/robot0/cmd_vel<", "rt/robot2/cmd_vel<"))
+        .expect("w");
+    refused("permissions altered after signing");
+    restore();
+    let past = convoy_keystore::pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
+    let (cert, key) = convoy_keystore::pki::issue(&ca, "/convoy/leader", past, 900).expect("issue");
+    identity(cert, key);
+    assert!(env(&ks).context("leader").is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
+    let grant = convoy_keystore::policy::grants(6).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
+    let expired = convoy_keystore::xml::Validity {
+        not_before: convoy_keystore::iso(past.not_before_unix),
+        not_after: convoy_keystore::iso(past.not_after_unix),
+    };
+    let signed = convoy_keystore::pki::sign(&ca, &convoy_keystore::xml::permissions(&grant, ros.domain, &expired))
+        .expect("signed");
+    std::fs::write(enclave.join("permissions.p7s"), signed).expect("w");
+    refused("an expired certificate whose grant expired with it (as convoy keystore create makes them)");
+    restore();
+    let other =
+        convoy_keystore::pki::new_ca("another CA", convoy_keystore::pki::Period::from_now_days(30)).expect("ca");
+    let (cert, key) =
+        convoy_keystore::pki::issue(&other, "/convoy/leader", convoy_keystore::pki::Period::from_now_days(30), 901)
+            .expect("issue");
+    identity(cert, key);
+    refused("a certificate from another CA");
+    restore();
+    assert!(env(&ks).context("leader").is_ok(), "restored");
+}
+
+/// Each topic's message count in `bag`, from `convoy bag info`.
+fn counts(ros: &Ros, bag: &Path) -> std::collections::BTreeMap<String, u64> {
+    let out = common::convoy(ros.dir.path(), &["bag", "info", bag.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    common::stdout(&out)
+        .lines()
+        .filter_map(|l| {
+            let topic = l.split("Topic: ").nth(1)?.split(' ').next()?.to_string();
+            let count = l.split("Count: ").nth(1)?.split(' ').next()?.parse().ok()?;
+            Some((topic, count))
+        })
+        .collect()
+}
+
+fn convoy_keystore_enclave(ks: &Path, node: &str) -> std::path::PathBuf {
+    ks.join("enclaves/convoy").join(node)
+}
