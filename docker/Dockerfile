@@ -31,10 +31,14 @@ COPY ${PREBUILT} /usr/local/bin/convoy
 
 # Build the workspace.
 FROM ${RUST_IMAGE} AS build
+# OpenSSL, for DDS Security (RustDDS) and convoy keystore.
+RUN apt-get update && apt-get install -y --no-install-recommends pkg-config libssl-dev \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin convoy
 
 # The runtime users get by default: the slim image and the built binary.
 FROM base AS runtime
+RUN apt-get update && apt-get install -y --no-install-recommends libssl3 && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/target/release/convoy /usr/local/bin/convoy

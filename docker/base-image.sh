@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the local base image the tests build convoy's images on, on machines
 # that cannot pull from a registry: a Debian bookworm root file system made by
-# debootstrap (minbase, plus the fault-injection tools nftables and iproute2),
+# debootstrap (minbase, plus the fault-injection tools nftables and iproute2,
+# and libssl3, which convoy links for DDS Security and its keystores),
 # imported as the image convoy-base:bookworm. Built once and cached by tag.
 #
 #   docker/base-image.sh [TAG]            # default convoy-base:bookworm
@@ -26,7 +27,7 @@ command -v debootstrap >/dev/null || { echo "base-image.sh: debootstrap is missi
 root="$(mktemp -d /tmp/convoy-rootfs.XXXXXX)"
 trap 'rm -rf "$root"' EXIT
 echo "base image $tag: debootstrap bookworm from $mirror"
-debootstrap --variant=minbase --include=nftables,iproute2,procps bookworm "$root" "$mirror" >/dev/null
+debootstrap --variant=minbase --include=nftables,iproute2,procps,libssl3 bookworm "$root" "$mirror" >/dev/null
 rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*
 tar -C "$root" -c . | docker import --change 'CMD ["/bin/bash"]' - "$tag" >/dev/null
 echo "base image $tag: built ($(docker image inspect "$tag" --format '{{.Size}}') bytes)"

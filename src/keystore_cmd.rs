@@ -23,6 +23,10 @@ pub enum KeystoreCommand {
         /// How long the CA and identities are valid, days.
         #[arg(long, default_value_t = 3650)]
         valid_days: u32,
+        /// Whether whole RTPS messages are signed, on top of every topic's encrypted submessages
+        /// (SROS2's default, sign; none saves CPU, see BENCHMARKS.md).
+        #[arg(long, value_parser = ["sign", "none"], default_value = "sign")]
+        rtps_protection: String,
     },
     /// Validate a keystore: the CA, and every enclave's certificate, key and signed documents.
     Check {
@@ -34,7 +38,7 @@ pub enum KeystoreCommand {
 /// Runs `command`.
 pub fn run(command: &KeystoreCommand) -> Result<()> {
     match command {
-        KeystoreCommand::Create { dir, config, domain, valid_days } => {
+        KeystoreCommand::Create { dir, config, domain, valid_days, rtps_protection } => {
             let cfg = LaunchConfig::load(config)?;
             let domain_id = match domain {
                 Some(d) => *d,
@@ -46,7 +50,8 @@ pub fn run(command: &KeystoreCommand) -> Result<()> {
                 convoy_ros::env::MAX_DOMAIN_ID
             );
             anyhow::ensure!(*valid_days >= 1, "--valid-days {valid_days}: allowed 1 or more");
-            let plan = Plan { robots: cfg.robots(), domain_id, valid_days: *valid_days };
+            let plan =
+                Plan { robots: cfg.robots(), domain_id, valid_days: *valid_days, rtps_sign: rtps_protection == "sign" };
             let made =
                 convoy_keystore::create(dir, &plan).with_context(|| format!("creating keystore {}", dir.display()))?;
             println!(

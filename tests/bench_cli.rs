@@ -1,20 +1,22 @@
-//! `convoy bench` works end to end: a short smoke run with a Rust and an
-//! rclpy follower. It checks that every figure is produced, not how fast.
+//! `convoy bench` works end to end: a short smoke run with a Rust follower,
+//! a Rust follower under DDS Security and an rclpy follower. It checks that
+//! every figure is produced, not how fast.
 
 mod common;
 
 use common::{root, serial, venv_python};
 
 #[test]
-fn a_short_benchmark_run_measures_both_followers() {
+fn a_short_benchmark_run_measures_every_follower() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("bench");
     let md = dir.path().join("BENCHMARKS.md");
     std::fs::write(&md, "# Benchmarks\n\nProse that the command keeps.\n").expect("write");
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_convoy"))
-        .args(["bench", "--sizes", "3", "--rates", "50", "--runs", "1", "--window-secs", "1.5", "--settle-secs", "0.5"])
+        .args(["bench", "--sizes", "3", "--rates", "50", "--runs", "1", "--window-secs", "1.5", "--settle-secs", "2"])
         .args(["--domain-base", "60", "--out", out.to_str().expect("utf8"), "--markdown", md.to_str().expect("utf8")])
+        .args(["--impls", "rust,rust-secured,rclpy"])
         .arg("--python")
         .arg(venv_python("kilted"))
         .arg("--rclpy-follower")
@@ -26,7 +28,8 @@ fn a_short_benchmark_run_measures_both_followers() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("benchmarks.json")).expect("json")).expect("valid");
     let summaries = json["summaries"].as_array().expect("summaries");
-    assert_eq!(summaries.len(), 2, "one Rust and one rclpy configuration");
+    assert_eq!(summaries.len(), 3, "Rust, Rust secured and rclpy");
+    assert_eq!(summaries[1]["imp"], "rust-secured", "{}", summaries[1]);
     for s in summaries {
         for key in [
             "latency_p50_ms",
@@ -51,8 +54,9 @@ fn a_short_benchmark_run_measures_both_followers() {
         assert_eq!(s["unclean_runs"], 0, "{s}");
     }
     assert!(json["runs"][0]["latency_samples"].as_u64().expect("samples") > 50);
-    assert_eq!(json["goals"].as_array().expect("goals").len(), 4);
+    assert_eq!(json["goals"].as_array().expect("goals").len(), 5);
     let text = std::fs::read_to_string(&md).expect("markdown");
     assert!(text.starts_with("# Benchmarks\n\nProse that the command keeps."));
     assert!(text.contains("<!-- convoy bench: begin -->") && text.contains("| 3 | 50 Hz | Rust |"), "{text}");
+    assert!(text.contains("| 3 | 50 Hz | Rust, DDS Security |") && text.contains("secured / unsecured"), "{text}");
 }

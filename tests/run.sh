@@ -37,6 +37,13 @@ if ! command -v debootstrap >/dev/null; then
     || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends debootstrap >/dev/null; }
 fi
 
+if ! pkg-config --exists openssl 2>/dev/null; then
+  step "OpenSSL headers and pkg-config, for DDS Security (RustDDS) and convoy keystore"
+  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >/dev/null \
+    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >/dev/null; }
+fi
+
 if [ ! -e /usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1 ]; then
   step "libfaketime, for the tests of clocks that disagree (tests/clocks.rs)"
   sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"

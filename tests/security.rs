@@ -164,6 +164,29 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     }
 }
 
+/// Without security: the same rclpy intruder is matched by the plant and
+/// reads robot 2's odometry (anyone can), and the plant warns once that
+/// /robot2/cmd_vel has a second writer, naming both nodes.
+#[test]
+fn without_security_the_plant_names_a_second_writer_on_a_robots_cmd_vel() {
+    let _serial = serial();
+    let ros = Ros::new(48);
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let mut launch = ros.convoy("launch", &["launch", cfg.to_str().expect("utf8"), "--duration", "20", "-q"]);
+    std::thread::sleep(std::time::Duration::from_secs(6));
+    let intruded = ros.peer("kilted", &["intrude", "--robot", "2", "--secs", "5"], 60.0);
+    assert!(intruded["odom_received"].as_u64().expect("count") > 100, "{intruded}");
+    // The plant and the launcher's monitor.
+    assert_eq!(intruded["cmd_vel_subscribers"], 2, "{intruded}");
+    let status = launch.wait_for(60.0).expect("the launcher ends");
+    assert!(status.success(), "{}", launch.log_text());
+    let log = launch.log_text();
+    let warnings: Vec<&str> = log.lines().filter(|l| l.contains("/robot2/cmd_vel has 2 writers")).collect();
+    assert_eq!(warnings.len(), 1, "{log}");
+    assert!(warnings[0].contains("/follower_2") && warnings[0].contains("/peer_intrude"), "{}", warnings[0]);
+    assert!(!log.contains("/robot1/cmd_vel has"), "{log}");
+}
+
 /// (d) Under Enforce a plant refuses to start, naming the file and what is
 /// wrong with it, when its permissions were altered after signing, its
 /// certificate expired, or its certificate comes from another CA; (e)
@@ -175,52 +198,22 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
     let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
     let cfg = cfg.to_str().expect("utf8");
     let ks = keystore(&ros, cfg);
-    let plant = convoy_keystore_enclave(&ks, "plant");
-    let ca = convoy_keystore::pki::Ca {
-        cert: convoy_keystore::pki::read_cert(&ks.join("public/ca.cert.pem")).expect("ca"),
-        key: convoy_keystore::pki::read_key(&ks.join("private/ca.key.pem")).expect("key"),
-    };
-    let original: Vec<(String, Vec<u8>)> = ["permissions.p7s", "cert.pem", "key.pem"]
-        .iter()
-        .map(|f| (f.to_string(), std::fs::read(plant.join(f)).expect("read")))
-        .collect();
-    let restore = || {
-        for (f, bytes) in &original {
-            std::fs::write(plant.join(f), bytes).expect("restore");
-        }
-    };
-    let write_identity = |cert: openssl::x509::X509, key: openssl::pkey::PKey<openssl::pkey::Private>| {
-        std::fs::write(plant.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
-        std::fs::write(plant.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
-    };
+    let plant = Tamper::new(&ks, "plant");
     let refused = |case: &str, file: &str, reason: &str| {
         let out = ros.run(&["plant", "--config", cfg], &secured(&ks, "Enforce"));
         let err = common::stderr(&out);
         assert!(!out.status.success(), "{case}: the plant started: {err}");
         assert!(err.contains(&format!("enclaves/convoy/plant/{file}")) && err.contains(reason), "{case}: {err}");
     };
-
-    let p7s = std::fs::read_to_string(plant.join("permissions.p7s")).expect("read");
-    let altered = p7s.replace("<topic>rt/robot1/cmd_vel</topic>", "<topic>rt/robot*/cmd_vel</topic>");
-    assert_ne!(altered, p7s);
-    std::fs::write(plant.join("permissions.p7s"), altered).expect("w");
+    plant.alter_permissions("<topic>rt/robot1/cmd_vel</topic>", "<topic>rt/robot*/cmd_vel</topic>");
     refused("permissions altered after signing", "permissions.p7s", "signature does not verify");
-    restore();
-
-    let past = convoy_keystore::pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
-    let (cert, key) = convoy_keystore::pki::issue(&ca, "/convoy/plant", past, 900).expect("issue");
-    write_identity(cert, key);
+    plant.restore();
+    plant.expired_identity();
     refused("an expired certificate", "cert.pem", "expired");
-    restore();
-
-    let other =
-        convoy_keystore::pki::new_ca("another CA", convoy_keystore::pki::Period::from_now_days(30)).expect("ca");
-    let (cert, key) =
-        convoy_keystore::pki::issue(&other, "/convoy/plant", convoy_keystore::pki::Period::from_now_days(30), 901)
-            .expect("issue");
-    write_identity(cert, key);
+    plant.restore();
+    plant.foreign_identity();
     refused("a certificate from another CA", "cert.pem", "not issued by the identity CA");
-    restore();
+    plant.restore();
 
     // Enforce without the enclave's files at all.
     let out = ros.run(&["plant", "--config", cfg], &secured(&ros.path("no-such-keystore"), "Enforce"));
@@ -266,51 +259,30 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
         },
     };
     assert!(env(&ks).context("leader").is_ok(), "the intact enclave is accepted");
-    let ca = convoy_keystore::pki::Ca {
-        cert: convoy_keystore::pki::read_cert(&ks.join("public/ca.cert.pem")).expect("ca"),
-        key: convoy_keystore::pki::read_key(&ks.join("private/ca.key.pem")).expect("key"),
-    };
-    let enclave = convoy_keystore_enclave(&ks, "leader");
-    let keep: Vec<(&str, Vec<u8>)> = ["permissions.p7s", "cert.pem", "key.pem"]
-        .into_iter()
-        .map(|f| (f, std::fs::read(enclave.join(f)).expect("r")))
-        .collect();
-    let restore = || keep.iter().for_each(|(f, b)| std::fs::write(enclave.join(f), b).expect("w"));
-    let identity = |cert: openssl::x509::X509, key: openssl::pkey::PKey<openssl::pkey::Private>| {
-        std::fs::write(enclave.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
-        std::fs::write(enclave.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
-    };
+    let leader = Tamper::new(&ks, "leader");
     let refused = |case: &str| match env(&ks).context("leader") {
         Ok(_) => panic!("{case}: RustDDS accepted it"),
         Err(e) => eprintln!("{case}: {e}"),
     };
-    let p7s = std::fs::read_to_string(enclave.join("permissions.p7s")).expect("read");
-    std::fs::write(enclave.join("permissions.p7s"), p7s.replace("rt/robot0/cmd_vel<", "rt/robot2/cmd_vel<"))
-        .expect("w");
+    leader.alter_permissions("rt/robot0/cmd_vel<", "rt/robot2/cmd_vel<");
     refused("permissions altered after signing");
-    restore();
-    let past = convoy_keystore::pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
-    let (cert, key) = convoy_keystore::pki::issue(&ca, "/convoy/leader", past, 900).expect("issue");
-    identity(cert, key);
+    leader.restore();
+    leader.expired_identity();
     assert!(env(&ks).context("leader").is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
     let grant = convoy_keystore::policy::grants(6).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
     let expired = convoy_keystore::xml::Validity {
-        not_before: convoy_keystore::iso(past.not_before_unix),
-        not_after: convoy_keystore::iso(past.not_after_unix),
+        not_before: convoy_keystore::iso(PAST.not_before_unix),
+        not_after: convoy_keystore::iso(PAST.not_after_unix),
     };
-    let signed = convoy_keystore::pki::sign(&ca, &convoy_keystore::xml::permissions(&grant, ros.domain, &expired))
-        .expect("signed");
-    std::fs::write(enclave.join("permissions.p7s"), signed).expect("w");
+    let signed =
+        convoy_keystore::pki::sign(&leader.ca, &convoy_keystore::xml::permissions(&grant, ros.domain, &expired))
+            .expect("signed");
+    std::fs::write(leader.dir.join("permissions.p7s"), signed).expect("w");
     refused("an expired certificate whose grant expired with it (as convoy keystore create makes them)");
-    restore();
-    let other =
-        convoy_keystore::pki::new_ca("another CA", convoy_keystore::pki::Period::from_now_days(30)).expect("ca");
-    let (cert, key) =
-        convoy_keystore::pki::issue(&other, "/convoy/leader", convoy_keystore::pki::Period::from_now_days(30), 901)
-            .expect("issue");
-    identity(cert, key);
+    leader.restore();
+    leader.foreign_identity();
     refused("a certificate from another CA");
-    restore();
+    leader.restore();
     assert!(env(&ks).context("leader").is_ok(), "restored");
 }
 
@@ -328,6 +300,56 @@ fn counts(ros: &Ros, bag: &Path) -> std::collections::BTreeMap<String, u64> {
         .collect()
 }
 
-fn convoy_keystore_enclave(ks: &Path, node: &str) -> std::path::PathBuf {
-    ks.join("enclaves/convoy").join(node)
+/// A validity period that ended in 2023.
+const PAST: convoy_keystore::pki::Period =
+    convoy_keystore::pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
+
+/// One enclave of a test keystore, to damage and to restore.
+struct Tamper {
+    dir: std::path::PathBuf,
+    ca: convoy_keystore::pki::Ca,
+    enclave: String,
+    kept: Vec<(&'static str, Vec<u8>)>,
+}
+
+impl Tamper {
+    fn new(ks: &Path, node: &str) -> Self {
+        let dir = ks.join("enclaves/convoy").join(node);
+        let kept = ["permissions.p7s", "cert.pem", "key.pem"]
+            .into_iter()
+            .map(|f| (f, std::fs::read(dir.join(f)).expect("read")))
+            .collect();
+        Self { dir, ca: convoy_keystore::pki::Ca::load(ks).expect("ca"), enclave: format!("/convoy/{node}"), kept }
+    }
+
+    fn restore(&self) {
+        for (f, bytes) in &self.kept {
+            std::fs::write(self.dir.join(f), bytes).expect("restore");
+        }
+    }
+
+    /// Edits the signed permissions, as an attacker would, without signing again.
+    fn alter_permissions(&self, from: &str, to: &str) {
+        let p7s = std::fs::read_to_string(self.dir.join("permissions.p7s")).expect("read");
+        let altered = p7s.replace(from, to);
+        assert_ne!(altered, p7s);
+        std::fs::write(self.dir.join("permissions.p7s"), altered).expect("w");
+    }
+
+    fn identity(&self, ca: &convoy_keystore::pki::Ca, period: convoy_keystore::pki::Period) {
+        let (cert, key) = convoy_keystore::pki::issue(ca, &self.enclave, period, 900).expect("issue");
+        std::fs::write(self.dir.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
+        std::fs::write(self.dir.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+    }
+
+    /// The same subject from the keystore's CA, valid only in 2020-2023.
+    fn expired_identity(&self) {
+        self.identity(&self.ca, PAST);
+    }
+
+    /// The same subject, valid now, from a CA of someone else's.
+    fn foreign_identity(&self) {
+        let now = convoy_keystore::pki::Period::from_now_days(30);
+        self.identity(&convoy_keystore::pki::new_ca("another CA", now).expect("ca"), now);
+    }
 }

@@ -54,8 +54,9 @@ pub struct BenchArgs {
     /// Length of each measurement window, seconds.
     #[arg(long, default_value_t = 6.0)]
     pub window_secs: f64,
-    /// Which followers to run: rust, rclpy (the same QoS as convoy's),
-    /// rclpy-defaults (rclpy's default, reliable subscriptions).
+    /// Which followers to run: rust, rust-secured (every process under DDS
+    /// Security, Enforce, with a fresh keystore), rclpy (the same QoS as
+    /// convoy's), rclpy-defaults (rclpy's default, reliable subscriptions).
     #[arg(long, value_delimiter = ',', default_values = ["rust", "rclpy"])]
     pub impls: Vec<String>,
     /// The python of an rclpy venv (tests/interop/setup.sh makes .venv-kilted).
@@ -70,6 +71,14 @@ pub struct BenchArgs {
     /// Also write the table as Markdown here (BENCHMARKS.md).
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// The marked block of --markdown to replace: between `<!-- NAME: begin -->` and `<!-- NAME: end -->`
+    /// (BENCHMARKS.md has "convoy bench" and "convoy bench security").
+    #[arg(long, default_value = "convoy bench")]
+    pub markdown_block: String,
+    /// With rust-secured: whether the keystore's governance signs whole RTPS messages
+    /// (`convoy keystore create --rtps-protection`).
+    #[arg(long, value_parser = ["sign", "none"], default_value = "sign")]
+    pub rtps_protection: String,
     /// First ROS_DOMAIN_ID to use; each run takes the next.
     #[arg(long, default_value_t = 150)]
     pub domain_base: u16,
@@ -87,6 +96,9 @@ pub struct BenchArgs {
 #[serde(rename_all = "kebab-case")]
 enum Impl {
     Rust,
+    /// Every process of the run (the probe too) under DDS Security, with a
+    /// keystore from `convoy keystore create` and `ROS_SECURITY_STRATEGY=Enforce`.
+    RustSecured,
     Rclpy,
     RclpyDefaults,
 }
@@ -95,9 +107,14 @@ impl Impl {
     fn name(self) -> &'static str {
         match self {
             Impl::Rust => "Rust",
+            Impl::RustSecured => "Rust, DDS Security",
             Impl::Rclpy => "rclpy",
             Impl::RclpyDefaults => "rclpy, reliable",
         }
+    }
+
+    fn is_rust(self) -> bool {
+        matches!(self, Impl::Rust | Impl::RustSecured)
     }
 }
 
@@ -317,7 +334,38 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     )?;
     let cfg_s = cfg.to_str().context("path")?;
     let exe = std::env::current_exe()?;
+    let security = if imp == Impl::RustSecured {
+        let keystore = dir.join("keystore");
+        let _ = std::fs::remove_dir_all(&keystore);
+        convoy_keystore::create(
+            &keystore,
+            &convoy_keystore::Plan {
+                robots,
+                domain_id: domain,
+                valid_days: 1,
+                rtps_sign: args.rtps_protection == "sign",
+            },
+        )?;
+        convoy_ros::security::SecurityEnv {
+            enabled: true,
+            strategy: convoy_ros::security::Strategy::Enforce,
+            keystore: Some(keystore),
+            enclave_override: None,
+        }
+    } else {
+        convoy_ros::security::SecurityEnv::OFF
+    };
+    let security_vars: Vec<(&str, String)> = match &security.keystore {
+        Some(k) => vec![
+            ("ROS_SECURITY_ENABLE", "true".into()),
+            ("ROS_SECURITY_STRATEGY", "Enforce".into()),
+            ("ROS_SECURITY_KEYSTORE", k.display().to_string()),
+        ],
+        None => vec![("ROS_SECURITY_ENABLE", "false".into())],
+    };
     let env = |c: &mut Command| {
+        c.envs(security_vars.iter().map(|(k, v)| (k, v)));
+        c.env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE");
         c.env("ROS_DOMAIN_ID", domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             // Every process of a run stops by itself if the bench is killed.
@@ -326,20 +374,25 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             .stdin(Stdio::null());
     };
     // Listening before anything starts, so it hears every first answer.
-    let probe = probe::Probe::start(domain, robots, SPACING_M)?;
+    let probe = probe::Probe::start(domain, robots, SPACING_M, security.clone())?;
     let spawn_epoch = epoch_secs();
     let mut plant = Command::new(&exe);
     plant.args(["plant", "--config", cfg_s]);
     env(&mut plant);
-    let mut plant = Guard(plant.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the plant")?);
+    // Each process's log (the nodes' default filter) in the run's directory, for a run that fails.
+    let log = |name: &str| -> Result<Stdio> {
+        let path = dir.join(format!("{name}.log"));
+        Ok(std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?.into())
+    };
+    let mut plant = Guard(plant.stdout(Stdio::null()).stderr(log("plant")?).spawn().context("starting the plant")?);
     let mut leader = Command::new(&exe);
     leader.args(["leader", "--config", cfg_s]);
     env(&mut leader);
-    let mut leader = Guard(leader.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting the leader")?);
+    let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
     let mut followers = Vec::with_capacity(robots - 1);
     for i in 1..robots {
         let mut c = match imp {
-            Impl::Rust => {
+            Impl::Rust | Impl::RustSecured => {
                 let mut c = Command::new(&exe);
                 c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd"]);
                 c
@@ -353,7 +406,10 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         };
         env(&mut c);
         followers.push(Guard(
-            c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().with_context(|| format!("starting follower {i}"))?,
+            c.stdout(Stdio::null())
+                .stderr(log(&format!("follower_{i}"))?)
+                .spawn()
+                .with_context(|| format!("starting follower {i}"))?,
         ));
     }
     if !probe.wait_until_answering(Duration::from_secs_f64(args.startup_timeout_secs)) {
@@ -575,6 +631,18 @@ fn goals(summaries: &[Summary]) -> Vec<Goal> {
             met: Some(ratios.iter().all(|r| r.2 >= 5.0)),
         }
     });
+    let goal = "DDS Security at N = 6, 100 Hz: p99 latency and follower CPU within 1.5× of unsecured";
+    out.push(match (find(Impl::Rust, 6, 100.0), find(Impl::RustSecured, 6, 100.0)) {
+        (Some(r), Some(s)) => {
+            let (p99, cpu) = (s.latency_p99_ms / r.latency_p99_ms, s.follower_cpu_pct / r.follower_cpu_pct);
+            Goal {
+                goal: goal.into(),
+                measured: format!("p99 {p99:.2}×, CPU {cpu:.2}×"),
+                met: Some(s.failed_runs == 0 && p99 <= 1.5 && cpu <= 1.5),
+            }
+        }
+        _ => not_run(goal),
+    });
     for n in [50, 100] {
         let goal = format!(
             "N = {n}, 100 Hz: every run held (every follower answering, the last one travelled ≥ 90 % of the leader's distance, spacing RMS < 1 cm, a clean shutdown)"
@@ -626,27 +694,59 @@ fn table(summaries: &[Summary]) -> String {
             s.leader_travelled_m, s.last_travelled_fraction * 100.0
         ));
     }
-    let mut ratios = String::from("\n| N | rate | CPU per follower, rclpy / Rust | p99 latency, rclpy / Rust | start-up, rclpy / Rust |\n| --- | --- | --- | --- | --- |\n");
-    let mut any = false;
-    for r in summaries.iter().filter(|s| s.imp == Impl::Rust) {
-        if let Some(p) =
-            summaries.iter().find(|s| s.imp == Impl::Rclpy && s.robots == r.robots && s.rate_hz == r.rate_hz)
-        {
-            any = true;
-            ratios.push_str(&format!(
-                "| {} | {} Hz | {:.1}× | {:.1}× | {:.1}× |\n",
-                r.robots,
-                r.rate_hz,
-                p.follower_cpu_pct / r.follower_cpu_pct,
-                p.latency_p99_ms / r.latency_p99_ms,
-                p.startup_secs / r.startup_secs
-            ));
-        }
-    }
-    if any {
-        t.push_str(&ratios);
-    }
+    let cpu = |s: &Summary| s.follower_cpu_pct;
+    let p99 = |s: &Summary| s.latency_p99_ms;
+    let startup = |s: &Summary| s.startup_secs;
+    let rss = |s: &Summary| s.follower_rss_mb;
+    t.push_str(&ratio_table(
+        summaries,
+        Impl::Rclpy,
+        1,
+        &[
+            ("CPU per follower, rclpy / Rust", &cpu),
+            ("p99 latency, rclpy / Rust", &p99),
+            ("start-up, rclpy / Rust", &startup),
+        ],
+    ));
+    t.push_str(&ratio_table(
+        summaries,
+        Impl::RustSecured,
+        2,
+        &[
+            ("secured / unsecured: p99 latency", &p99),
+            ("CPU per follower", &cpu),
+            ("follower RSS", &rss),
+            ("start-up", &startup),
+        ],
+    ));
     t
+}
+
+/// One figure of a summary.
+type Figure<'a> = &'a dyn Fn(&Summary) -> f64;
+
+/// `other`'s figures over Rust's, for each size and rate both ran, with
+/// `digits` decimals; empty if there is none.
+fn ratio_table(summaries: &[Summary], other: Impl, digits: usize, columns: &[(&str, Figure)]) -> String {
+    let rows: Vec<String> = summaries
+        .iter()
+        .filter(|s| s.imp == Impl::Rust)
+        .filter_map(|r| {
+            let o = summaries.iter().find(|s| s.imp == other && s.robots == r.robots && s.rate_hz == r.rate_hz)?;
+            let cells: Vec<String> = columns.iter().map(|(_, f)| format!("{:.digits$}×", f(o) / f(r))).collect();
+            Some(format!("| {} | {} Hz | {} |\n", r.robots, r.rate_hz, cells.join(" | ")))
+        })
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let names: Vec<&str> = columns.iter().map(|(n, _)| *n).collect();
+    format!(
+        "\n| N | rate | {} |\n| --- | --- |{}\n{}",
+        names.join(" | "),
+        " --- |".repeat(columns.len()),
+        rows.concat()
+    )
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -656,15 +756,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for i in &args.impls {
         impls.push(match i.as_str() {
             "rust" => Impl::Rust,
+            "rust-secured" => Impl::RustSecured,
             "rclpy" => Impl::Rclpy,
             "rclpy-defaults" => Impl::RclpyDefaults,
-            other => bail!("--impls: {other:?} is unknown; allowed rust, rclpy, rclpy-defaults"),
+            other => bail!("--impls: {other:?} is unknown; allowed rust, rust-secured, rclpy, rclpy-defaults"),
         });
     }
     for n in &args.sizes {
         anyhow::ensure!(*n >= 2, "--sizes: {n} robots; allowed 2 or more");
     }
-    if impls.iter().any(|i| *i != Impl::Rust) {
+    if impls.iter().any(|i| !i.is_rust()) {
         anyhow::ensure!(
             args.python.exists(),
             "{} not found: run tests/interop/setup.sh, or pass --python",
@@ -678,7 +779,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&args.out)?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    let runs_of = |n: usize| impls.iter().filter(|&&i| i == Impl::Rust || n <= args.rclpy_max_size).count();
+    let runs_of = |n: usize| impls.iter().filter(|&&i| i.is_rust() || n <= args.rclpy_max_size).count();
     let total = args.sizes.iter().map(|&n| runs_of(n)).sum::<usize>() * args.rates.len() * args.runs;
     let mut all = Vec::new();
     let mut summaries = Vec::new();
@@ -687,8 +788,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         for &hz in &args.rates {
             // Interleave the implementations run by run, so a slow drift of the
             // machine affects both alike.
-            let here: Vec<Impl> =
-                impls.iter().copied().filter(|&i| i == Impl::Rust || n <= args.rclpy_max_size).collect();
+            let here: Vec<Impl> = impls.iter().copied().filter(|&i| i.is_rust() || n <= args.rclpy_max_size).collect();
             let mut by_impl: Vec<Vec<Run>> = vec![Vec::new(); here.len()];
             for run in 0..args.runs {
                 for (j, &imp) in here.iter().enumerate() {
@@ -739,20 +839,19 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     println!("{text}");
     println!("wrote {}", json_path.display());
     if let Some(md) = &args.markdown {
-        write_markdown(md, &text)?;
+        write_markdown(md, &args.markdown_block, &text)?;
         println!("wrote {}", md.display());
     }
     Ok(())
 }
 
 /// Replaces the generated part of BENCHMARKS.md, keeping the prose around it.
-fn write_markdown(path: &Path, generated: &str) -> Result<()> {
-    const BEGIN: &str = "<!-- convoy bench: begin -->";
-    const END: &str = "<!-- convoy bench: end -->";
+fn write_markdown(path: &Path, name: &str, generated: &str) -> Result<()> {
+    let (begin, end) = (format!("<!-- {name}: begin -->"), format!("<!-- {name}: end -->"));
     let old = std::fs::read_to_string(path).unwrap_or_default();
-    let block = format!("{BEGIN}\n{generated}{END}");
-    let new = match (old.find(BEGIN), old.find(END)) {
-        (Some(b), Some(e)) if e > b => format!("{}{}{}", &old[..b], block, &old[e + END.len()..]),
+    let block = format!("{begin}\n{generated}{end}");
+    let new = match (old.find(&begin), old.find(&end)) {
+        (Some(b), Some(e)) if e > b => format!("{}{}{}", &old[..b], block, &old[e + end.len()..]),
         _ => format!("{old}\n{block}\n"),
     };
     std::fs::write(path, new).with_context(|| format!("writing {}", path.display()))

@@ -80,16 +80,17 @@ impl Odometer {
 
 impl Probe {
     /// Starts the probe of a convoy of `robots` robots `spacing_m` apart on
-    /// `domain`, confined to this host.
-    pub fn start(domain: u16, robots: usize, spacing_m: f64) -> Result<Self> {
+    /// `domain`, confined to this host, secured as `security` says (its
+    /// enclave is /convoy/convoy_bench_probe).
+    pub fn start(
+        domain: u16,
+        robots: usize,
+        spacing_m: f64,
+        security: convoy_ros::security::SecurityEnv,
+    ) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, answering) = mpsc::channel();
-        let env = RosEnv {
-            domain_id: domain,
-            range: DiscoveryRange::Localhost,
-            address: None,
-            security: convoy_ros::security::SecurityEnv::OFF,
-        };
+        let env = RosEnv { domain_id: domain, range: DiscoveryRange::Localhost, address: None, security };
         let stopping = stop.clone();
         let thread = std::thread::Builder::new()
             .name("bench-probe".into())
@@ -130,7 +131,7 @@ async fn listen(
     stop: Arc<AtomicBool>,
     answering: mpsc::Sender<()>,
 ) -> Result<ProbeReport> {
-    let mut ros = start_node_in(&env, "convoy_bench_probe", NodeOptions::new())?;
+    let mut ros = start_node_in(&env, "convoy_bench_probe", NodeOptions::new().start_parameter_services(false))?;
     // Best effort, as convoy's followers subscribe: no acknowledgements to the plant.
     let qos = convoy_ros::qos::control_subscription();
     let tf = subscription_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos.clone())?;

@@ -6,6 +6,7 @@
 pub mod follower;
 pub mod leader;
 pub mod plant;
+mod writers;
 
 use anyhow::{Context as _, Result};
 use convoy_ros::{names, RosEnv};

@@ -200,6 +200,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
         let (start_nanos, ticker) = timing.get_or_insert_with(|| first_steps(args.sim_time, hosted.is_some(), dt));
         let start_nanos = *start_nanos;
         let mut watch = NetWatch::new(&env);
+        let mut second_writers = super::writers::SecondWriters::new(ros.context(), &robots);
         let mut cmds = futures::stream::select_all(
             cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
         );
@@ -249,6 +250,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
                     let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { wall_nanos() };
                     let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
+                    second_writers.check(ros.context());
                     if let Some(next) = watch.check(&env) {
                         break Ok(next);
                     }

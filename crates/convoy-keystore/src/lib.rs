@@ -102,6 +102,9 @@ pub struct Plan {
     pub domain_id: u16,
     /// How long the CA and the identities are valid, days.
     pub valid_days: u32,
+    /// Whether the governance signs whole RTPS messages (SROS2's default),
+    /// on top of the encrypted submessages.
+    pub rtps_sign: bool,
 }
 
 /// Makes the keystore `dir` (which must not hold one) for `plan`: a CA,
@@ -120,7 +123,7 @@ pub fn create(dir: &Path, plan: &Plan) -> Result<Vec<String>> {
     private(&dir.join("private/ca.key.pem"), &pem("the CA key", ca.key.private_key_to_pem_pkcs8())?)?;
     link(&dir.join("private"), "identity_ca.key.pem", "ca.key.pem")?;
     link(&dir.join("private"), "permissions_ca.key.pem", "ca.key.pem")?;
-    let governance = xml::governance(plan.domain_id);
+    let governance = xml::governance(plan.domain_id, plan.rtps_sign);
     let governance_p7s = pki::sign(&ca, &governance)?;
     write(&dir.join("enclaves/governance.xml"), governance.as_bytes())?;
     write(&dir.join("enclaves/governance.p7s"), &governance_p7s)?;
@@ -253,14 +256,17 @@ mod tests {
     fn a_created_keystore_checks_and_each_kind_of_damage_is_named() {
         let d = tempfile::tempdir().expect("tmp");
         let ks = d.path().join("ks");
-        let made = create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30 }).expect("created");
+        let made = create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true }).expect("created");
         assert!(made.contains(&"/convoy/follower_2".to_string()));
         let mut checked = check(&ks).expect("valid");
         checked.sort();
         let mut made_sorted = made.clone();
         made_sorted.sort();
         assert_eq!(checked, made_sorted);
-        assert!(matches!(create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30 }), Err(Error::Exists { .. })));
+        assert!(matches!(
+            create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true }),
+            Err(Error::Exists { .. })
+        ));
 
         // Permissions altered after signing.
         let f2 = enclave_dir(&ks, "/convoy/follower_2");
@@ -270,10 +276,7 @@ mod tests {
         assert!(e.contains("follower_2/permissions.p7s") && e.contains("signature"), "{e}");
 
         // An expired certificate.
-        let ca = pki::Ca {
-            cert: pki::read_cert(&ks.join("public/ca.cert.pem")).expect("ca"),
-            key: pki::read_key(&ks.join("private/ca.key.pem")).expect("key"),
-        };
+        let ca = pki::Ca::load(&ks).expect("ca");
         let f1 = enclave_dir(&ks, "/convoy/follower_1");
         let past = pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
         let (cert, key) = pki::issue(&ca, "/convoy/follower_1", past, 99).expect("issued");

@@ -24,6 +24,13 @@ pub struct Ca {
     pub key: PKey<Private>,
 }
 
+impl Ca {
+    /// The CA of the keystore `dir` (`public/ca.cert.pem`, `private/ca.key.pem`), to issue more identities.
+    pub fn load(dir: &Path) -> Result<Self> {
+        Ok(Self { cert: read_cert(&dir.join("public/ca.cert.pem"))?, key: read_key(&dir.join("private/ca.key.pem"))? })
+    }
+}
+
 fn ssl(what: &str) -> impl Fn(openssl::error::ErrorStack) -> Error + '_ {
     move |e| Error::Ssl { what: what.to_string(), reason: e.to_string() }
 }

@@ -9,9 +9,17 @@ fn escape(s: &str) -> String {
 
 /// The domain governance for `domain_id`: participants must authenticate
 /// (none unauthenticated is admitted), joining is access-controlled,
-/// discovery, liveliness and every topic's metadata and data are
-/// encrypted, and every topic's reads and writes are access-controlled.
-pub fn governance(domain_id: u16) -> String {
+/// discovery and liveliness are encrypted, every topic's reads and writes
+/// are access-controlled, and every topic's submessages (`metadata`) are
+/// encrypted and authenticated (AES-GCM), payload included; RTPS messages
+/// are signed as a whole when `rtps_sign`.
+///
+/// The payload is not encrypted a second time on its own
+/// (`data_protection_kind` NONE, where SROS2's default says ENCRYPT): that
+/// only matters where a payload outlives its submessage (a persistence
+/// service), and it costs a second AES-GCM pass on every message.
+pub fn governance(domain_id: u16, rtps_sign: bool) -> String {
+    let rtps = if rtps_sign { "SIGN" } else { "NONE" };
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-Security/20170801/omg_shared_ca_governance.xsd">
@@ -24,7 +32,7 @@ pub fn governance(domain_id: u16) -> String {
       <enable_join_access_control>true</enable_join_access_control>
       <discovery_protection_kind>ENCRYPT</discovery_protection_kind>
       <liveliness_protection_kind>ENCRYPT</liveliness_protection_kind>
-      <rtps_protection_kind>SIGN</rtps_protection_kind>
+      <rtps_protection_kind>{rtps}</rtps_protection_kind>
       <topic_access_rules>
         <topic_rule>
           <topic_expression>*</topic_expression>
@@ -33,7 +41,7 @@ pub fn governance(domain_id: u16) -> String {
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
           <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
-          <data_protection_kind>ENCRYPT</data_protection_kind>
+          <data_protection_kind>NONE</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
     </domain_rule>
@@ -105,8 +113,9 @@ mod tests {
         assert!(x.contains("<id>7</id>") && x.contains("<topic>rt/robot0/cmd_vel</topic>"));
         assert!(x.contains("<publish>") && !x.contains("<subscribe>"));
         assert!(x.contains("<default>DENY</default>"));
-        let gov = governance(7);
+        let gov = governance(7, true);
         assert!(gov.contains("<allow_unauthenticated_participants>false"));
-        assert!(gov.contains("<data_protection_kind>ENCRYPT"));
+        assert!(gov.contains("<metadata_protection_kind>ENCRYPT") && gov.contains("<rtps_protection_kind>SIGN"));
+        assert!(governance(7, false).contains("<rtps_protection_kind>NONE"));
     }
 }
