@@ -57,8 +57,10 @@ cargo fmt --all --check
 step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
+# In the test profile: the benchmarks' code runs once, without building the
+# whole workspace again with the release profile's fat LTO (minutes, for a smoke run).
 step "benchmarks, once each in test mode (a smoke run, not a measurement)"
-cargo bench --workspace --benches --locked -- --test
+cargo test --workspace --benches --locked
 
 step "cargo doc -D warnings"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked

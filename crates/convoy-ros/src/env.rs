@@ -7,6 +7,7 @@
 //! | `ROS_LOCALHOST_ONLY` | the older switch: `1` means `LOCALHOST` |
 //! | `CONVOY_NETWORK_INTERFACE` | with `SUBNET`: the one network interface to use (`eth0`), on a host with several |
 //! | `CONVOY_NETWORK_ADDRESS` | with `SUBNET`: the one local IP address to use, instead of an interface |
+//! | `ROS_SECURITY_ENABLE`, `_STRATEGY`, `_KEYSTORE`, `_ENCLAVE_OVERRIDE` | DDS Security; see [`crate::security`] |
 //!
 //! `OFF` means no automatic discovery. RustDDS cannot turn discovery off or
 //! take static peers (`ROS_STATIC_PEERS`), so convoy keeps such a node on
