@@ -59,8 +59,9 @@ fn settles_on_the_closed_form(what: &str, m: &Value) {
 /// One secured run of Example 1 (45 s) holds (a), (b) and (c):
 /// - (a) it settles on the closed-form radii, live and from its secured recording;
 /// - (b) an unsecured rclpy node and an unsecured `convoy play` publish
-///   /robot2/cmd_vel throughout the settled part (ω = 2 rad/s; a counter-
-///   clockwise convoy's commands) and robot 2 does not move off its circle,
+///   /robot2/cmd_vel from 8 s to about 40 s, so through most of the 30-45 s
+///   the metrics cover (ω = 2 rad/s; a counter-clockwise convoy's commands),
+///   and robot 2 does not move off its circle,
 ///   while neither of them, nor an unsecured `convoy record`, reads any odometry;
 /// - (c) `convoy play` holding follower 3's enclave is refused a writer on
 ///   /robot2/cmd_vel, and says so.
