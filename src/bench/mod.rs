@@ -778,7 +778,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         );
     }
     std::fs::create_dir_all(&args.out)?;
-    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    // As a shell would take it back: arguments with spaces quoted.
+    let command =
+        std::env::args().map(|a| if a.contains(' ') { format!("\"{a}\"") } else { a }).collect::<Vec<_>>().join(" ");
     let runs_of = |n: usize| impls.iter().filter(|&&i| i.is_rust() || n <= args.rclpy_max_size).count();
     let total = args.sizes.iter().map(|&n| runs_of(n)).sum::<usize>() * args.rates.len() * args.runs;
     let mut all = Vec::new();
