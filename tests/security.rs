@@ -259,9 +259,14 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
             enclave_override: None,
         },
     };
-    assert!(env(&ks).context("leader").is_ok(), "the intact enclave is accepted");
+    // The leader's participant, built by RustDDS alone.
+    let build = |ks: &Path| {
+        let env = env(ks);
+        env.context(&env.security.decide("leader")?)
+    };
+    assert!(build(&ks).is_ok(), "the intact enclave is accepted");
     let leader = Tamper::new(&ks, "leader");
-    let refused = |case: &str| match env(&ks).context("leader") {
+    let refused = |case: &str| match build(&ks) {
         Ok(_) => panic!("{case}: RustDDS accepted it"),
         Err(e) => eprintln!("{case}: {e}"),
     };
@@ -269,7 +274,7 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     refused("permissions altered after signing");
     leader.restore();
     leader.expired_identity();
-    assert!(env(&ks).context("leader").is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
+    assert!(build(&ks).is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
     let grant = convoy_keystore::policy::grants(6).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
     let expired = convoy_keystore::xml::Validity {
         not_before: convoy_keystore::iso(PAST.not_before_unix),
@@ -284,7 +289,7 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     leader.foreign_identity();
     refused("a certificate from another CA");
     leader.restore();
-    assert!(env(&ks).context("leader").is_ok(), "restored");
+    assert!(build(&ks).is_ok(), "restored");
 }
 
 /// Each topic's message count in `bag`, from `convoy bag info`.

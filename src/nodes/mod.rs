@@ -75,18 +75,19 @@ pub fn start_node(name: &str, options: NodeOptions) -> Result<RosNode> {
 
 /// A node on the domain and network of `env`, with its spinner running.
 pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<RosNode> {
-    if let convoy_ros::security::Secured::Enclave { name: enclave, dir } = env.security.decide(name)? {
-        // Our own check first: RustDDS's refusals do not always name the file.
-        convoy_keystore::check_enclave(&dir)
-            .map_err(|e| anyhow::anyhow!("security: enclave {enclave} of {name} is not valid: {e}"))?;
-    }
-    let (context, secured) = env.context(name)?;
+    let secured = env.security.decide(name)?;
     match &secured {
         convoy_ros::security::Secured::Off => {}
         convoy_ros::security::Secured::Unsecured(warning) => tracing::warn!("{warning}"),
         convoy_ros::security::Secured::Enclave { name: enclave, dir } => {
-            tracing::info!("DDS Security on: enclave {enclave} ({})", dir.display());
+            // Our own check first: RustDDS's refusals do not always name the file.
+            convoy_keystore::check_enclave(dir)
+                .map_err(|e| anyhow::anyhow!("security: enclave {enclave} of {name} is not valid: {e}"))?;
         }
+    }
+    let context = env.context(&secured)?;
+    if let convoy_ros::security::Secured::Enclave { name: enclave, dir } = &secured {
+        tracing::info!("DDS Security on: enclave {enclave} ({})", dir.display());
     }
     let node_name = NodeName::new("/", name).map_err(|e| anyhow::anyhow!("node name {name:?}: {e:?}"))?;
     let mut node = context.new_node(node_name, options).map_err(|e| anyhow::anyhow!("creating node {name}: {e:?}"))?;

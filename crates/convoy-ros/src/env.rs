@@ -125,21 +125,20 @@ impl RosEnv {
         }
     }
 
-    /// A ros2-client context on this domain for the node `node_name`,
-    /// confined as the variables say, secured with the node's enclave when
-    /// `ROS_SECURITY_ENABLE=true` (see [`SecurityEnv::decide`]); and how it
-    /// was secured.
-    pub fn context(&self, node_name: &str) -> Result<(Context, Secured)> {
+    /// A ros2-client context on this domain, confined as the variables say,
+    /// secured as `secured` says: what [`SecurityEnv::decide`] made of
+    /// this environment for the node (the caller may check the enclave's
+    /// files first).
+    pub fn context(&self, secured: &Secured) -> Result<Context> {
         let mut builder = DomainParticipantBuilder::new(self.domain_id);
         if let Some(addrs) = self.only_networks() {
             builder = builder.with_only_networks(addrs);
         }
-        let secured = self.security.decide(node_name)?;
-        if let Secured::Enclave { dir, .. } = &secured {
+        if let Secured::Enclave { dir, .. } = secured {
             builder = builder
                 .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(dir, String::new()));
         }
-        let participant = builder.build().map_err(|e| match &secured {
+        let participant = builder.build().map_err(|e| match secured {
             Secured::Enclave { name, dir } => {
                 RosError::Security(format!("DDS Security refused the enclave {name} ({}): {e:?}", dir.display()))
             }
@@ -148,9 +147,8 @@ impl RosEnv {
                 reason: format!("{e:?}"),
             },
         })?;
-        let context = Context::from_domain_participant(participant)
-            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })?;
-        Ok((context, secured))
+        Context::from_domain_participant(participant)
+            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
     }
 }
 
