@@ -70,8 +70,7 @@ impl SecondWriters {
                 warn!("cannot read the ROS graph ({e}); a second cmd_vel writer is named by its participant")
             })
             .ok();
-        let topics =
-            robots.iter().map(|&i| (i, format!("rt/{}", names::cmd_vel_topic(i).trim_start_matches('/')))).collect();
+        let topics = robots.iter().map(|&i| (i, names::dds_topic(&names::cmd_vel_topic(i)))).collect();
         Self { topics, warned: BTreeSet::new(), waited: BTreeMap::new(), nodes: HashMap::new(), graph }
     }
 

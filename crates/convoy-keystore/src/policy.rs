@@ -21,6 +21,7 @@
 //! `rr/<node>/…`, and nothing else's.
 
 use convoy_ros::names;
+use convoy_ros::names::dds_topic;
 
 /// What one enclave may do.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -31,11 +32,6 @@ pub struct Grant {
     pub publish: Vec<String>,
     /// DDS topic names (or glob patterns) it may subscribe to.
     pub subscribe: Vec<String>,
-}
-
-/// The DDS topic of the ROS topic `/robot1/odom`: `rt/robot1/odom`.
-pub fn dds_topic(ros_topic: &str) -> String {
-    format!("rt/{}", ros_topic.trim_start_matches('/'))
 }
 
 /// The graph topic every node writes and reads.

@@ -53,6 +53,12 @@ pub fn base_frame(i: usize) -> String {
     format!("robot{i}/base_link")
 }
 
+/// The DDS topic of the ROS topic `ros_topic` (`/robot1/odom` is
+/// `rt/robot1/odom`), as DDS Security permissions and discovery name it.
+pub fn dds_topic(ros_topic: &str) -> String {
+    format!("rt/{}", ros_topic.trim_start_matches('/'))
+}
+
 /// Splits an absolute topic name into ros2-client's (namespace, base name).
 pub fn split(topic: &str) -> (&str, &str) {
     match topic.rfind('/') {
