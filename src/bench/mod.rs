@@ -355,17 +355,13 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     } else {
         convoy_ros::security::SecurityEnv::OFF
     };
-    let security_vars: Vec<(&str, String)> = match &security.keystore {
-        Some(k) => vec![
-            ("ROS_SECURITY_ENABLE", "true".into()),
-            ("ROS_SECURITY_STRATEGY", "Enforce".into()),
-            ("ROS_SECURITY_KEYSTORE", k.display().to_string()),
-        ],
-        None => vec![("ROS_SECURITY_ENABLE", "false".into())],
-    };
     let env = |c: &mut Command| {
-        c.envs(security_vars.iter().map(|(k, v)| (k, v)));
-        c.env_remove("ROS_SECURITY_ENCLAVE_OVERRIDE");
+        for (k, v) in security.vars() {
+            match v {
+                Some(v) => c.env(k, v),
+                None => c.env_remove(k),
+            };
+        }
         c.env("ROS_DOMAIN_ID", domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             // Every process of a run stops by itself if the bench is killed.

@@ -113,6 +113,22 @@ impl SecurityEnv {
         Ok(Self { enabled, strategy, keystore: get("ROS_SECURITY_KEYSTORE").map(PathBuf::from), enclave_override })
     }
 
+    /// The variables that give a child process this environment, as
+    /// [`SecurityEnv::from_lookup`] reads them (unset ones are `None`:
+    /// remove them from the child's environment).
+    pub fn vars(&self) -> [(&'static str, Option<String>); 4] {
+        let strategy = match self.strategy {
+            Strategy::Enforce => "Enforce",
+            Strategy::Permissive => "Permissive",
+        };
+        [
+            ("ROS_SECURITY_ENABLE", Some(if self.enabled { "true" } else { "false" }.to_string())),
+            ("ROS_SECURITY_STRATEGY", Some(strategy.to_string())),
+            ("ROS_SECURITY_KEYSTORE", self.keystore.as_ref().map(|k| k.display().to_string())),
+            ("ROS_SECURITY_ENCLAVE_OVERRIDE", self.enclave_override.clone()),
+        ]
+    }
+
     /// How the node `node_name` builds its participant: unsecured, or with
     /// which enclave. Under Enforce a missing keystore or file is an error
     /// that names it; under Permissive it is a warning, and the node runs
@@ -177,6 +193,21 @@ mod tests {
         ] {
             let e = env(&[(var, value)]).expect_err(value).to_string();
             assert!(e.contains(var) && e.contains(value), "{e}");
+        }
+    }
+
+    #[test]
+    fn vars_give_back_the_same_environment() {
+        let e = SecurityEnv {
+            enabled: true,
+            strategy: Strategy::Enforce,
+            keystore: Some("/ks".into()),
+            enclave_override: Some("/convoy/leader".into()),
+        };
+        for e in [e, SecurityEnv::OFF] {
+            let vars = e.vars();
+            let back = SecurityEnv::from_lookup(|k| vars.iter().find(|(n, _)| *n == k).and_then(|(_, v)| v.clone()));
+            assert_eq!(back.expect("valid"), e);
         }
     }
 
