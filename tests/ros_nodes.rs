@@ -297,3 +297,70 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
         assert!((a - b).abs() <= (0.2 * b).max(4e-5), "R{}: spacing RMS live {a} vs offline {b}", l["robot"]);
     }
 }
+
+/// On loopback, RustDDS announces a participant only to participant ids 0-11
+/// (`lo` carries no multicast), so two processes find each other only if one
+/// of them holds such an id: a convoy of more processes than that works only
+/// if the nodes everyone talks to (plant, monitor) start first. A launch of
+/// 16 robots (18 participants with the launcher's monitor) has every follower
+/// following and settled; a plant started after a dozen other participants
+/// says that nodes after it cannot reach it.
+#[test]
+fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
+    let _serial = serial();
+    let ros = Ros::new(38);
+    let cfg = ros.write(
+        "sixteen.yaml",
+        "name: sixteen\nduration_secs: 20\ntransient_secs: 10\nrate_hz: 50\nrobots: 16\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 1.0, omega_radps: 0.1}\n\
+         followers: {law: velocity_pursuit}\n",
+    );
+    let cfg = cfg.to_str().expect("utf8").to_string();
+    let out = ros.path("out");
+    let mut launch = ros.convoy("launch", &["launch", &cfg, "--out", out.to_str().expect("utf8")]);
+    let status = launch.wait_for(90.0).expect("the launcher ends after duration_secs");
+    let log = launch.log_text();
+    assert!(status.success(), "{log}");
+    assert!(!log.contains("DDS participant id"), "a hub started late: {log}");
+    for i in 1..16 {
+        let tag = format!("[follower_{i}]");
+        assert!(
+            log.lines().any(|l| l.starts_with(&tag) && l.contains("leader odometry received")),
+            "follower {i} never heard its leader: {log}"
+        );
+    }
+    let m = metrics(&out);
+    let followers = m["followers"].as_array().expect("followers");
+    assert_eq!(followers.len(), 15, "{m}");
+    for fm in followers {
+        assert!(f(fm, "spacing_error_rms_m") < 0.01, "R{}: spacing {}", fm["robot"], fm["spacing_error_rms_m"]);
+    }
+
+    // Twelve followers hold ids 0-11; a plant after them holds 12 and says so.
+    let ros = Ros::new(38);
+    let cfg = ros.write(
+        "thirteen.yaml",
+        "name: thirteen\nduration_secs: 60\nrate_hz: 50\nrobots: 13\nspacing_m: 0.5\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 1.0, omega_radps: 0.1}\n\
+         followers: {law: velocity_pursuit}\n",
+    );
+    let cfg = cfg.to_str().expect("utf8").to_string();
+    let followers: Vec<common::Proc> = (1..13)
+        .map(|i| {
+            let p = ros.convoy(&format!("follower_{i}"), &["follower", "--robot", &i.to_string(), "--config", &cfg]);
+            assert!(log_contains(&p, "on ROS_DOMAIN_ID", 20.0), "follower {i}: {}", p.log_text());
+            p
+        })
+        .collect();
+    let plant = ros.convoy("plant", &["plant", "--config", &cfg]);
+    assert!(
+        log_contains(
+            &plant,
+            "DDS participant id 12: on loopback, participants announce themselves only to ids 0-11",
+            20.0
+        ),
+        "{}",
+        plant.log_text()
+    );
+    drop(followers);
+}

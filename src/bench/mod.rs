@@ -370,7 +370,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             .stdin(Stdio::null());
     };
     // Listening before anything starts, so it hears every first answer.
-    let probe = probe::Probe::start(domain, robots, SPACING_M, security.clone())?;
+    let mut probe = probe::Probe::start(domain, robots, SPACING_M, security.clone())?;
     let spawn_epoch = epoch_secs();
     let mut plant = Command::new(&exe);
     plant.args(["plant", "--config", cfg_s]);
@@ -381,6 +381,13 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         Ok(std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?.into())
     };
     let mut plant = Guard(plant.stdout(Stdio::null()).stderr(log("plant")?).spawn().context("starting the plant")?);
+    // Up before any other node, so that it holds a participant id they all
+    // announce themselves to (as convoy launch starts it).
+    anyhow::ensure!(
+        probe.wait_for_plant(Duration::from_secs_f64(args.startup_timeout_secs)),
+        "{imp:?} N={robots} {rate_hz} Hz: the probe did not discover the plant within {} s",
+        args.startup_timeout_secs
+    );
     let mut leader = Command::new(&exe);
     leader.args(["leader", "--config", cfg_s]);
     env(&mut leader);

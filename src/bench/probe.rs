@@ -16,7 +16,7 @@
 //!   the leader and the last follower travelled, from the same frames.
 
 use super::epoch_secs;
-use crate::nodes::{start_node_in, subscription_with};
+use crate::nodes::{start_node_in, subscription_with, Endpoint};
 use anyhow::{Context as _, Result};
 use convoy_ros::msg::{TfMessage, TwistStamped};
 use convoy_ros::{names, DiscoveryRange, RosEnv};
@@ -43,11 +43,23 @@ pub struct ProbeReport {
     pub unmatched: u64,
 }
 
+/// What the probe tells the bench as it happens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum News {
+    /// Its node and readers are up.
+    Up,
+    /// It discovered the plant (a writer on `/tf`).
+    Plant,
+    /// Every follower has answered its leader.
+    Answering,
+}
+
 /// A running probe; dropped without [`Probe::finish`] (a run that failed to
 /// start), it stops all the same.
 pub struct Probe {
     stop: Arc<AtomicBool>,
-    answering: mpsc::Receiver<()>,
+    news: mpsc::Receiver<News>,
+    heard: Vec<News>,
     thread: Option<std::thread::JoinHandle<Result<ProbeReport>>>,
 }
 
@@ -81,7 +93,9 @@ impl Odometer {
 impl Probe {
     /// Starts the probe of a convoy of `robots` robots `spacing_m` apart on
     /// `domain`, confined to this host, secured as `security` says (its
-    /// enclave is /convoy/convoy_bench_probe).
+    /// enclave is /convoy/convoy_bench_probe); returns once its node is up,
+    /// so that it holds one of the participant ids every node announces
+    /// itself to (see [`crate::nodes::LOOPBACK_ANNOUNCED_IDS`]).
     pub fn start(
         domain: u16,
         robots: usize,
@@ -89,7 +103,7 @@ impl Probe {
         security: convoy_ros::security::SecurityEnv,
     ) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
-        let (tx, answering) = mpsc::channel();
+        let (tx, news) = mpsc::channel();
         let env = RosEnv { domain_id: domain, range: DiscoveryRange::Localhost, address: None, security };
         let stopping = stop.clone();
         let thread = std::thread::Builder::new()
@@ -99,12 +113,38 @@ impl Probe {
                 rt.block_on(listen(env, robots, spacing_m, stopping, tx))
             })
             .context("starting the probe")?;
-        Ok(Self { stop, answering, thread: Some(thread) })
+        let mut probe = Self { stop, news, heard: Vec::new(), thread: Some(thread) };
+        if !probe.wait_for(News::Up, Duration::from_secs(60)) {
+            // Its thread ended (its error says why) or hung.
+            probe.stop.store(true, Ordering::SeqCst);
+            return match probe.thread.take().map(std::thread::JoinHandle::join) {
+                Some(Ok(Err(e))) => Err(e.context("starting the probe")),
+                _ => anyhow::bail!("the probe did not start within 60 s"),
+            };
+        }
+        Ok(probe)
+    }
+
+    /// Waits until `what` was heard, up to `timeout`.
+    fn wait_for(&mut self, what: News, timeout: Duration) -> bool {
+        let end = Instant::now() + timeout;
+        while !self.heard.contains(&what) {
+            match self.news.recv_timeout(end.saturating_duration_since(Instant::now())) {
+                Ok(news) => self.heard.push(news),
+                Err(_) => return false,
+            }
+        }
+        true
+    }
+
+    /// Waits until the probe has discovered the plant, up to `timeout`.
+    pub fn wait_for_plant(&mut self, timeout: Duration) -> bool {
+        self.wait_for(News::Plant, timeout)
     }
 
     /// Waits until every follower has answered its leader, up to `timeout`.
-    pub fn wait_until_answering(&self, timeout: Duration) -> bool {
-        self.answering.recv_timeout(timeout).is_ok()
+    pub fn wait_until_answering(&mut self, timeout: Duration) -> bool {
+        self.wait_for(News::Answering, timeout)
     }
 
     /// Stops the probe and returns what it heard.
@@ -129,9 +169,10 @@ async fn listen(
     n: usize,
     spacing_m: f64,
     stop: Arc<AtomicBool>,
-    answering: mpsc::Sender<()>,
+    news: mpsc::Sender<News>,
 ) -> Result<ProbeReport> {
     let mut ros = start_node_in(&env, "convoy_bench_probe", NodeOptions::new().start_parameter_services(false))?;
+    ros.warn_unless_announced("followers");
     // Best effort, as convoy's followers subscribe: no acknowledgements to the plant.
     let qos = convoy_ros::qos::control_subscription();
     let tf = subscription_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos.clone())?;
@@ -146,6 +187,8 @@ async fn listen(
             qos.clone(),
         )?);
     }
+    let _ = news.send(News::Up);
+    let mut plant_seen = false;
     let mut report = ProbeReport { first_answer_epoch_secs: vec![None; n], ..Default::default() };
     let mut steps: VecDeque<(i64, Instant)> = VecDeque::with_capacity(KEEP_STEPS);
     let mut told = false;
@@ -188,7 +231,7 @@ async fn listen(
                     *first = Some(epoch);
                     if !told && report.first_answer_epoch_secs[1..].iter().all(Option::is_some) {
                         told = true;
-                        let _ = answering.send(());
+                        let _ = news.send(News::Answering);
                     }
                 }
                 match steps.binary_search_by_key(&echo.header.stamp.to_nanos(), |(s, _)| *s) {
@@ -196,8 +239,14 @@ async fn listen(
                     Err(_) => report.unmatched += 1,
                 }
             },
-            _ = check.tick() => if stop.load(Ordering::SeqCst) {
-                break;
+            _ = check.tick() => {
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                if !plant_seen && ros.discovered(names::TF_TOPIC, Endpoint::Writer) {
+                    plant_seen = true;
+                    let _ = news.send(News::Plant);
+                }
             },
         }
     }

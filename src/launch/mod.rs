@@ -8,7 +8,7 @@
 mod console;
 pub(crate) mod monitor;
 
-use crate::nodes::{shutdown_signal, PARENT_PID_ENV};
+use crate::nodes::{shutdown_signal, Endpoint, PARENT_PID_ENV};
 use anyhow::{Context as _, Result};
 use console::Console;
 use convoy_config::LaunchConfig;
@@ -60,6 +60,10 @@ pub struct LaunchArgs {
 /// How long each stage of the shutdown escalation waits.
 const ESCALATION: Duration = Duration::from_secs(5);
 
+/// How long the launcher waits for a hub node (recorder, plant) to be
+/// discovered before it starts the nodes after it anyway.
+const HUB_WAIT: Duration = Duration::from_secs(20);
+
 /// One node process the launcher runs.
 #[derive(Debug, Clone)]
 struct NodeSpec {
@@ -67,6 +71,11 @@ struct NodeSpec {
     args: Vec<String>,
     /// Whether `respawn: true` restarts it (not the recorder: its bag is finished or lost).
     respawn: bool,
+    /// For a node that every other node talks to (the recorder, a plant):
+    /// the topic and side whose discovery by the monitor shows it is up. It
+    /// starts, and is up, before the nodes after it (see
+    /// [`crate::nodes::LOOPBACK_ANNOUNCED_IDS`]).
+    hub: Option<(String, Endpoint)>,
 }
 
 /// A node that is running, and how to reach it.
@@ -101,7 +110,12 @@ fn node_specs(
     if let Some(dir) = record {
         let mut args: Vec<String> = vec!["record".into(), "-o".into(), dir.into(), "--config".into(), config.into()];
         args.extend(crate::bag_topics::live_topics(cfg.robots()).into_iter().map(|(name, _)| name));
-        specs.push(NodeSpec { name: "record".into(), args, respawn: false });
+        specs.push(NodeSpec {
+            name: "record".into(),
+            args,
+            respawn: false,
+            hub: Some((names::odom_topic(0), Endpoint::Reader)),
+        });
     }
     if plant_per_robot {
         for i in 0..cfg.robots() {
@@ -109,6 +123,7 @@ fn node_specs(
                 name: names::plant_node(Some(&[i])),
                 args: vec!["plant".into(), "--config".into(), config.into(), "--robots".into(), i.to_string()],
                 respawn: true,
+                hub: Some((names::odom_topic(i), Endpoint::Writer)),
             });
         }
     } else {
@@ -116,6 +131,7 @@ fn node_specs(
             name: names::PLANT_NODE.into(),
             args: sim(vec!["plant".into(), "--config".into(), config.into()]),
             respawn: true,
+            hub: Some((names::odom_topic(0), Endpoint::Writer)),
         });
     }
     if cfg.leader.is_some() {
@@ -123,6 +139,7 @@ fn node_specs(
             name: names::LEADER_NODE.into(),
             args: vec!["leader".into(), "--config".into(), config.into()],
             respawn: true,
+            hub: None,
         });
     }
     for i in 1..cfg.robots() {
@@ -130,6 +147,7 @@ fn node_specs(
             name: names::follower_node(i),
             args: sim(vec!["follower".into(), "--robot".into(), i.to_string(), "--config".into(), config.into()]),
             respawn: true,
+            hub: None,
         });
     }
     specs
@@ -220,16 +238,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         // --record asks for the recorder by itself.
         specs.retain(|s| args.nodes.contains(&s.name) || (s.name == "record" && args.record.is_some()));
     }
-    let mut running = Vec::with_capacity(specs.len());
-    let mut generations = vec![0u32; specs.len()];
-    for (index, spec) in specs.iter().enumerate() {
-        let pid = spawn(spec, index, 0, &console, &tx)?;
-        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
-    }
-    if !args.quiet {
-        console.status(format!("launched {} nodes from {} for {} s", running.len(), config, cfg.duration_secs));
-    }
-
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.
@@ -238,7 +246,35 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     } else {
         format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_"))
     };
+    // The monitor first, then each hub once it is up, then the rest: on
+    // loopback every node must find the hubs and the monitor, which it does
+    // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
     let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref(), &monitor_name)?;
+    let shutdown = shutdown_signal();
+    futures::pin_mut!(shutdown);
+    let mut running = Vec::with_capacity(specs.len());
+    let mut generations = vec![0u32; specs.len()];
+    let mut interrupted = None;
+    for (index, spec) in specs.iter().enumerate() {
+        let pid = spawn(spec, index, 0, &console, &tx)?;
+        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
+        if let Some((topic, side)) = &spec.hub {
+            match wait_for_hub(&monitor.ros, &spec.name, topic, *side, &mut rx, &mut shutdown, &console).await {
+                HubWait::Up => {}
+                HubWait::Exited(event) => {
+                    // The main loop handles its exit (respawn or failure).
+                    let _ = tx.send(event);
+                }
+                HubWait::Interrupted(why) => {
+                    interrupted = Some(why);
+                    break;
+                }
+            }
+        }
+    }
+    if !args.quiet {
+        console.status(format!("launched {} nodes from {} for {} s", running.len(), config, cfg.duration_secs));
+    }
     let subs = std::mem::take(&mut monitor.subs);
     let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
     let mut cmds = futures::stream::select_all(
@@ -247,8 +283,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let mut odoms = futures::stream::select_all(
         subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
-    let shutdown = shutdown_signal();
-    futures::pin_mut!(shutdown);
     let deadline = tokio::time::sleep(Duration::from_secs_f64(cfg.duration_secs));
     futures::pin_mut!(deadline);
     let mut status_tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
@@ -256,6 +290,9 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let mut respawns: Vec<(usize, tokio::time::Instant)> = Vec::new();
 
     let reason = loop {
+        if let Some(why) = interrupted.take() {
+            break why;
+        }
         let next_respawn = respawns.iter().map(|(_, at)| *at).min();
         tokio::select! {
             why = &mut shutdown => break why?.to_string(),
@@ -326,6 +363,50 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
             Ok(false)
         }
         None => Ok(true),
+    }
+}
+
+/// How a wait for a hub node ended.
+enum HubWait {
+    /// The monitor discovered it.
+    Up,
+    /// A node exited first; the event is for the main loop.
+    Exited(Event),
+    /// The launcher was told to stop.
+    Interrupted(String),
+}
+
+/// Waits until the monitor discovers hub node `name` (an endpoint on
+/// `topic`), until a node exits, or for [`HUB_WAIT`] (then says so and goes on).
+async fn wait_for_hub(
+    monitor: &crate::nodes::RosNode,
+    name: &str,
+    topic: &str,
+    side: Endpoint,
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    console: &Console,
+) -> HubWait {
+    let give_up = tokio::time::Instant::now() + HUB_WAIT;
+    let mut check = tokio::time::interval(Duration::from_millis(20));
+    loop {
+        tokio::select! {
+            why = &mut *shutdown => return HubWait::Interrupted(why.map_or_else(|e| e.to_string(), str::to_string)),
+            Some(event) = rx.recv() => return HubWait::Exited(event),
+            _ = check.tick() => {
+                if monitor.discovered(topic, side) {
+                    return HubWait::Up;
+                }
+                if tokio::time::Instant::now() >= give_up {
+                    console.line(
+                        "launch",
+                        &format!("{name} not discovered within {} s; starting the other nodes anyway", HUB_WAIT.as_secs()),
+                        true,
+                    );
+                    return HubWait::Up;
+                }
+            }
+        }
     }
 }
 

@@ -35,6 +35,7 @@ impl Monitor {
     pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str) -> Result<Self> {
         let n = cfg.robots();
         let mut ros = start_node(name, NodeOptions::new().start_parameter_services(false))?;
+        ros.warn_unless_announced("the nodes it monitors");
         let mut subs = Vec::with_capacity(n);
         let mut cmd_subs = Vec::with_capacity(n);
         for i in 0..n {

@@ -48,13 +48,67 @@ pub fn init_logging(level: Option<&str>) {
 pub struct RosNode {
     pub node: Node,
     spinner: Option<tokio::task::JoinHandle<()>>,
+    /// Whether its DDS is confined to loopback (LOCALHOST or OFF).
+    loopback_only: bool,
     _context: Context,
+}
+
+/// On loopback, how many participant ids a RustDDS participant announces
+/// itself to. Linux's `lo` carries no multicast, so RustDDS 0.15 (its
+/// `SPDP_LOCALHOST_PEER_COUNT`) sends its participant announcements by
+/// unicast to the well-known ports of participant ids 0 to 11 only (each
+/// participant takes the lowest id whose port is free). Two participants on
+/// one host therefore find each other only if one of them holds one of those
+/// ids: in a convoy of more than a dozen processes, the nodes every other
+/// node talks to (the plant, the recorder, the launcher's monitor, the
+/// bench's probe) must start before the rest. `convoy launch` and `convoy
+/// bench` do so, and such a node warns when it started too late.
+pub const LOOPBACK_ANNOUNCED_IDS: u16 = 12;
+
+/// Which side of a topic a discovered endpoint is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Endpoint {
+    Writer,
+    Reader,
 }
 
 impl RosNode {
     /// The context under the node (its DDS participant and discovery).
     pub fn context(&self) -> &Context {
         &self._context
+    }
+
+    /// Its DDS participant's id (which sets its ports; see [`LOOPBACK_ANNOUNCED_IDS`]).
+    pub fn participant_id(&self) -> u16 {
+        self._context.domain_participant().participant_id()
+    }
+
+    /// For a node every other node must reach (a plant, the recorder, a
+    /// monitor): warns when, confined to loopback, it holds a participant id
+    /// that RustDDS does not announce to, so that nodes with such ids never
+    /// discover it (see [`LOOPBACK_ANNOUNCED_IDS`]).
+    pub fn warn_unless_announced(&self, talks_to: &str) {
+        let id = self.participant_id();
+        if self.loopback_only && id >= LOOPBACK_ANNOUNCED_IDS {
+            tracing::warn!(
+                "DDS participant id {id}: on loopback, participants announce themselves only to ids 0-{}, so {talks_to} \
+                 with an id of {} or more will not discover this node; start it before them (convoy launch does)",
+                LOOPBACK_ANNOUNCED_IDS - 1,
+                LOOPBACK_ANNOUNCED_IDS
+            );
+        }
+    }
+
+    /// Whether this node's participant has discovered a remote writer (or
+    /// reader) on the ROS topic `topic`; a remote endpoint implies that its
+    /// participant, and so its participant id, exists.
+    pub fn discovered(&self, topic: &str, side: Endpoint) -> bool {
+        let dds = names::dds_topic(topic);
+        let dp = self._context.domain_participant();
+        match side {
+            Endpoint::Writer => dp.discovered_writers().iter().any(|w| w.publication_topic_data.topic_name == dds),
+            Endpoint::Reader => dp.discovered_readers().iter().any(|r| r.subscription_topic_data.topic_name == dds),
+        }
     }
 
     /// Stops the spinner and waits for it, so that its readers go before the
@@ -109,7 +163,8 @@ pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<R
         env.range,
         env.address.map(|a| format!(", address {a}")).unwrap_or_default()
     );
-    Ok(RosNode { node, spinner: Some(spinner), _context: context })
+    let loopback_only = matches!(env.range, convoy_ros::DiscoveryRange::Localhost | convoy_ros::DiscoveryRange::Off);
+    Ok(RosNode { node, spinner: Some(spinner), loopback_only, _context: context })
 }
 
 fn topic_name(topic: &str) -> Result<Name> {

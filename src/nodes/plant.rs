@@ -175,6 +175,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let (reason, mut ros) = 'rebuild: loop {
         let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
         let mut ros = start_node_in(&env, &node_name, options)?;
+        ros.warn_unless_announced("followers and tools");
         if rebuilds > 0 {
             info!("rebuilt its DDS participant ({rebuilds} so far); its robots kept, it listens again");
         }
