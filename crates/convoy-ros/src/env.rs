@@ -50,6 +50,89 @@ pub struct RosEnv {
     pub security: SecurityEnv,
 }
 
+/// On loopback, how many participant ids a RustDDS participant announces
+/// itself to. Linux's `lo` carries no multicast, so RustDDS 0.15 (its
+/// `SPDP_LOCALHOST_PEER_COUNT`) sends its participant announcements by
+/// unicast to the well-known discovery ports of participant ids 0 to 11 only,
+/// and each participant takes the lowest id whose port is free. Two
+/// participants on one host therefore find each other only if one of them
+/// holds one of these ids.
+pub const LOOPBACK_ANNOUNCED_IDS: u16 = 12;
+
+/// Which participant id a node's DDS participant takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IdPlacement {
+    /// The lowest free one (what DDS does): for a node every other node must
+    /// reach, such as a plant, a recorder or a monitor.
+    Lowest,
+    /// On loopback, the lowest free one from [`LOOPBACK_ANNOUNCED_IDS`] up,
+    /// for a node that talks only to nodes holding announced ids (a follower
+    /// talks to its plant, which holds one). It announces itself to every
+    /// announced id, so the plant finds it and answers; it never meets the
+    /// other unannounced nodes, which it has nothing to say to. So its
+    /// discovery traffic grows with the number of such hubs rather than with
+    /// the convoy, and the announced ids stay free for a plant that restarts
+    /// late and for a user's tools. When no id above them is free, it takes
+    /// the lowest free one. Off loopback (where discovery uses multicast) it
+    /// is [`Lowest`].
+    ///
+    /// [`Lowest`]: IdPlacement::Lowest
+    AfterAnnounced,
+}
+
+/// The well-known discovery (SPDP) unicast port of `participant_id` in
+/// `domain_id`: 7400 + 250·domain + 10 + 2·participant (RTPS 2.5, 9.6.2.3).
+pub fn spdp_unicast_port(domain_id: u16, participant_id: u16) -> u16 {
+    7400 + 250 * domain_id + 10 + 2 * participant_id
+}
+
+/// Binds the free well-known discovery ports of the announced ids, as a
+/// participant would, so that a participant built while they are held takes
+/// an id above them. A port another participant holds is skipped.
+fn hold_free_announced_ports(domain_id: u16) -> Vec<std::net::UdpSocket> {
+    (0..LOOPBACK_ANNOUNCED_IDS)
+        .filter_map(|id| std::net::UdpSocket::bind((Ipv4Addr::UNSPECIFIED, spdp_unicast_port(domain_id, id))).ok())
+        .collect()
+}
+
+/// An advisory lock (`flock`) on `/tmp/convoy-dds-ids-<domain>.lock`, held
+/// by one of convoy's processes on this host while its participant picks an
+/// id on loopback, so that a node which must take a low id never picks while
+/// a follower holds those ports. Best effort: when the file cannot be opened,
+/// or the lock is not free within [`IdChoiceLock::WAIT`], the process goes on
+/// without it (and a node that ends up without an announced id says so).
+struct IdChoiceLock(std::fs::File);
+
+impl IdChoiceLock {
+    /// How long to wait for another process's choice: a participant is built in milliseconds.
+    const WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
+    fn take(domain_id: u16) -> Option<Self> {
+        use std::os::unix::fs::OpenOptionsExt;
+        let path = std::path::Path::new("/tmp").join(format!("convoy-dds-ids-{domain_id}.lock"));
+        let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).mode(0o666).open(&path).ok()?;
+        // Another user's process may share the domain: let it lock the file too.
+        use std::os::unix::fs::PermissionsExt;
+        let _ = file.set_permissions(std::fs::Permissions::from_mode(0o666));
+        let deadline = std::time::Instant::now() + Self::WAIT;
+        loop {
+            match file.try_lock() {
+                Ok(()) => return Some(Self(file)),
+                Err(std::fs::TryLockError::WouldBlock) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(2))
+                }
+                Err(_) => return None,
+            }
+        }
+    }
+}
+
+impl Drop for IdChoiceLock {
+    fn drop(&mut self) {
+        let _ = self.0.unlock();
+    }
+}
+
 /// The largest domain id that maps to valid UDP ports on Linux.
 pub const MAX_DOMAIN_ID: u16 = 232;
 
@@ -130,6 +213,36 @@ impl RosEnv {
     /// this environment for the node (the caller may check the enclave's
     /// files first).
     pub fn context(&self, secured: &Secured) -> Result<Context> {
+        self.context_placed(secured, IdPlacement::Lowest)
+    }
+
+    /// As [`RosEnv::context`], with its participant id placed as `placement` says.
+    pub fn context_placed(&self, secured: &Secured, placement: IdPlacement) -> Result<Context> {
+        let on_loopback = self.only_networks().is_some_and(|n| n.iter().all(IpAddr::is_loopback));
+        // While one of convoy's processes picks its id, the others wait: a
+        // plant must not pick while a follower holds the announced ports.
+        let _choosing = on_loopback.then(|| IdChoiceLock::take(self.domain_id)).flatten();
+        let participant = if placement == IdPlacement::AfterAnnounced && on_loopback {
+            // Held only while RustDDS picks its id, then closed: the
+            // announced ids stay free for whoever comes next.
+            let held = hold_free_announced_ports(self.domain_id);
+            match self.participant(secured) {
+                // No id above them free: take one of them after all.
+                Err(_) if !held.is_empty() => {
+                    drop(held);
+                    self.participant(secured)
+                }
+                built => built,
+            }
+        } else {
+            self.participant(secured)
+        }?;
+        Context::from_domain_participant(participant)
+            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
+    }
+
+    /// A RustDDS participant on this domain, confined and secured.
+    fn participant(&self, secured: &Secured) -> Result<rustdds::DomainParticipant> {
         let mut builder = DomainParticipantBuilder::new(self.domain_id);
         if let Some(addrs) = self.only_networks() {
             builder = builder.with_only_networks(addrs);
@@ -138,7 +251,7 @@ impl RosEnv {
             builder = builder
                 .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(dir, String::new()));
         }
-        let participant = builder.build().map_err(|e| match secured {
+        builder.build().map_err(|e| match secured {
             Secured::Enclave { name, dir } => {
                 RosError::Security(format!("DDS Security refused the enclave {name} ({}): {e:?}", dir.display()))
             }
@@ -146,9 +259,7 @@ impl RosEnv {
                 what: format!("DDS participant on domain {}", self.domain_id),
                 reason: format!("{e:?}"),
             },
-        })?;
-        Context::from_domain_participant(participant)
-            .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
+        })
     }
 }
 
@@ -253,6 +364,25 @@ fn interface_address(name: &str) -> Result<IpAddr> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_follower_takes_an_id_above_the_announced_ones_and_leaves_them_free_for_its_plant() {
+        // The RTPS well-known ports: 7410 for participant 0 of domain 0.
+        assert_eq!((spdp_unicast_port(0, 0), spdp_unicast_port(0, 1), spdp_unicast_port(1, 0)), (7410, 7412, 7660));
+        let vars = |k: &str| match k {
+            "ROS_DOMAIN_ID" => Some("199".to_string()),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".to_string()),
+            _ => None,
+        };
+        let env = RosEnv::from_lookup(vars).expect("env");
+        let follower = env.context_placed(&Secured::Off, IdPlacement::AfterAnnounced).expect("follower");
+        let plant = env.context(&Secured::Off).expect("plant");
+        assert_eq!(follower.domain_participant().participant_id(), LOOPBACK_ANNOUNCED_IDS);
+        // The held ports were closed: the plant took the lowest.
+        assert_eq!(plant.domain_participant().participant_id(), 0);
+        let second = env.context_placed(&Secured::Off, IdPlacement::AfterAnnounced).expect("second follower");
+        assert_eq!(second.domain_participant().participant_id(), LOOPBACK_ANNOUNCED_IDS + 1);
+    }
 
     #[test]
     fn an_interface_back_under_another_index_is_lost_from_the_old_snapshot() {

@@ -32,7 +32,7 @@ pub mod security;
 
 use thiserror::Error;
 
-pub use env::{DiscoveryRange, NetworkSnapshot, RosEnv};
+pub use env::{DiscoveryRange, IdPlacement, NetworkSnapshot, RosEnv, LOOPBACK_ANNOUNCED_IDS};
 
 /// What the ROS layer can refuse.
 #[derive(Debug, Error)]
