@@ -300,11 +300,14 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
 
 /// On loopback, RustDDS announces a participant only to participant ids 0-11
 /// (`lo` carries no multicast), so two processes find each other only if one
-/// of them holds such an id: a convoy of more processes than that works only
-/// if the nodes everyone talks to (plant, monitor) start first. A launch of
-/// 16 robots (18 participants with the launcher's monitor) has every follower
-/// following and settled; a plant started after a dozen other participants
-/// says that nodes after it cannot reach it.
+/// of them holds such an id. The nodes everyone talks to (plant, monitor)
+/// take the lowest free ids; followers and the leader take ids from 12 up.
+/// A launch of 16 robots (18 participants with the launcher's monitor) has
+/// every follower following and settled. Twelve followers started before
+/// their plant leave the low ids free, and announce themselves again while
+/// they know no plant: the plant finds them all within seconds. A
+/// plant that finds ids 0-11 held (by twelve other plants) says that the
+/// followers cannot reach it.
 #[test]
 fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
     let _serial = serial();
@@ -321,7 +324,7 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
     let status = launch.wait_for(90.0).expect("the launcher ends after duration_secs");
     let log = launch.log_text();
     assert!(status.success(), "{log}");
-    assert!(!log.contains("DDS participant id"), "a hub started late: {log}");
+    assert!(!log.contains("on loopback, participants announce"), "a hub holds no announced id: {log}");
     for i in 1..16 {
         let tag = format!("[follower_{i}]");
         assert!(
@@ -336,7 +339,8 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
         assert!(f(fm, "spacing_error_rms_m") < 0.01, "R{}: spacing {}", fm["robot"], fm["spacing_error_rms_m"]);
     }
 
-    // Twelve followers hold ids 0-11; a plant after them holds 12 and says so.
+    // Twelve followers first: they take ids from 12 up, so the plant after
+    // them still takes a low one, and every follower hears its leader soon.
     let ros = Ros::new(38);
     let cfg = ros.write(
         "thirteen.yaml",
@@ -345,14 +349,42 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
          followers: {law: velocity_pursuit}\n",
     );
     let cfg = cfg.to_str().expect("utf8").to_string();
+    let participant_id = |p: &common::Proc| -> u16 {
+        let log = p.log_text();
+        let at = log.find("DDS participant id ").unwrap_or_else(|| panic!("no participant id logged: {log}"));
+        let digits: String = log[at + 19..].chars().take_while(char::is_ascii_digit).collect();
+        digits.parse().expect("an id")
+    };
     let followers: Vec<common::Proc> = (1..13)
         .map(|i| {
             let p = ros.convoy(&format!("follower_{i}"), &["follower", "--robot", &i.to_string(), "--config", &cfg]);
             assert!(log_contains(&p, "on ROS_DOMAIN_ID", 20.0), "follower {i}: {}", p.log_text());
+            assert!(participant_id(&p) >= 12, "follower {i} took an announced id: {}", p.log_text());
             p
         })
         .collect();
     let plant = ros.convoy("plant", &["plant", "--config", &cfg]);
+    assert!(log_contains(&plant, "on ROS_DOMAIN_ID", 20.0), "{}", plant.log_text());
+    assert!(participant_id(&plant) < 12, "{}", plant.log_text());
+    // Those that knew no plant for a second announced themselves again, so
+    // each finds it sooner than RustDDS's 10 s announcement period.
+    for (i, p) in followers.iter().enumerate() {
+        assert!(log_contains(p, "leader odometry received", 8.0), "follower {}: {}", i + 1, p.log_text());
+    }
+    let first = followers[0].log_text();
+    assert!(first.contains("announcing its participant again"), "follower 1, first of all: {first}");
+    drop(plant);
+    drop(followers);
+
+    // Twelve plants of one robot each hold ids 0-11; a thirteenth holds 12 and says so.
+    let plants: Vec<common::Proc> = (0..12)
+        .map(|k| {
+            let p = ros.convoy(&format!("plant_{k}"), &["plant", "--config", &cfg, "--robots", &k.to_string()]);
+            assert!(log_contains(&p, "on ROS_DOMAIN_ID", 20.0), "plant {k}: {}", p.log_text());
+            p
+        })
+        .collect();
+    let plant = ros.convoy("plant_12", &["plant", "--config", &cfg, "--robots", "12"]);
     assert!(
         log_contains(
             &plant,
@@ -362,5 +394,5 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
         "{}",
         plant.log_text()
     );
-    drop(followers);
+    drop(plants);
 }

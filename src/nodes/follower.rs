@@ -7,7 +7,7 @@
 //! offset estimate and the samples it rejected on `/diagnostics`.
 
 use super::{diagnostic_array, diagnostics_publisher, kv, DIAGNOSTICS_PERIOD};
-use super::{publisher, shutdown_signal, start_node_in, subscription, NetWatch};
+use super::{publisher, shutdown_signal, start_node_placed, subscription, IdPlacement, NetWatch, Reannounce};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
@@ -297,13 +297,19 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut env = convoy_ros::RosEnv::from_env()?;
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     let mut rebuilds = 0u32;
+    let mut rebuilt_for_network = false;
     let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
+    let mut reannounce = Reannounce::new(2);
+    let sources = [names::odom_topic(i - 1), names::odom_topic(i)];
+    let sources = [sources[0].as_str(), sources[1].as_str()];
 
     // The node and its DDS participant, built again (with the loop's state
-    // kept) when the network changed under it (see NetWatch).
+    // kept) when the network changed under it (see NetWatch), or to announce
+    // it again to a plant that missed it (see Reannounce).
     let (reason, cmd_pub, mut ros) = 'rebuild: loop {
-        let mut ros = start_node_in(&env, &names::follower_node(i), node_options(&shared))?;
-        if rebuilds > 0 {
+        let mut ros =
+            start_node_placed(&env, &names::follower_node(i), node_options(&shared), IdPlacement::AfterAnnounced)?;
+        if rebuilt_for_network {
             info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
         }
         // This host's wall clock minus the loop's clock, read at one instant.
@@ -336,6 +342,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
         let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
         let mut watch = NetWatch::new(&env);
+        let mut reannounce_ticker = tokio::time::interval(Reannounce::CHECK_PERIOD);
         // Both odometry streams as one, each sample tagged with its link.
         let odometry = futures::stream::select(
             leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),
@@ -395,12 +402,16 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     let stamp = if sim { now } else { now + wall_minus_now };
                     let _ = diagnostics_pub.publish(diagnostic_array(stamp, vec![status(i, &control, now, wall_minus_now, lost)]));
                     if let Some(next) = watch.check(&env) {
-                        break Ok(next);
+                        break Ok((next, true));
                     }
                 }
+                _ = reannounce_ticker.tick() => if reannounce.due(&ros, &sources) {
+                    break Ok((env.clone(), false));
+                },
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
                     watch.heard();
+                    reannounce.heard(usize::from(kind == LinkKind::Own));
                     let sample = odom.to_sample();
                     let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
                     match &mut emulation {
@@ -421,11 +432,12 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         };
         match outcome {
             Err(why) => break 'rebuild (why?, cmd_pub, ros),
-            Ok(next) => {
+            Ok((next, network_changed)) => {
                 // The old node's readers and writers go with this scope.
                 ros.stop().await;
                 env = next;
-                rebuilds += 1;
+                rebuilds += u32::from(network_changed);
+                rebuilt_for_network = network_changed;
             }
         }
     };

@@ -53,17 +53,14 @@ pub struct RosNode {
     _context: Context,
 }
 
-/// On loopback, how many participant ids a RustDDS participant announces
-/// itself to. Linux's `lo` carries no multicast, so RustDDS 0.15 (its
-/// `SPDP_LOCALHOST_PEER_COUNT`) sends its participant announcements by
-/// unicast to the well-known ports of participant ids 0 to 11 only (each
-/// participant takes the lowest id whose port is free). Two participants on
-/// one host therefore find each other only if one of them holds one of those
-/// ids: in a convoy of more than a dozen processes, the nodes every other
+/// On loopback, participants announce themselves only to the first
+/// participant ids (see [`LOOPBACK_ANNOUNCED_IDS`]): the nodes every other
 /// node talks to (the plant, the recorder, the launcher's monitor, the
-/// bench's probe) must start before the rest. `convoy launch` and `convoy
-/// bench` do so, and such a node warns when it started too late.
-pub const LOOPBACK_ANNOUNCED_IDS: u16 = 12;
+/// bench's probe, the leader) must hold one, and a follower takes an id
+/// above them ([`IdPlacement::AfterAnnounced`]; see [`Reannounce`]).
+/// `convoy launch` and `convoy bench` start those nodes first, and such a
+/// node warns when it holds no announced id.
+pub use convoy_ros::{IdPlacement, LOOPBACK_ANNOUNCED_IDS};
 
 /// Which side of a topic a discovered endpoint is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,8 +88,9 @@ impl RosNode {
         let id = self.participant_id();
         if self.loopback_only && id >= LOOPBACK_ANNOUNCED_IDS {
             tracing::warn!(
-                "DDS participant id {id}: on loopback, participants announce themselves only to ids 0-{}, so {talks_to} \
-                 with an id of {} or more will not discover this node; start it before them (convoy launch does)",
+                "DDS participant id {id}: on loopback, participants announce themselves only to ids 0-{}, which other \
+                 nodes hold, so {talks_to} (ids {} and up) will not discover this node; start it before the \
+                 others that take the lowest ids (convoy launch does), or stop one of them",
                 LOOPBACK_ANNOUNCED_IDS - 1,
                 LOOPBACK_ANNOUNCED_IDS
             );
@@ -127,8 +125,14 @@ pub fn start_node(name: &str, options: NodeOptions) -> Result<RosNode> {
     start_node_in(&RosEnv::from_env()?, name, options)
 }
 
-/// A node on the domain and network of `env`, with its spinner running.
+/// A node on the domain and network of `env`, with its spinner running; its
+/// participant takes the lowest free id (a node others must reach).
 pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<RosNode> {
+    start_node_placed(env, name, options, IdPlacement::Lowest)
+}
+
+/// As [`start_node_in`], its participant id placed as `placement` says.
+pub fn start_node_placed(env: &RosEnv, name: &str, options: NodeOptions, placement: IdPlacement) -> Result<RosNode> {
     let secured = env.security.decide(name)?;
     match &secured {
         convoy_ros::security::Secured::Off => {}
@@ -139,7 +143,7 @@ pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<R
                 .map_err(|e| anyhow::anyhow!("security: enclave {enclave} of {name} is not valid: {e}"))?;
         }
     }
-    let context = env.context(&secured)?;
+    let context = env.context_placed(&secured, placement)?;
     if let convoy_ros::security::Secured::Enclave { name: enclave, dir } = &secured {
         tracing::info!("DDS Security on: enclave {enclave} ({})", dir.display());
     }
@@ -158,10 +162,11 @@ pub fn start_node_in(env: &RosEnv, name: &str, options: NodeOptions) -> Result<R
         );
     }
     tracing::info!(
-        "node {name} on ROS_DOMAIN_ID {} ({:?}{})",
+        "node {name} on ROS_DOMAIN_ID {} ({:?}{}), DDS participant id {}",
         env.domain_id,
         env.range,
-        env.address.map(|a| format!(", address {a}")).unwrap_or_default()
+        env.address.map(|a| format!(", address {a}")).unwrap_or_default(),
+        context.domain_participant().participant_id()
     );
     let loopback_only = matches!(env.range, convoy_ros::DiscoveryRange::Localhost | convoy_ros::DiscoveryRange::Off);
     Ok(RosNode { node, spinner: Some(spinner), loopback_only, _context: context })
@@ -361,6 +366,104 @@ impl NetWatch {
             tracing::warn!("network changed (was {}, now {now}); waiting for it to return{why}", self.built_on);
             self.said = true;
         }
+    }
+}
+
+/// Announces a follower again when a plant it listens to does not know it.
+/// On loopback a participant above the announced ids
+/// ([`IdPlacement::AfterAnnounced`]) announces itself to the plants' ids
+/// when it is built and then only every 10 s (RustDDS's participant
+/// announcement period); a plant that starts, or restarts, after it misses
+/// the first and would find it up to 10 s late. So while it knows no writer
+/// of one of the topics it listens to, and its discovery has learnt nothing
+/// new for a while (on a busy host discovery itself takes seconds), its
+/// participant is built again, which announces it at once: after 1 s
+/// without news, then 2 s, 4 s and 4 s. That covers one announcement period;
+/// after that the periodic announcements do, and a plant that is gone for
+/// good costs no more rebuilds. It starts over once every topic has a
+/// writer again.
+pub struct Reannounce {
+    /// Since when discovery has learnt nothing new (or since the last rebuild).
+    since: std::time::Instant,
+    /// Rebuilds since every topic last had a writer.
+    attempts: usize,
+    /// How many remote writers and readers its participant knew at the last check.
+    known: usize,
+    /// When a sample of each topic last came.
+    heard: Vec<Option<std::time::Instant>>,
+}
+
+impl Reannounce {
+    /// For a node that listens to `topics` topics.
+    pub fn new(topics: usize) -> Self {
+        Self { since: std::time::Instant::now(), attempts: 0, known: 0, heard: vec![None; topics] }
+    }
+
+    /// A sample of the `topic`th topic came: it has a writer, no need to look.
+    pub fn heard(&mut self, topic: usize) {
+        if let Some(h) = self.heard.get_mut(topic) {
+            *h = Some(std::time::Instant::now());
+        }
+    }
+
+    /// The waits without news before each rebuild.
+    const WAITS: [Duration; 4] =
+        [Duration::from_secs(1), Duration::from_secs(2), Duration::from_secs(4), Duration::from_secs(4)];
+    /// How often [`Reannounce::due`] should be asked.
+    pub const CHECK_PERIOD: Duration = Duration::from_millis(250);
+
+    /// Whether `ros`'s participant should be built again now, to announce
+    /// it: it holds an unannounced id on loopback, knows no writer of one of
+    /// `topics`, and its discovery has learnt nothing new for the current wait.
+    pub fn due(&mut self, ros: &RosNode, topics: &[&str]) -> bool {
+        if !ros.loopback_only || ros.participant_id() < LOOPBACK_ANNOUNCED_IDS {
+            return false;
+        }
+        let now = std::time::Instant::now();
+        let recent = |k: usize| self.heard.get(k).copied().flatten().is_some_and(|t| now - t < Self::CHECK_PERIOD * 2);
+        if (0..topics.len()).all(recent) {
+            self.since = now;
+            self.attempts = 0;
+            return false;
+        }
+        let dp = ros.context().domain_participant();
+        let writers = dp.discovered_writers();
+        let missing: Vec<&str> = topics
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !recent(*k))
+            .map(|(_, t)| *t)
+            .filter(|t| {
+                let dds = names::dds_topic(t);
+                !writers.iter().any(|w| w.publication_topic_data.topic_name == dds)
+            })
+            .collect();
+        if missing.is_empty() {
+            self.since = now;
+            self.attempts = 0;
+            return false;
+        }
+        let known = writers.len() + dp.discovered_readers().len();
+        if known != self.known {
+            // Discovery is still learning: no announcement was missed yet.
+            self.known = known;
+            self.since = now;
+            return false;
+        }
+        let Some(wait) = Self::WAITS.get(self.attempts) else { return false };
+        if now.duration_since(self.since) < *wait {
+            return false;
+        }
+        if self.attempts == 0 {
+            tracing::info!(
+                "no writer of {} known: announcing its participant again, a few times (a plant that started \
+                 after it has missed its announcement)",
+                missing.join(" or ")
+            );
+        }
+        self.since = now;
+        self.attempts += 1;
+        true
     }
 }
 
