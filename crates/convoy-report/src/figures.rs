@@ -118,7 +118,7 @@ pub(crate) fn draw_all(run: &Run, metrics: &MetricsFile, out: &Path) -> Result<V
 fn thin<T: Copy>(points: &[T]) -> Vec<T> {
     let stride = points.len().div_ceil(MAX_POINTS).max(1);
     let mut out: Vec<T> = points.iter().step_by(stride).copied().collect();
-    if let (Some(last), true) = (points.last(), (points.len() - 1) % stride != 0) {
+    if let (Some(last), true) = (points.last(), !(points.len() - 1).is_multiple_of(stride)) {
         out.push(*last);
     }
     out
