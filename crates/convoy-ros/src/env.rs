@@ -73,8 +73,9 @@ pub enum IdPlacement {
     /// discovery traffic grows with the number of such hubs rather than with
     /// the convoy, and the announced ids stay free for a plant that restarts
     /// late and for a user's tools. When no id above them is free, it takes
-    /// the lowest free one. Off loopback (where discovery uses multicast) it
-    /// is [`Lowest`].
+    /// the lowest free one. Off loopback (where discovery uses multicast),
+    /// and under DDS Security (see [`RosEnv::context_placed`]), it is
+    /// [`Lowest`].
     ///
     /// [`Lowest`]: IdPlacement::Lowest
     AfterAnnounced,
@@ -216,13 +217,23 @@ impl RosEnv {
         self.context_placed(secured, IdPlacement::Lowest)
     }
 
-    /// As [`RosEnv::context`], with its participant id placed as `placement` says.
+    /// As [`RosEnv::context`], with its participant id placed as `placement`
+    /// says. A secured participant takes the lowest free id whatever the
+    /// placement: RustDDS 0.15 answers a participant it is still
+    /// authenticating only at the announced ids, so a secured follower above
+    /// them never completed its handshake with its plant (a secured N = 3
+    /// benchmark run never started).
     pub fn context_placed(&self, secured: &Secured, placement: IdPlacement) -> Result<Context> {
         let on_loopback = self.only_networks().is_some_and(|n| n.iter().all(IpAddr::is_loopback));
         // While one of convoy's processes picks its id, the others wait: a
         // plant must not pick while a follower holds the announced ports.
         let _choosing = on_loopback.then(|| IdChoiceLock::take(self.domain_id)).flatten();
-        let participant = if placement == IdPlacement::AfterAnnounced && on_loopback {
+        // Under DDS Security RustDDS 0.15 answers a participant it is still
+        // authenticating only at the announced ids (it matches the remote's
+        // readers once authenticated), so a secured node above them never
+        // completes its handshake: a secured node takes the lowest free id.
+        let secured_node = matches!(secured, Secured::Enclave { .. });
+        let participant = if placement == IdPlacement::AfterAnnounced && on_loopback && !secured_node {
             // Held only while RustDDS picks its id, then closed: the
             // announced ids stay free for whoever comes next.
             let held = hold_free_announced_ports(self.domain_id);
