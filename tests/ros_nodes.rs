@@ -300,8 +300,8 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
 
 /// On loopback, RustDDS announces a participant only to participant ids 0-11
 /// (`lo` carries no multicast), so two processes find each other only if one
-/// of them holds such an id. The nodes everyone talks to (plant, monitor)
-/// take the lowest free ids; followers and the leader take ids from 12 up.
+/// of them holds such an id. The nodes everyone talks to (plant, monitor,
+/// leader) take the lowest free ids; followers take ids from 12 up.
 /// A launch of 16 robots (18 participants with the launcher's monitor) has
 /// every follower following and settled. Twelve followers started before
 /// their plant leave the low ids free, and announce themselves again while
