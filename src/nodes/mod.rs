@@ -48,7 +48,7 @@ pub fn init_logging(level: Option<&str>) {
 pub struct RosNode {
     pub node: Node,
     spinner: Option<tokio::task::JoinHandle<()>>,
-    /// Whether its DDS is confined to loopback (LOCALHOST or OFF).
+    /// Whether its DDS is confined to loopback ([`RosEnv::loopback_only`]).
     loopback_only: bool,
     _context: Context,
 }
@@ -168,8 +168,7 @@ pub fn start_node_placed(env: &RosEnv, name: &str, options: NodeOptions, placeme
         env.address.map(|a| format!(", address {a}")).unwrap_or_default(),
         context.domain_participant().participant_id()
     );
-    let loopback_only = matches!(env.range, convoy_ros::DiscoveryRange::Localhost | convoy_ros::DiscoveryRange::Off);
-    Ok(RosNode { node, spinner: Some(spinner), loopback_only, _context: context })
+    Ok(RosNode { node, spinner: Some(spinner), loopback_only: env.loopback_only(), _context: context })
 }
 
 fn topic_name(topic: &str) -> Result<Name> {

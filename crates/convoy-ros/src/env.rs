@@ -209,6 +209,13 @@ impl RosEnv {
         }
     }
 
+    /// Whether DDS is confined to this host's loopback (`LOCALHOST`, `OFF`,
+    /// or a chosen address that is a loopback one): where RustDDS announces
+    /// participants only to ids 0-11 (see [`LOOPBACK_ANNOUNCED_IDS`]).
+    pub fn loopback_only(&self) -> bool {
+        self.only_networks().is_some_and(|n| n.iter().all(IpAddr::is_loopback))
+    }
+
     /// A ros2-client context on this domain, confined as the variables say,
     /// secured as `secured` says: what [`SecurityEnv::decide`] made of
     /// this environment for the node (the caller may check the enclave's
@@ -224,7 +231,7 @@ impl RosEnv {
     /// them never completed its handshake with its plant (a secured N = 3
     /// benchmark run never started).
     pub fn context_placed(&self, secured: &Secured, placement: IdPlacement) -> Result<Context> {
-        let on_loopback = self.only_networks().is_some_and(|n| n.iter().all(IpAddr::is_loopback));
+        let on_loopback = self.loopback_only();
         // While one of convoy's processes picks its id, the others wait: a
         // plant must not pick while a follower holds the announced ports.
         let _choosing = on_loopback.then(|| IdChoiceLock::take(self.domain_id)).flatten();
@@ -386,6 +393,10 @@ mod tests {
             _ => None,
         };
         let env = RosEnv::from_lookup(vars).expect("env");
+        assert!(env.loopback_only());
+        let subnet = RosEnv { range: DiscoveryRange::Subnet, ..env.clone() };
+        assert!(!subnet.loopback_only());
+        assert!(RosEnv { address: Some(Ipv4Addr::LOCALHOST.into()), ..subnet }.loopback_only());
         let follower = env.context_placed(&Secured::Off, IdPlacement::AfterAnnounced).expect("follower");
         let plant = env.context(&Secured::Off).expect("plant");
         assert_eq!(follower.domain_participant().participant_id(), LOOPBACK_ANNOUNCED_IDS);
