@@ -339,7 +339,7 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
         assert!(f(fm, "spacing_error_rms_m") < 0.01, "R{}: spacing {}", fm["robot"], fm["spacing_error_rms_m"]);
     }
 
-    // Twelve followers first: they take ids from 12 up, so the plant after
+    // The leader and twelve followers first: they take ids from 12 up, so the plant after
     // them still takes a low one, and every follower hears its leader soon.
     let ros = Ros::new(38);
     let cfg = ros.write(
@@ -355,6 +355,10 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
         let digits: String = log[at + 19..].chars().take_while(char::is_ascii_digit).collect();
         digits.parse().expect("an id")
     };
+    // The leader talks only to the plant, so it takes such an id too.
+    let leader = ros.convoy("leader", &["leader", "--config", &cfg]);
+    assert!(log_contains(&leader, "on ROS_DOMAIN_ID", 20.0), "{}", leader.log_text());
+    assert!(participant_id(&leader) >= 12, "the leader took an announced id: {}", leader.log_text());
     let followers: Vec<common::Proc> = (1..13)
         .map(|i| {
             let p = ros.convoy(&format!("follower_{i}"), &["follower", "--robot", &i.to_string(), "--config", &cfg]);
@@ -366,6 +370,13 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
     let plant = ros.convoy("plant", &["plant", "--config", &cfg]);
     assert!(log_contains(&plant, "on ROS_DOMAIN_ID", 20.0), "{}", plant.log_text());
     assert!(participant_id(&plant) < 12, "{}", plant.log_text());
+    // The leader, up longest, announced itself again too, and drives once it hears the plant.
+    assert!(log_contains(&leader, "plant is up; driving", 8.0), "{}", leader.log_text());
+    assert!(
+        leader.log_text().contains("no writer of /robot0/odom known: announcing its participant again"),
+        "{}",
+        leader.log_text()
+    );
     // Those that knew no plant for a second announced themselves again, so
     // each finds it sooner than RustDDS's 10 s announcement period.
     for (i, p) in followers.iter().enumerate() {
@@ -373,7 +384,10 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
     }
     let first = followers[0].log_text();
     assert!(first.contains("announcing its participant again"), "follower 1, first of all: {first}");
+    // Its commands reach the plant: robot 0 moves.
+    assert!(log_contains(&plant, "robot 0: cmd_vel received; moving", 8.0), "{}", plant.log_text());
     drop(plant);
+    drop(leader);
     drop(followers);
 
     // Twelve plants of one robot each hold ids 0-11; a thirteenth holds 12 and says so.

@@ -7,7 +7,7 @@
 //! offset estimate and the samples it rejected on `/diagnostics`.
 
 use super::{diagnostic_array, diagnostics_publisher, kv, DIAGNOSTICS_PERIOD};
-use super::{publisher, shutdown_signal, start_node_placed, subscription, IdPlacement, NetWatch, Reannounce};
+use super::{publisher, shutdown_signal, start_node_placed, subscription, Endpoint, IdPlacement, NetWatch, Reannounce};
 use anyhow::{Context as _, Result};
 use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
@@ -200,6 +200,30 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
     }
 }
 
+/// At most how many leader samples one take goes through (the reader keeps 10).
+const LEADER_TAKE_MAX: usize = 32;
+
+/// Moves every leader sample waiting in `leader`'s queue into `pending`,
+/// each with its reception time on the loop's clock: `now` less how long
+/// ago, on the wall clock, RustDDS received it (a difference over
+/// milliseconds, which a step of the wall clock rarely falls in; clamped
+/// to 0-1 s). A sample that fails to deserialize is skipped, as the stream
+/// skipped it.
+fn take_leader(leader: &ros2_client::Subscription<Odometry>, now: i64, pending: &mut Vec<(LinkKind, OdomSample, i64)>) {
+    let wall_now =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
+    for _ in 0..LEADER_TAKE_MAX {
+        match leader.take() {
+            Ok(Some((odom, info))) => {
+                let age = info.received_timestamp().map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, 1_000_000_000));
+                pending.push((LinkKind::Leader, odom.to_sample(), now - age));
+            }
+            Ok(None) => break,
+            Err(_) => continue,
+        }
+    }
+}
+
 /// The node's options: its parameters as they are now, checked by the
 /// core's validation, and applied to the shared settings.
 fn node_options(shared: &Arc<Shared>) -> NodeOptions {
@@ -289,6 +313,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut seen_version = 0;
     let mut sim_now: Option<i64> = None;
     let mut events = Vec::new();
+    let mut pending = Vec::new();
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     // The loop runs on the monotonic clock from `epoch` (or on /clock).
@@ -301,7 +326,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
     let mut reannounce = Reannounce::new(2);
     let sources = [names::odom_topic(i - 1), names::odom_topic(i)];
-    let sources = [sources[0].as_str(), sources[1].as_str()];
+    let sources = [(sources[0].as_str(), Endpoint::Writer), (sources[1].as_str(), Endpoint::Writer)];
 
     // The node and its DDS participant, built again (with the loop's state
     // kept) when the network changed under it (see NetWatch), or to announce
@@ -343,13 +368,13 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
         let mut watch = NetWatch::new(&env);
         let mut reannounce_ticker = tokio::time::interval(Reannounce::CHECK_PERIOD);
-        // Both odometry streams as one, each sample tagged with its link.
-        let odometry = futures::stream::select(
-            leader_sub.async_stream().map(|m| (LinkKind::Leader, m)),
-            own_sub.async_stream().map(|m| (LinkKind::Own, m)),
-        );
+        // Only the own odometry wakes this thread. The command answers own
+        // odometry, so a leader sample is used at the next own sample in any
+        // case; it waits in its reader's queue (keep-last 10) until then and
+        // is taken, with its reception time, just before it (see take_leader).
+        let own_odometry = own_sub.async_stream();
         let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
-        futures::pin_mut!(odometry, clock_stream);
+        futures::pin_mut!(own_odometry, clock_stream);
 
         // Feeds one delivered sample to the loop and publishes the command due.
         let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
@@ -394,6 +419,16 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     let now = clock_nanos(sim, sim_now, 0, epoch);
+                    // So that the leader's age and rejections are current even while no own odometry comes.
+                    take_leader(&leader_sub, now, &mut pending);
+                    for (kind, sample, at) in pending.drain(..) {
+                        watch.heard();
+                        reannounce.heard(0);
+                        match &mut emulation {
+                            None => deliver(&mut control, kind, sample, at),
+                            Some(em) => { em.inbound.send(kind, sample, at); }
+                        }
+                    }
                     let now = emulation
                         .as_ref()
                         .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
@@ -409,14 +444,18 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     break Ok((env.clone(), false));
                 },
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
-                Some((kind, msg)) = odometry.next() => if let Ok((odom, _)) = msg {
-                    watch.heard();
-                    reannounce.heard(usize::from(kind == LinkKind::Own));
+                Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
                     let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
-                    match &mut emulation {
-                        None => deliver(&mut control, kind, sample, now),
-                        Some(em) => { em.inbound.send(kind, sample, now); }
+                    take_leader(&leader_sub, now, &mut pending);
+                    pending.push((LinkKind::Own, sample, now));
+                    for (kind, sample, at) in pending.drain(..) {
+                        watch.heard();
+                        reannounce.heard(usize::from(kind == LinkKind::Own));
+                        match &mut emulation {
+                            None => deliver(&mut control, kind, sample, at),
+                            Some(em) => { em.inbound.send(kind, sample, at); }
+                        }
                     }
                 },
                 () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {

@@ -56,8 +56,9 @@ pub struct RosNode {
 /// On loopback, participants announce themselves only to the first
 /// participant ids (see [`LOOPBACK_ANNOUNCED_IDS`]): the nodes every other
 /// node talks to (the plant, the recorder, the launcher's monitor, the
-/// bench's probe, the leader) must hold one, and a follower takes an id
-/// above them ([`IdPlacement::AfterAnnounced`]; see [`Reannounce`]).
+/// bench's probe) must hold one, and a follower or the leader, which talk
+/// only to a plant, take an id above them ([`IdPlacement::AfterAnnounced`];
+/// see [`Reannounce`]).
 /// `convoy launch` and `convoy bench` start those nodes first, and such a
 /// node warns when it holds no announced id.
 pub use convoy_ros::{IdPlacement, LOOPBACK_ANNOUNCED_IDS};
@@ -368,32 +369,33 @@ impl NetWatch {
     }
 }
 
-/// Announces a follower again when a plant it listens to does not know it.
-/// On loopback a participant above the announced ids
+/// Announces a follower or the leader again when a plant it talks to does
+/// not know it. On loopback a participant above the announced ids
 /// ([`IdPlacement::AfterAnnounced`]) announces itself to the plants' ids
 /// when it is built and then only every 10 s (RustDDS's participant
 /// announcement period); a plant that starts, or restarts, after it misses
-/// the first and would find it up to 10 s late. So while it knows no writer
-/// of one of the topics it listens to, and its discovery has learnt nothing
+/// the first and would find it up to 10 s late. So while it knows no remote
+/// endpoint of one of the topics it needs (a writer of a topic it listens
+/// to, a reader of one it publishes), and its discovery has learnt nothing
 /// new for a while (on a busy host discovery itself takes seconds), its
 /// participant is built again, which announces it at once: after 1 s
 /// without news, then 2 s, 4 s and 4 s. That covers one announcement period;
 /// after that the periodic announcements do, and a plant that is gone for
-/// good costs no more rebuilds. It starts over once every topic has a
-/// writer again.
+/// good costs no more rebuilds. It starts over once every topic has its
+/// remote endpoint again.
 pub struct Reannounce {
     /// Since when discovery has learnt nothing new (or since the last rebuild).
     since: std::time::Instant,
-    /// Rebuilds since every topic last had a writer.
+    /// Rebuilds since every topic last had its remote endpoint.
     attempts: usize,
     /// How many remote writers and readers its participant knew at the last check.
     known: usize,
-    /// When a sample of each topic last came.
+    /// When a sample of each topic last came (only a listened-to topic hears any).
     heard: Vec<Option<std::time::Instant>>,
 }
 
 impl Reannounce {
-    /// For a node that listens to `topics` topics.
+    /// For a node that needs `topics` topics.
     pub fn new(topics: usize) -> Self {
         Self { since: std::time::Instant::now(), attempts: 0, known: 0, heard: vec![None; topics] }
     }
@@ -412,9 +414,11 @@ impl Reannounce {
     pub const CHECK_PERIOD: Duration = Duration::from_millis(250);
 
     /// Whether `ros`'s participant should be built again now, to announce
-    /// it: it holds an unannounced id on loopback, knows no writer of one of
-    /// `topics`, and its discovery has learnt nothing new for the current wait.
-    pub fn due(&mut self, ros: &RosNode, topics: &[&str]) -> bool {
+    /// it: it holds an unannounced id on loopback, knows no remote endpoint
+    /// on the side given of one of `topics` (a [`Endpoint::Writer`] of a
+    /// topic it listens to, a [`Endpoint::Reader`] of one it publishes), and
+    /// its discovery has learnt nothing new for the current wait.
+    pub fn due(&mut self, ros: &RosNode, topics: &[(&str, Endpoint)]) -> bool {
         if !ros.loopback_only || ros.participant_id() < LOOPBACK_ANNOUNCED_IDS {
             return false;
         }
@@ -427,22 +431,27 @@ impl Reannounce {
         }
         let dp = ros.context().domain_participant();
         let writers = dp.discovered_writers();
-        let missing: Vec<&str> = topics
+        let readers = dp.discovered_readers();
+        let missing: Vec<String> = topics
             .iter()
             .enumerate()
             .filter(|(k, _)| !recent(*k))
             .map(|(_, t)| *t)
-            .filter(|t| {
-                let dds = names::dds_topic(t);
-                !writers.iter().any(|w| w.publication_topic_data.topic_name == dds)
+            .filter(|(topic, side)| {
+                let dds = names::dds_topic(topic);
+                match side {
+                    Endpoint::Writer => !writers.iter().any(|w| w.publication_topic_data.topic_name == dds),
+                    Endpoint::Reader => !readers.iter().any(|r| r.subscription_topic_data.topic_name == dds),
+                }
             })
+            .map(|(topic, side)| format!("{} of {topic}", if side == Endpoint::Writer { "writer" } else { "reader" }))
             .collect();
         if missing.is_empty() {
             self.since = now;
             self.attempts = 0;
             return false;
         }
-        let known = writers.len() + dp.discovered_readers().len();
+        let known = writers.len() + readers.len();
         if known != self.known {
             // Discovery is still learning: no announcement was missed yet.
             self.known = known;
@@ -455,8 +464,8 @@ impl Reannounce {
         }
         if self.attempts == 0 {
             tracing::info!(
-                "no writer of {} known: announcing its participant again, a few times (a plant that started \
-                 after it has missed its announcement)",
+                "no {} known: announcing its participant again, a few times (a plant that started after it has \
+                 missed its announcement)",
                 missing.join(" or ")
             );
         }
