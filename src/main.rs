@@ -90,16 +90,7 @@ fn main() -> ExitCode {
             ros_node(&ros_args, nodes::follower::run(args, ros))
         }
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
-            ExitCode::from(2)
-        }
-    }
+    nodes::exit_code(result)
 }
 
 /// Runs the launcher; a node that died makes the exit code 1.
@@ -113,15 +104,12 @@ fn launch_convoy(args: launch::LaunchArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
-/// its own threads; the node's work is light and this keeps it cheap).
+/// Runs one ROS node process (see [`nodes::run_node`]).
 fn ros_node(
     ros_args: &convoy_ros::args::RosArgs,
     node: impl std::future::Future<Output = anyhow::Result<()>>,
 ) -> anyhow::Result<()> {
-    nodes::init_logging(ros_args.log_level.as_deref());
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    runtime.block_on(node)
+    nodes::run_node(ros_args, node)
 }
 
 /// [`ros_node`] inside a `LocalSet`, for nodes that spawn a task per subscription.

@@ -136,6 +136,37 @@ fn every_subcommand_explains_itself() {
     }
 }
 
+/// `convoy-node`, what `convoy launch` starts the nodes from, takes the same
+/// arguments as `convoy plant`, `leader` and `follower`, refuses the same
+/// bad ones and runs nothing else.
+#[test]
+fn convoy_node_runs_the_node_subcommands_with_the_same_arguments() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let node = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_convoy-node"))
+            .args(args)
+            .current_dir(tmp.path())
+            .output()
+            .expect("convoy-node runs")
+    };
+    for cmd in ["plant", "leader", "follower"] {
+        let (full, lean) = (convoy(tmp.path(), &[cmd, "--help"]), node(&[cmd, "--help"]));
+        assert!(lean.status.success(), "{cmd} --help: {}", stderr(&lean));
+        // The same options, whichever binary (only the program's name differs).
+        assert_eq!(
+            stdout(&lean).replace("convoy-node", "convoy"),
+            stdout(&full),
+            "{cmd} --help differs between convoy-node and convoy"
+        );
+    }
+    let (full, lean) = (convoy(tmp.path(), &["follower", "--robot", "0"]), node(&["follower", "--robot", "0"]));
+    assert_eq!(lean.status.code(), Some(2), "{}", stderr(&lean));
+    assert_eq!(stderr(&lean), stderr(&full));
+    assert!(stderr(&lean).contains("--robot: 0 is out of range; allowed 1 or more"), "{}", stderr(&lean));
+    let other = node(&["sim", "--help"]);
+    assert!(!other.status.success(), "convoy-node ran sim");
+}
+
 #[test]
 fn launch_nodes_names_the_nodes_a_file_has() {
     let tmp = tempfile::tempdir().expect("tmp");

@@ -333,7 +333,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         ),
     )?;
     let cfg_s = cfg.to_str().context("path")?;
-    let exe = std::env::current_exe()?;
+    // The nodes as convoy launch starts them (convoy-node where it was built).
+    let exe = crate::launch::program_for(&["plant".to_owned()])?;
     let security = if imp == Impl::RustSecured {
         let keystore = dir.join("keystore");
         let _ = std::fs::remove_dir_all(&keystore);
@@ -367,6 +368,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             // Every process of a run stops by itself if the bench is killed.
             .env(crate::nodes::PARENT_PID_ENV, std::process::id().to_string())
             .env_remove("ROS_LOCALHOST_ONLY")
+            // As convoy launch gives its nodes, to every process of a run (the rclpy peer's too).
+            .envs(crate::launch::node_env())
             .stdin(Stdio::null());
     };
     // Listening before anything starts, so it hears every first answer.

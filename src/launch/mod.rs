@@ -153,6 +153,55 @@ fn node_specs(
     specs
 }
 
+/// The subcommands `convoy-node` runs (the rest only `convoy` does).
+const NODE_SUBCOMMANDS: [&str; 3] = ["plant", "leader", "follower"];
+
+/// How much older than `convoy` a `convoy-node` beside it may be and still
+/// count as built with it: one `cargo build` links the two minutes apart.
+const NODE_PROGRAM_AGE_MAX: Duration = Duration::from_secs(10 * 60);
+
+/// The program that runs `args` (a subcommand and its arguments): for a
+/// plant, leader or follower `convoy-node` next to this binary, built with
+/// it by `cargo build` (it holds the nodes alone, so a follower keeps less
+/// code resident; see BENCHMARKS.md); otherwise this binary itself. Also
+/// this binary where there is no `convoy-node` (`cargo run` builds only
+/// `convoy`) or where it is much older, so left from an earlier build
+/// (said once, as a warning).
+pub fn program_for(args: &[String]) -> Result<std::path::PathBuf> {
+    let exe = std::env::current_exe().context("locating the convoy binary")?;
+    if !args.first().is_some_and(|a| NODE_SUBCOMMANDS.contains(&a.as_str())) {
+        return Ok(exe);
+    }
+    let node = exe.with_file_name("convoy-node");
+    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let Some(node_time) = modified(&node) else { return Ok(exe) };
+    let older = modified(&exe).and_then(|t| t.duration_since(node_time).ok()).unwrap_or_default();
+    if older > NODE_PROGRAM_AGE_MAX {
+        static SAID: std::sync::Once = std::sync::Once::new();
+        SAID.call_once(|| {
+            tracing::warn!(
+                "{} is {} min older than {}, so left from an earlier build: starting the nodes from convoy itself \
+                 (cargo build --release builds both)",
+                node.display(),
+                older.as_secs() / 60,
+                exe.display()
+            )
+        });
+        return Ok(exe);
+    }
+    Ok(node)
+}
+
+/// What a node process's environment gets besides the ROS variables, unless
+/// the user set it: one malloc arena. glibc gives each thread that
+/// allocates an arena of its own, and a follower's RustDDS threads would
+/// keep about 2.4 MB more resident; its three threads allocate little, so
+/// one arena costs no waiting (measured in BENCHMARKS.md).
+pub fn node_env() -> Vec<(&'static str, &'static str)> {
+    const VARS: [(&str, &str); 1] = [("MALLOC_ARENA_MAX", "1")];
+    VARS.into_iter().filter(|(k, _)| std::env::var_os(k).is_none()).collect()
+}
+
 /// Starts one node process with its output forwarded, and a task that
 /// reports its exit.
 fn spawn(
@@ -162,9 +211,9 @@ fn spawn(
     console: &Arc<Console>,
     events: &mpsc::UnboundedSender<Event>,
 ) -> Result<u32> {
-    let exe = std::env::current_exe().context("locating the convoy binary")?;
-    let mut child = tokio::process::Command::new(exe)
+    let mut child = tokio::process::Command::new(program_for(&spec.args)?)
         .args(&spec.args)
+        .envs(node_env())
         .env(PARENT_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

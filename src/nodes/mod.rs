@@ -42,6 +42,31 @@ pub fn init_logging(level: Option<&str>) {
         .try_init();
 }
 
+/// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
+/// its own threads; the node's work is light and this keeps it cheap).
+pub fn run_node(
+    ros_args: &convoy_ros::args::RosArgs,
+    node: impl std::future::Future<Output = anyhow::Result<()>>,
+) -> anyhow::Result<()> {
+    init_logging(ros_args.log_level.as_deref());
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(node)
+}
+
+/// Prints an error's chain once and gives the process's exit code (2 on error).
+pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
 /// A running node: its ros2-client node, the spinner task that serves its
 /// parameters and graph information, and the context under both. Fields
 /// drop in order: node before context.
