@@ -334,6 +334,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let (reason, cmd_pub, mut ros) = 'rebuild: loop {
         let mut ros =
             start_node_placed(&env, &names::follower_node(i), node_options(&shared), IdPlacement::AfterAnnounced)?;
+        reannounce.built();
         if rebuilt_for_network {
             info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
         }

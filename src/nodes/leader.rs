@@ -50,6 +50,7 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
     // kept, when the plant does not know it (see Reannounce).
     'rebuild: loop {
         let mut ros = start_node_placed(&env, names::LEADER_NODE, NodeOptions::new(), IdPlacement::AfterAnnounced)?;
+        reannounce.built();
         let cmd = publisher::<Twist>(&mut ros.node, &cmd_topic, "geometry_msgs", "Twist")?;
         let mut reannounce_ticker = tokio::time::interval(Reannounce::CHECK_PERIOD);
         if !driving {

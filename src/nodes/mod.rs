@@ -425,6 +425,15 @@ impl Reannounce {
         Self { since: std::time::Instant::now(), attempts: 0, known: 0, heard: vec![None; topics] }
     }
 
+    /// Its participant was just built (again): the wait starts now, and the
+    /// first check only counts what discovery knows. Without this, a build
+    /// that took longer than the first wait (seconds on a busy host) was
+    /// followed at once by another.
+    pub fn built(&mut self) {
+        self.since = std::time::Instant::now();
+        self.known = usize::MAX;
+    }
+
     /// A sample of the `topic`th topic came: it has a writer, no need to look.
     pub fn heard(&mut self, topic: usize) {
         if let Some(h) = self.heard.get_mut(topic) {

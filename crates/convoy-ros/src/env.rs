@@ -105,8 +105,14 @@ fn hold_free_announced_ports(domain_id: u16) -> Vec<std::net::UdpSocket> {
 struct IdChoiceLock(std::fs::File);
 
 impl IdChoiceLock {
-    /// How long to wait for another process's choice: a participant is built in milliseconds.
-    const WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+    /// How long to wait for the others' choices: a participant is built in
+    /// milliseconds, but a hundred processes started at once on two cores
+    /// queue for seconds (a choice made without the lock is checked; see
+    /// [`RosEnv::context_placed`]).
+    const WAIT: std::time::Duration = std::time::Duration::from_secs(15);
+    /// The longest pause between two tries: short against a choice, and a
+    /// queue of waiting processes does not keep the cores busy.
+    const POLL_MAX: std::time::Duration = std::time::Duration::from_millis(20);
 
     fn take(domain_id: u16) -> Option<Self> {
         use std::os::unix::fs::OpenOptionsExt;
@@ -116,11 +122,13 @@ impl IdChoiceLock {
         use std::os::unix::fs::PermissionsExt;
         let _ = file.set_permissions(std::fs::Permissions::from_mode(0o666));
         let deadline = std::time::Instant::now() + Self::WAIT;
+        let mut pause = std::time::Duration::from_millis(1);
         loop {
             match file.try_lock() {
                 Ok(()) => return Some(Self(file)),
                 Err(std::fs::TryLockError::WouldBlock) if std::time::Instant::now() < deadline => {
-                    std::thread::sleep(std::time::Duration::from_millis(2))
+                    std::thread::sleep(pause);
+                    pause = (pause * 2).min(Self::POLL_MAX);
                 }
                 Err(_) => return None,
             }
@@ -224,12 +232,19 @@ impl RosEnv {
         self.context_placed(secured, IdPlacement::Lowest)
     }
 
+    /// How many times an [`IdPlacement::AfterAnnounced`] participant is
+    /// built before it keeps an announced id that a race gave it.
+    pub const PLACEMENT_ATTEMPTS: u32 = 4;
+
     /// As [`RosEnv::context`], with its participant id placed as `placement`
     /// says. A secured participant takes the lowest free id whatever the
     /// placement: RustDDS 0.15 answers a participant it is still
     /// authenticating only at the announced ids, so a secured follower above
     /// them never completed its handshake with its plant (a secured N = 3
-    /// benchmark run never started).
+    /// benchmark run never started). An [`IdPlacement::AfterAnnounced`]
+    /// participant that still got an announced id (another process held
+    /// that port while this one held the others, and let it go) is built
+    /// again, up to [`RosEnv::PLACEMENT_ATTEMPTS`] times in all.
     pub fn context_placed(&self, secured: &Secured, placement: IdPlacement) -> Result<Context> {
         let on_loopback = self.loopback_only();
         // While one of convoy's processes picks its id, the others wait: a
@@ -241,16 +256,30 @@ impl RosEnv {
         // completes its handshake: a secured node takes the lowest free id.
         let secured_node = matches!(secured, Secured::Enclave { .. });
         let participant = if placement == IdPlacement::AfterAnnounced && on_loopback && !secured_node {
-            // Held only while RustDDS picks its id, then closed: the
-            // announced ids stay free for whoever comes next.
-            let held = hold_free_announced_ports(self.domain_id);
-            match self.participant(secured) {
-                // No id above them free: take one of them after all.
-                Err(_) if !held.is_empty() => {
-                    drop(held);
-                    self.participant(secured)
+            let mut attempts = 1;
+            loop {
+                // Held only while RustDDS picks its id, then closed: the
+                // announced ids stay free for whoever comes next.
+                let held = hold_free_announced_ports(self.domain_id);
+                match self.participant(secured) {
+                    // No id above them free: take one of them after all.
+                    Err(_) if !held.is_empty() => {
+                        drop(held);
+                        break self.participant(secured);
+                    }
+                    // An announced port another process held (choosing
+                    // without the lock) was let go before RustDDS picked:
+                    // it took that id. Let it go and choose again.
+                    Ok(p)
+                        if !held.is_empty()
+                            && p.participant_id() < LOOPBACK_ANNOUNCED_IDS
+                            && attempts < Self::PLACEMENT_ATTEMPTS =>
+                    {
+                        attempts += 1;
+                        drop(p);
+                    }
+                    built => break built,
                 }
-                built => built,
             }
         } else {
             self.participant(secured)
