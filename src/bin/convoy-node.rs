@@ -32,13 +32,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let (argv, ros_args) = match convoy_ros::args::split_ros_args(std::env::args().collect()) {
-        Ok(split) => split,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let Ok((argv, ros_args)) = nodes::split_args() else { return ExitCode::from(2) };
     let cli = Cli::parse_from(argv);
     let result = match cli.command {
         Command::Plant(args) => nodes::run_node(&ros_args, nodes::plant::run(args)),

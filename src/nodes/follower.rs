@@ -204,19 +204,25 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
 const LEADER_TAKE_MAX: usize = 32;
 
 /// Moves every leader sample waiting in `leader`'s queue into `pending`,
-/// each with its reception time on the loop's clock: `now` less how long
-/// ago, on the wall clock, RustDDS received it (a difference over
-/// milliseconds, which a step of the wall clock rarely falls in; clamped
-/// to 0-1 s). A sample that fails to deserialize is skipped, as the stream
-/// skipped it.
-fn take_leader(leader: &ros2_client::Subscription<Odometry>, now: i64, pending: &mut Vec<(LinkKind, OdomSample, i64)>) {
+/// each with its reception time on the loop's clock: `now(stamp)` (the
+/// loop's clock now, or on simulated time before the first /clock the
+/// sample's stamp) less how long ago, on the wall clock, RustDDS received
+/// it (a difference over milliseconds, which a step of the wall clock
+/// rarely falls in; clamped to 0-1 s). A sample that fails to deserialize
+/// is skipped, as the stream skipped it.
+fn take_leader(
+    leader: &ros2_client::Subscription<Odometry>,
+    now: impl Fn(i64) -> i64,
+    pending: &mut Vec<(LinkKind, OdomSample, i64)>,
+) {
     let wall_now =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
     for _ in 0..LEADER_TAKE_MAX {
         match leader.take() {
             Ok(Some((odom, info))) => {
                 let age = info.received_timestamp().map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, 1_000_000_000));
-                pending.push((LinkKind::Leader, odom.to_sample(), now - age));
+                let sample = odom.to_sample();
+                pending.push((LinkKind::Leader, sample, now(sample.stamp_nanos) - age));
             }
             Ok(None) => break,
             Err(_) => continue,
@@ -410,6 +416,21 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         };
 
         let sim = args.sim_time;
+        // Hands every pending sample, in order, to the loop (or to the emulated network).
+        macro_rules! feed_pending {
+            () => {
+                for (kind, sample, at) in pending.drain(..) {
+                    watch.heard();
+                    reannounce.heard(usize::from(kind == LinkKind::Own));
+                    match &mut emulation {
+                        None => deliver(&mut control, kind, sample, at),
+                        Some(em) => {
+                            em.inbound.send(kind, sample, at);
+                        }
+                    }
+                }
+            };
+        }
         let outcome = loop {
             // Held samples are due from their arrival (at once, on simulated time before the first /clock).
             let due = emulation.as_ref().and_then(|em| {
@@ -419,17 +440,10 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             tokio::select! {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
-                    let now = clock_nanos(sim, sim_now, 0, epoch);
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&leader_sub, now, &mut pending);
-                    for (kind, sample, at) in pending.drain(..) {
-                        watch.heard();
-                        reannounce.heard(0);
-                        match &mut emulation {
-                            None => deliver(&mut control, kind, sample, at),
-                            Some(em) => { em.inbound.send(kind, sample, at); }
-                        }
-                    }
+                    take_leader(&leader_sub, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    feed_pending!();
+                    let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
                         .as_ref()
                         .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
@@ -447,17 +461,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    let now = clock_nanos(sim, sim_now, sample.stamp_nanos, epoch);
-                    take_leader(&leader_sub, now, &mut pending);
-                    pending.push((LinkKind::Own, sample, now));
-                    for (kind, sample, at) in pending.drain(..) {
-                        watch.heard();
-                        reannounce.heard(usize::from(kind == LinkKind::Own));
-                        match &mut emulation {
-                            None => deliver(&mut control, kind, sample, at),
-                            Some(em) => { em.inbound.send(kind, sample, at); }
-                        }
-                    }
+                    take_leader(&leader_sub, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
+                    feed_pending!();
                 },
                 () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
                     if let Some(em) = &mut emulation {

@@ -42,6 +42,12 @@ pub fn init_logging(level: Option<&str>) {
         .try_init();
 }
 
+/// This process's arguments with `--ros-args …` split off (see
+/// [`convoy_ros::args::split_ros_args`]); a bad one is printed as an error.
+pub fn split_args() -> Result<(Vec<String>, convoy_ros::args::RosArgs), ()> {
+    convoy_ros::args::split_ros_args(std::env::args().collect()).map_err(|e| eprintln!("error: {e}"))
+}
+
 /// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
 /// its own threads; the node's work is light and this keeps it cheap).
 pub fn run_node(
