@@ -368,15 +368,14 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             // Every process of a run stops by itself if the bench is killed.
             .env(crate::nodes::PARENT_PID_ENV, std::process::id().to_string())
             .env_remove("ROS_LOCALHOST_ONLY")
-            // As convoy launch gives its nodes, to every process of a run (the rclpy peer's too).
-            .envs(crate::launch::node_env())
             .stdin(Stdio::null());
     };
     // Listening before anything starts, so it hears every first answer.
     let mut probe = probe::Probe::start(domain, robots, SPACING_M, security.clone())?;
     let spawn_epoch = epoch_secs();
     let mut plant = Command::new(&exe);
-    plant.args(["plant", "--config", cfg_s]);
+    // convoy's nodes get what convoy launch gives them; the rclpy peer runs as a user runs it.
+    plant.args(["plant", "--config", cfg_s]).envs(crate::launch::node_env());
     env(&mut plant);
     // Each process's log (the nodes' default filter) in the run's directory, for a run that fails.
     let log = |name: &str| -> Result<Stdio> {
@@ -392,7 +391,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         args.startup_timeout_secs
     );
     let mut leader = Command::new(&exe);
-    leader.args(["leader", "--config", cfg_s]);
+    leader.args(["leader", "--config", cfg_s]).envs(crate::launch::node_env());
     env(&mut leader);
     let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
     let mut followers = Vec::with_capacity(robots - 1);
@@ -401,6 +400,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             Impl::Rust | Impl::RustSecured => {
                 let mut c = Command::new(&exe);
                 c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd"]);
+                c.envs(crate::launch::node_env());
                 c
             }
             Impl::Rclpy | Impl::RclpyDefaults => {
