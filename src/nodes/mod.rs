@@ -421,7 +421,8 @@ pub struct Reannounce {
     attempts: usize,
     /// How many remote writers and readers its participant knew at the last check.
     known: usize,
-    /// When a sample of each topic last came (only a listened-to topic hears any).
+    /// When each topic's remote endpoint was last known without looking (a
+    /// sample came, or, for a published topic, a reader matched).
     heard: Vec<Option<std::time::Instant>>,
 }
 
@@ -440,7 +441,8 @@ impl Reannounce {
         self.known = usize::MAX;
     }
 
-    /// A sample of the `topic`th topic came: it has a writer, no need to look.
+    /// The `topic`th topic's remote endpoint is known (a sample of it came,
+    /// or a reader matched a publication): no need to look.
     pub fn heard(&mut self, topic: usize) {
         if let Some(h) = self.heard.get_mut(topic) {
             *h = Some(std::time::Instant::now());
