@@ -334,7 +334,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     )?;
     let cfg_s = cfg.to_str().context("path")?;
     // The nodes as convoy launch starts them (convoy-node where it was built).
-    let exe = crate::launch::program_for(&["plant".to_owned()])?;
+    let exe = crate::launch::node_program()?;
     let security = if imp == Impl::RustSecured {
         let keystore = dir.join("keystore");
         let _ = std::fs::remove_dir_all(&keystore);

@@ -161,17 +161,23 @@ const NODE_SUBCOMMANDS: [&str; 3] = ["plant", "leader", "follower"];
 const NODE_PROGRAM_AGE_MAX: Duration = Duration::from_secs(10 * 60);
 
 /// The program that runs `args` (a subcommand and its arguments): for a
-/// plant, leader or follower `convoy-node` next to this binary, built with
-/// it by `cargo build` (it holds the nodes alone, so a follower keeps less
-/// code resident; see BENCHMARKS.md); otherwise this binary itself. Also
-/// this binary where there is no `convoy-node` (`cargo run` builds only
-/// `convoy`) or where it is much older, so left from an earlier build
-/// (said once, as a warning).
-pub fn program_for(args: &[String]) -> Result<std::path::PathBuf> {
-    let exe = std::env::current_exe().context("locating the convoy binary")?;
-    if !args.first().is_some_and(|a| NODE_SUBCOMMANDS.contains(&a.as_str())) {
-        return Ok(exe);
+/// plant, leader or follower [`node_program`], otherwise this binary.
+fn program_for(args: &[String]) -> Result<std::path::PathBuf> {
+    if args.first().is_some_and(|a| NODE_SUBCOMMANDS.contains(&a.as_str())) {
+        node_program()
+    } else {
+        std::env::current_exe().context("locating the convoy binary")
     }
+}
+
+/// The program plants, leaders and followers run from: `convoy-node` next
+/// to this binary, built with it by `cargo build` (it holds the nodes
+/// alone, so a follower keeps less code resident; see BENCHMARKS.md). This
+/// binary itself where there is no `convoy-node` (`cargo run` builds only
+/// `convoy`) or where it is much older, so left from an earlier build (said
+/// once, as a warning).
+pub fn node_program() -> Result<std::path::PathBuf> {
+    let exe = std::env::current_exe().context("locating the convoy binary")?;
     let node = exe.with_file_name("convoy-node");
     let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let Some(node_time) = modified(&node) else { return Ok(exe) };
