@@ -14,7 +14,7 @@ odometry sample it answers (a zero command while it waits echoes nothing).
 
 QoS: with `--qos convoy` (what `convoy bench` calls "rclpy") it subscribes as
 convoy's followers do, best effort keep-last 10, and publishes reliable
-keep-last 10; with `--qos defaults` it uses rclpy's default profile (reliable,
+keep-last 10 (the echo best effort, as convoy's follower sends it); with `--qos defaults` it uses rclpy's default profile (reliable,
 keep-last 10) for its subscriptions too.
 """
 
@@ -29,6 +29,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
 PUBLISH = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# The echo only the bench's probe reads (best effort), as convoy's follower publishes it.
+ECHO = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
 SUBSCRIBE = {
     "convoy": QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST),
     "defaults": PUBLISH,
@@ -62,7 +64,7 @@ class Follower(Node):
         self.d = spacing
         self.leader = None
         self.cmd = self.create_publisher(Twist, f"/robot{robot}/cmd_vel", PUBLISH)
-        self.stamped = self.create_publisher(TwistStamped, f"/robot{robot}/cmd_vel_stamped", PUBLISH)
+        self.stamped = self.create_publisher(TwistStamped, f"/robot{robot}/cmd_vel_stamped", ECHO)
         self.create_subscription(Odometry, f"/robot{robot - 1}/odom", self.on_leader, SUBSCRIBE[qos])
         self.create_subscription(Odometry, f"/robot{robot}/odom", self.on_own, SUBSCRIBE[qos])
 

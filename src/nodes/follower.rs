@@ -362,11 +362,12 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
         let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
         let stamped_pub = if args.stamped_cmd {
-            Some(publisher::<TwistStamped>(
+            Some(super::publisher_with::<TwistStamped>(
                 &mut ros.node,
                 &names::cmd_vel_stamped_topic(i),
                 "geometry_msgs",
                 "TwistStamped",
+                convoy_ros::qos::echo(),
             )?)
         } else {
             None

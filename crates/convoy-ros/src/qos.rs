@@ -51,6 +51,15 @@ pub fn control_subscription_from(spec: Option<&str>) -> crate::Result<QosProfile
     }
 }
 
+/// `cmd_vel_stamped`, the benchmark's echo of each computed command: best
+/// effort, keep-last 10. Only `convoy bench`'s probe reads it, best effort;
+/// a reliable writer whose readers never acknowledge keeps RustDDS's fast
+/// heartbeat (10 a second) for good, which production has no reason to pay
+/// for a topic it does not publish.
+pub fn echo() -> QosProfile {
+    QosProfile::subscription_default().history(History::KeepLast { depth: 10 })
+}
+
 /// `/clock`: best effort, latest only, as rosgraph's clock publishers use.
 pub fn clock() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 1 })
