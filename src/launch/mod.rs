@@ -198,13 +198,21 @@ pub fn node_program() -> Result<std::path::PathBuf> {
     Ok(node)
 }
 
-/// What a node process's environment gets besides the ROS variables, unless
-/// the user set it: one malloc arena. glibc gives each thread that
-/// allocates an arena of its own, and a follower's RustDDS threads would
-/// keep about 2.4 MB more resident; its three threads allocate little, so
-/// one arena costs no waiting (measured in BENCHMARKS.md).
+/// What a node process's environment gets besides the ROS variables, each
+/// unless the user set it (measured in BENCHMARKS.md):
+/// - one malloc arena. glibc gives each thread that allocates an arena of
+///   its own, and a follower's RustDDS threads would keep about 2.4 MB more
+///   resident; its three threads allocate little, so one arena costs no
+///   waiting.
+/// - a fixed mmap threshold, glibc's default of 128 KiB. RustDDS receives
+///   into 256 KiB buffers; once glibc has freed one mmapped buffer it raises
+///   its threshold above that size (its dynamic adjustment), and from then on
+///   the buffers come from the heap, where the few samples still pointing
+///   into old ones keep whole buffers resident. A fixed threshold turns the
+///   adjustment off: each buffer is mapped, and unmapped when its last sample
+///   goes (one pair of system calls per 200 KB or so received).
 pub fn node_env() -> Vec<(&'static str, &'static str)> {
-    const VARS: [(&str, &str); 1] = [("MALLOC_ARENA_MAX", "1")];
+    const VARS: [(&str, &str); 2] = [("MALLOC_ARENA_MAX", "1"), ("MALLOC_MMAP_THRESHOLD_", "131072")];
     VARS.into_iter().filter(|(k, _)| std::env::var_os(k).is_none()).collect()
 }
 
