@@ -167,6 +167,33 @@ fn convoy_node_runs_the_node_subcommands_with_the_same_arguments() {
     assert!(!other.status.success(), "convoy-node ran sim");
 }
 
+/// `convoy-node` is linked position-dependent on Linux (build.rs) and
+/// `convoy` is not, and both carry OpenSSL inside on the layouts
+/// `.cargo/config.toml` names: BENCHMARKS.md's memory figures rest on it.
+/// The ELF header's type says which (2, an executable at a fixed address;
+/// 3, a position-independent one); a binary that loads `libcrypto.so` names
+/// it among the libraries it needs.
+#[cfg(target_os = "linux")]
+#[test]
+fn convoy_node_is_position_dependent_and_both_carry_openssl() {
+    let elf_type = |path: &str| {
+        // The header, and the dynamic string table, sit in the file's first pages.
+        use std::io::Read as _;
+        let mut head = Vec::new();
+        std::fs::File::open(path).expect("opens").take(1 << 20).read_to_end(&mut head).expect("the binary reads");
+        assert_eq!(&head[..4], b"\x7fELF", "{path} is not ELF");
+        if cfg!(all(target_env = "gnu", any(target_arch = "x86_64", target_arch = "aarch64"))) {
+            assert!(!head.windows(12).any(|w| w == b"libcrypto.so"), "{path} loads libcrypto.so");
+        }
+        u16::from_le_bytes([head[16], head[17]])
+    };
+    // The same test as build.rs's.
+    if !std::env::var_os("CONVOY_NODE_PIE").is_some_and(|v| !v.is_empty() && v != "0") {
+        assert_eq!(elf_type(env!("CARGO_BIN_EXE_convoy-node")), 2, "convoy-node is position-independent");
+    }
+    assert_eq!(elf_type(env!("CARGO_BIN_EXE_convoy")), 3, "convoy is not position-independent");
+}
+
 #[test]
 fn launch_nodes_names_the_nodes_a_file_has() {
     let tmp = tempfile::tempdir().expect("tmp");
