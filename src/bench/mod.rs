@@ -7,10 +7,11 @@
 //! plant and the leader run exactly as in production, and each follower only
 //! adds a stamped echo of the commands its law computed.
 //!
-//! * **Control-loop latency**: from a step's `/tf` to the echo of the
-//!   command follower I computed from that step's odometry, both as the
-//!   probe receives them. The echo carries the sample's stamp, so the probe
-//!   matches them by identity, not by timing.
+//! * **Control-loop latency**: from a step's stamp (when the plant's step
+//!   was due, on its wall clock) to the probe's reception of the echo of the
+//!   command follower I computed from that step's odometry, on the same
+//!   host's wall clock. The echo carries the sample's stamp, so every echo
+//!   is measured by identity, not by timing.
 //! * **Cost per process**: CPU (% of one core, from /proc utime + stime over
 //!   the measurement window) and peak RSS (VmHWM) of every follower and of the
 //!   plant.
@@ -125,7 +126,14 @@ struct Run {
     robots: usize,
     rate_hz: f64,
     latency_ms: Percentiles,
+    /// Echoes in the window: rate × (N − 1) a second when every one arrives.
     latency_samples: usize,
+    /// Echoes the probe received before their stamp by the wall clock
+    /// (counted at 0 ms); on one host there should be none.
+    latency_before_stamp: u64,
+    /// How long after its stamp the plant wrote each step's `/tf` (which
+    /// follows that step's odometry): the plant's part of the latency.
+    plant_tf_written_late_ms: Percentiles,
     follower_cpu_pct_mean: f64,
     follower_cpu_pct_max: f64,
     plant_cpu_pct: f64,
@@ -163,6 +171,8 @@ impl Run {
             rate_hz,
             latency_ms: Percentiles { p50: nan, p99: nan, max: nan },
             latency_samples: 0,
+            latency_before_stamp: 0,
+            plant_tf_written_late_ms: Percentiles { p50: nan, p99: nan, max: nan },
             follower_cpu_pct_mean: nan,
             follower_cpu_pct_max: nan,
             plant_cpu_pct: nan,
@@ -493,6 +503,13 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         .map(|(_, _, us)| f64::from(*us) / 1000.0)
         .collect();
     lat.sort_by(f64::total_cmp);
+    let mut tf_late: Vec<f64> = report
+        .tf_written_late
+        .iter()
+        .filter(|(at, _)| *at >= w0 && *at < w1)
+        .map(|(_, us)| f64::from(*us) / 1000.0)
+        .collect();
+    tf_late.sort_by(f64::total_cmp);
     let spacing: Vec<f64> =
         report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
     let startup =
@@ -509,6 +526,12 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             max: lat.last().copied().unwrap_or(f64::NAN),
         },
         latency_samples: lat.len(),
+        latency_before_stamp: report.before_stamp,
+        plant_tf_written_late_ms: Percentiles {
+            p50: percentile(&tf_late, 0.5),
+            p99: percentile(&tf_late, 0.99),
+            max: tf_late.last().copied().unwrap_or(f64::NAN),
+        },
         follower_cpu_pct_mean: fcpu.iter().sum::<f64>() / fcpu.len() as f64,
         follower_cpu_pct_max: fcpu.iter().copied().fold(0.0, f64::max),
         plant_cpu_pct: cpu[0],
@@ -809,9 +832,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                         Run::failed(imp, n, hz, format!("{e:#}"))
                     });
                     eprintln!(
-                        "  latency p50 {:.3} ms p99 {:.3} ms, follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
+                        "  latency p50 {:.3} ms p99 {:.3} ms ({} echoes; the plant wrote /tf p50 {:.3} ms p99 {:.3} ms \
+                         after its stamp), follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
                         r.latency_ms.p50,
                         r.latency_ms.p99,
+                        r.latency_samples,
+                        r.plant_tf_written_late_ms.p50,
+                        r.plant_tf_written_late_ms.p99,
                         r.follower_cpu_pct_mean,
                         r.follower_rss_mb_max,
                         r.startup_secs

@@ -5,10 +5,12 @@
 //! their law computed (`--stamped-cmd`, `/robotI/cmd_vel_stamped`, stamped
 //! with the own odometry sample it answers).
 //!
-//! * **Latency**: from the probe's receipt of the plant's `/tf` for a step
-//!   (which the plant sends right after that step's odometry) to its receipt
-//!   of follower I's echo stamped with that step: the loop from odometry to
-//!   command, seen from one more subscriber on the same host.
+//! * **Latency**: from a step's stamp (the plant stamps each step's
+//!   odometry with the time it was due, on its wall clock) to the time
+//!   RustDDS in the probe received follower I's echo stamped with that step,
+//!   on the same host's wall clock: the loop from odometry to command as a
+//!   robot lives it, the plant's own delay in sending that step included.
+//!   Every echo counts; none needs to be matched to anything else.
 //! * **Start-up**: the first echo of each follower, i.e. the first command
 //!   its law computed from its leader's odometry (a follower that waits for
 //!   its leader commands zero and echoes nothing).
@@ -22,7 +24,6 @@ use convoy_ros::msg::{TfMessage, TwistStamped};
 use convoy_ros::{names, DiscoveryRange, RosEnv};
 use futures::StreamExt;
 use ros2_client::NodeOptions;
-use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -32,15 +33,21 @@ use std::time::{Duration, Instant};
 pub struct ProbeReport {
     /// When each follower's first answering command arrived, epoch seconds (robot 0: none).
     pub first_answer_epoch_secs: Vec<Option<f64>>,
-    /// Per echo matched to its step: arrival (epoch s), robot, latency (µs).
+    /// Per echo: arrival (epoch s), robot, latency from its stamp (µs).
     pub latency: Vec<(f64, usize, u32)>,
+    /// Per `/tf`: arrival (epoch s) and how long after its stamp the plant
+    /// wrote it (µs, from the sample's source timestamp): the plant's own
+    /// part of the latency, its ticker's lateness and the sending of every
+    /// robot's odometry before it.
+    pub tf_written_late: Vec<(f64, u32)>,
     /// Per `/tf`: arrival (epoch s) and the last follower's r − d, metres.
     pub last_spacing_error: Vec<(f64, f64)>,
     /// Per `/tf`: arrival (epoch s), the distance the leader and the last
     /// follower had travelled since the probe's first `/tf`, metres.
     pub travelled_m: Vec<(f64, f64, f64)>,
-    /// Echoes whose step's `/tf` the probe did not hold (lost, or too old).
-    pub unmatched: u64,
+    /// Echoes received before their stamp by the wall clock (counted as 0 µs
+    /// above): none on one host, whose processes share one clock.
+    pub before_stamp: u64,
 }
 
 /// What the probe tells the bench as it happens.
@@ -63,8 +70,10 @@ pub struct Probe {
     thread: Option<std::thread::JoinHandle<Result<ProbeReport>>>,
 }
 
-/// The `/tf` arrivals kept for matching echoes: 10 s at 100 Hz.
-const KEEP_STEPS: usize = 1000;
+/// Now on the wall clock, nanoseconds since the Unix epoch.
+fn epoch_nanos() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
+}
 
 /// Robot `i` of a `robotI/base_link` frame.
 fn frame_robot(frame: &str) -> Option<usize> {
@@ -190,7 +199,6 @@ async fn listen(
     let _ = news.send(News::Up);
     let mut plant_seen = false;
     let mut report = ProbeReport { first_answer_epoch_secs: vec![None; n], ..Default::default() };
-    let mut steps: VecDeque<(i64, Instant)> = VecDeque::with_capacity(KEEP_STEPS);
     let mut told = false;
     let (mut leader, mut tail) = (Odometer::default(), Odometer::default());
     let mut poses: Vec<Option<(f64, f64)>> = vec![None; n];
@@ -202,14 +210,12 @@ async fn listen(
     let mut check = tokio::time::interval(Duration::from_millis(50));
     loop {
         tokio::select! {
-            Some(msg) = tf_stream.next() => if let Ok((frames, _)) = msg {
-                let at = Instant::now();
+            Some(msg) = tf_stream.next() => if let Ok((frames, info)) = msg {
                 let epoch = epoch_secs();
-                let Some(stamp) = frames.transforms.first().map(|t| t.header.stamp.to_nanos()) else { continue };
-                if steps.len() == KEEP_STEPS {
-                    steps.pop_front();
+                if let (Some(written), Some(t)) = (info.source_timestamp(), frames.transforms.first()) {
+                    let late = (written.to_nanos() - t.header.stamp.to_nanos()).max(0) / 1000;
+                    report.tf_written_late.push((epoch, u32::try_from(late).unwrap_or(u32::MAX)));
                 }
-                steps.push_back((stamp, at));
                 poses.iter_mut().for_each(|p| *p = None);
                 for t in &frames.transforms {
                     if let Some(p) = frame_robot(&t.child_frame_id).and_then(|i| poses.get_mut(i)) {
@@ -223,9 +229,10 @@ async fn listen(
                 tail.at(poses[n - 1]);
                 report.travelled_m.push((epoch, leader.metres, tail.metres));
             },
-            Some((i, msg)) = echo_stream.next() => if let Ok((echo, _)) = msg {
-                let at = Instant::now();
-                let epoch = epoch_secs();
+            Some((i, msg)) = echo_stream.next() => if let Ok((echo, info)) = msg {
+                // When RustDDS received it, so that the probe's own queue does not count.
+                let received_nanos = info.received_timestamp().map_or_else(epoch_nanos, |t| t.to_nanos());
+                let epoch = received_nanos as f64 * 1e-9;
                 let first = &mut report.first_answer_epoch_secs[i];
                 if first.is_none() {
                     *first = Some(epoch);
@@ -234,10 +241,9 @@ async fn listen(
                         let _ = news.send(News::Answering);
                     }
                 }
-                match steps.binary_search_by_key(&echo.header.stamp.to_nanos(), |(s, _)| *s) {
-                    Ok(k) => report.latency.push((epoch, i, at.duration_since(steps[k].1).as_micros() as u32)),
-                    Err(_) => report.unmatched += 1,
-                }
+                let nanos = received_nanos - echo.header.stamp.to_nanos();
+                report.before_stamp += u64::from(nanos < 0);
+                report.latency.push((epoch, i, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
             },
             _ = check.tick() => {
                 if stop.load(Ordering::SeqCst) {
