@@ -1,0 +1,147 @@
+#!/usr/bin/env python3
+"""Runs `convoy launch` of one convoy several times and says, per run, whether
+it held: the large-launch check of BENCHMARKS.md ("`convoy launch` of 100
+robots"), which `convoy bench` does not cover because the bench runs without
+the launcher's monitor.
+
+    python3 benches/launch_repeat.py --robots 100 --runs 10 --out out/launch100
+
+Each run is `convoy launch CONFIG --out DIR/runK --quiet` of a generated
+launch file (N robots 0.5 m apart, the leader on a circle of radius 10 m at
+1 m/s, velocity pursuit, the given rate and duration), on its own
+ROS_DOMAIN_ID, confined to this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
+A run holds when:
+
+- every follower drove: each travelled at least 90 % of the leader's path
+  length (from the launcher's trajectory.csv);
+- the monitor's sample sets cover the run (the last one within 2 s of its end);
+- the last follower's spacing RMS after the transient (metrics.json) is
+  under 1 cm;
+- the shutdown was clean: `convoy launch` exited 0 and needed no SIGTERM.
+
+It also counts the followers' "leader odometry stale" warnings and the
+plant's "no cmd_vel" stops in the run's log. Prints one row per run and a
+summary; exits 0 when every run held.
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CONFIG = """name: launch-{robots}
+duration_secs: {duration}
+rate_hz: {rate}
+robots: {robots}
+spacing_m: 0.5
+initial: {{x_m: 0.0, y_m: 0.0, theta_rad: 0.0}}
+leader: {{trajectory: circle, v_mps: 1.0, omega_radps: 0.1}}
+followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}}}}
+"""
+
+
+def path_lengths(trajectory: Path, robots: int):
+    """Path length of each robot over the trajectory, and the last sample's time."""
+    last = [None] * robots
+    length = [0.0] * robots
+    t_last = 0.0
+    with trajectory.open() as f:
+        for row in csv.DictReader(f):
+            i = int(row["robot"])
+            p = (float(row["x"]), float(row["y"]))
+            t_last = max(t_last, float(row["t"]))
+            if last[i] is not None:
+                length[i] += math.dist(p, last[i])
+            last[i] = p
+    return length, t_last
+
+
+def one_run(args, k: int) -> dict:
+    out = args.out / f"run{k}"
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = out / "convoy.yaml"
+    cfg.write_text(CONFIG.format(robots=args.robots, duration=args.duration, rate=args.rate))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_base + k), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    started = time.monotonic()
+    with (out / "launch.log").open("w") as log:
+        try:
+            rc = subprocess.run(
+                [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet"],
+                env=env, stdout=log, stderr=subprocess.STDOUT, timeout=args.duration + 300,
+            ).returncode
+        except subprocess.TimeoutExpired:
+            rc = None
+    wall = time.monotonic() - started
+    text = (out / "launch.log").read_text(errors="replace")
+    row = {
+        "run": k + 1,
+        "exit": rc,
+        "wall_s": wall,
+        "sigterm": "sending SIGTERM" in text,
+        "stale": text.count("leader odometry stale"),
+        "no_cmd": text.count("no cmd_vel for"),
+    }
+    try:
+        metrics = json.loads((out / "metrics.json").read_text())
+        row["last_rms_m"] = metrics["followers"][-1]["spacing_error_rms_m"]
+        lengths, t_last = path_lengths(out / "trajectory.csv", args.robots)
+        row["leader_m"] = lengths[0]
+        row["min_fraction"] = min(lengths[1:]) / lengths[0] if lengths[0] > 0 else 0.0
+        row["last_fraction"] = lengths[-1] / lengths[0] if lengths[0] > 0 else 0.0
+        row["covered_s"] = t_last
+    except (OSError, KeyError, IndexError, ValueError) as e:
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["held"] = (
+        "error" not in row
+        and rc == 0
+        and not row["sigterm"]
+        and row["min_fraction"] >= 0.9
+        and row["covered_s"] >= args.duration - 2.0
+        and row["last_rms_m"] < 0.01
+    )
+    return row
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robots", type=int, default=100)
+    ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--duration", type=float, default=40.0)
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--domain-base", type=int, default=140)
+    ap.add_argument("--convoy", default="target/release/convoy")
+    ap.add_argument("--out", type=Path, default=Path("out/launch-repeat"))
+    args = ap.parse_args()
+    if not 2 <= args.robots <= 1000 or args.runs < 1 or args.duration <= 2.0:
+        ap.error("--robots must be 2 to 1000, --runs at least 1, --duration over 2 s")
+    if not 0 <= args.domain_base <= 232 - args.runs:
+        ap.error(f"--domain-base must leave room for {args.runs} domains below 233")
+    print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each\n")
+    print("| run | held | every follower drove (least, % of leader) | last follower travelled | "
+          "sets cover (s) | last spacing RMS (mm) | stale warnings | no-cmd_vel stops | clean shutdown | wall (s) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    rows = []
+    for k in range(args.runs):
+        r = one_run(args, k)
+        rows.append(r)
+        if "error" in r:
+            print(f"| {r['run']} | no | {r['error']} | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
+        else:
+            clean = "yes" if r["exit"] == 0 and not r["sigterm"] else f"no (exit {r['exit']}, SIGTERM {r['sigterm']})"
+            print(f"| {r['run']} | {'yes' if r['held'] else 'no'} | {100 * r['min_fraction']:.0f} % | "
+                  f"{100 * r['last_fraction']:.0f} % of {r['leader_m']:.1f} m | {r['covered_s']:.1f} | "
+                  f"{1000 * r['last_rms_m']:.2f} | {r['stale']} | {r['no_cmd']} | {clean} | {r['wall_s']:.0f} |",
+                  flush=True)
+    held = sum(r["held"] for r in rows)
+    print(f"\nheld {held} of {len(rows)}")
+    (args.out / "runs.json").write_text(json.dumps(rows, indent=1) + "\n")
+    return 0 if held == len(rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
