@@ -6,6 +6,7 @@
 pub mod follower;
 pub mod leader;
 pub mod plant;
+pub mod ticker;
 mod writers;
 
 use anyhow::{Context as _, Result};

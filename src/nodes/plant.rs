@@ -6,6 +6,7 @@
 //! serves `/reset`. With `--robots` it hosts only the robots named: one
 //! plant per robot, each on its robot's computer and clock.
 
+use super::ticker::StepTicker;
 use super::{
     diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
     subscription, NetWatch, DIAGNOSTICS_PERIOD,
@@ -57,7 +58,7 @@ fn wall_nanos() -> i64 {
 /// is in: from 0 on simulated time; on wall-clock time from now, or for a
 /// plant of some robots from the next multiple of the period, so that plants
 /// on clocks that agree stamp alike and their steps line up.
-fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, tokio::time::Interval) {
+fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, StepTicker) {
     let now = wall_nanos();
     let period_nanos = (dt * 1e9).round() as i64;
     let start_nanos = match (sim_time, some_robots) {
@@ -65,10 +66,8 @@ fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, tokio::time:
         (false, false) => now,
         (false, true) => (now.div_euclid(period_nanos) + 1) * period_nanos,
     };
-    let first_tick = tokio::time::Instant::now() + Duration::from_nanos((start_nanos - now).max(0) as u64);
-    let mut ticker = tokio::time::interval_at(first_tick, Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    (start_nanos, ticker)
+    let first_in = Duration::from_nanos((start_nanos - now).max(0) as u64);
+    (start_nanos, StepTicker::new(first_in, Duration::from_secs_f64(dt)))
 }
 
 /// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
@@ -162,7 +161,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     let node_name = names::plant_node(hosted.as_deref());
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     // The start of the steps and their ticker, once the first node is up.
-    let mut timing: Option<(i64, tokio::time::Interval)> = None;
+    let mut timing: Option<(i64, StepTicker)> = None;
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;

@@ -1,0 +1,105 @@
+//! The plant's step ticker. tokio's timers have a resolution of one
+//! millisecond (its timer wheel, and the millisecond timeout of the
+//! `epoll_wait` it parks in), so a 100 Hz plant on `tokio::time::interval`
+//! stepped up to a millisecond after each step was due, a tenth of its
+//! period, and that lateness is part of every robot's loop. On Linux the
+//! ticker is a `timerfd` in the runtime's reactor instead: the kernel wakes
+//! the plant within its timer slack (50 µs by default) of each step.
+
+use std::time::Duration;
+
+/// Ticks every `period` from a first instant; ticks missed while the
+/// plant was busy come at once, one after the other (tokio's `Burst`), so
+/// the plant catches up with its time base rather than skipping steps.
+#[derive(Debug)]
+pub enum StepTicker {
+    /// A periodic `timerfd`; `due` counts expirations read but not yet ticked.
+    #[cfg(target_os = "linux")]
+    Timerfd { fd: tokio::io::unix::AsyncFd<std::os::fd::OwnedFd>, due: u64 },
+    /// tokio's interval, where there is no `timerfd`.
+    Tokio(tokio::time::Interval),
+}
+
+impl StepTicker {
+    /// A ticker whose first tick is `first_in` from now.
+    pub fn new(first_in: Duration, period: Duration) -> Self {
+        #[cfg(target_os = "linux")]
+        match timerfd(first_in, period) {
+            Ok(fd) => return Self::Timerfd { fd, due: 0 },
+            Err(e) => tracing::warn!("no timerfd ({e}): stepping on tokio's timer, up to 1 ms late"),
+        }
+        let mut ticker = tokio::time::interval_at(tokio::time::Instant::now() + first_in, period);
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+        Self::Tokio(ticker)
+    }
+
+    /// Waits for the next tick. Cancel-safe: a tick read but not yet
+    /// returned stays counted.
+    pub async fn tick(&mut self) {
+        match self {
+            #[cfg(target_os = "linux")]
+            Self::Timerfd { fd, due } => loop {
+                if *due > 0 {
+                    *due -= 1;
+                    return;
+                }
+                // Fails only when the runtime's reactor is gone, as the process ends.
+                let Ok(mut ready) = fd.readable().await else { return std::future::pending().await };
+                let mut expirations = [0u8; 8];
+                // A timerfd read gives the expirations since the last one; one that
+                // would block clears the readiness, and the loop waits again.
+                if let Ok(Ok(8)) =
+                    ready.try_io(|fd| rustix::io::read(fd.get_ref(), &mut expirations).map_err(std::io::Error::from))
+                {
+                    *due = u64::from_ne_bytes(expirations);
+                }
+            },
+            Self::Tokio(ticker) => {
+                ticker.tick().await;
+            }
+        }
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn timerfd(first_in: Duration, period: Duration) -> std::io::Result<tokio::io::unix::AsyncFd<std::os::fd::OwnedFd>> {
+    use rustix::time::{timerfd_create, timerfd_settime, Itimerspec, TimerfdClockId, TimerfdFlags, TimerfdTimerFlags};
+    let fd = timerfd_create(TimerfdClockId::Monotonic, TimerfdFlags::NONBLOCK | TimerfdFlags::CLOEXEC)?;
+    let spec = |d: Duration| rustix::time::Timespec { tv_sec: d.as_secs() as _, tv_nsec: d.subsec_nanos().into() };
+    // A zero first expiry would disarm the timer.
+    let first = first_in.max(Duration::from_nanos(1));
+    timerfd_settime(&fd, TimerfdTimerFlags::empty(), &Itimerspec { it_interval: spec(period), it_value: spec(first) })?;
+    // tokio deprecates its safe constructor because an arbitrary `AsRawFd`
+    // may hand out another descriptor later; an `OwnedFd` owns its one
+    // descriptor, open, for as long as the AsyncFd holds it, which is what
+    // the unsafe replacement asks (and this workspace forbids unsafe code).
+    #[allow(deprecated)]
+    tokio::io::unix::AsyncFd::with_interest(fd, tokio::io::Interest::READABLE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+
+    /// The ticker keeps its period, and ticks missed while the plant was
+    /// busy are ready at once: after a stall of three and a half periods,
+    /// the first tick has read at least three expirations, and two more
+    /// ticks wait in it.
+    #[cfg(target_os = "linux")]
+    #[tokio::test(flavor = "current_thread")]
+    async fn ticks_every_period_and_catches_up_after_a_stall() {
+        let period = Duration::from_millis(5);
+        let mut ticker = StepTicker::new(Duration::ZERO, period);
+        let start = std::time::Instant::now();
+        for _ in 0..10 {
+            ticker.tick().await;
+        }
+        // Ten ticks, the first at once: nine periods at least.
+        assert!(start.elapsed() >= period * 9, "ten ticks in {:?}", start.elapsed());
+        std::thread::sleep(period * 3 + period / 2);
+        ticker.tick().await;
+        let StepTicker::Timerfd { due, .. } = ticker else { panic!("no timerfd on Linux") };
+        assert!(due >= 2, "{due} ticks waiting after the stall");
+    }
+}
