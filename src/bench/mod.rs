@@ -128,9 +128,14 @@ struct Run {
     latency_ms: Percentiles,
     /// Echoes in the window: rate × (N − 1) a second when every one arrives.
     latency_samples: usize,
-    /// Echoes the probe received before their stamp by the wall clock
-    /// (counted at 0 ms); on one host there should be none.
+    /// Echoes written before their stamp by the wall clock (counted at
+    /// 0 ms); on one host there should be none.
     latency_before_stamp: u64,
+    /// Echoes without a source timestamp, measured to their reception.
+    latency_without_source: u64,
+    /// How long after a follower wrote an echo the probe's DDS received it:
+    /// the probe's side of a reading, which the latency leaves out.
+    echo_delivery_ms: Percentiles,
     /// How long after its stamp the plant wrote each step's `/tf` (which
     /// follows that step's odometry): the plant's part of the latency.
     plant_tf_written_late_ms: Percentiles,
@@ -172,6 +177,8 @@ impl Run {
             latency_ms: Percentiles { p50: nan, p99: nan, max: nan },
             latency_samples: 0,
             latency_before_stamp: 0,
+            latency_without_source: 0,
+            echo_delivery_ms: Percentiles { p50: nan, p99: nan, max: nan },
             plant_tf_written_late_ms: Percentiles { p50: nan, p99: nan, max: nan },
             follower_cpu_pct_mean: nan,
             follower_cpu_pct_max: nan,
@@ -271,6 +278,14 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     }
     let i = ((sorted.len() - 1) as f64 * q).round() as usize;
     sorted[i.min(sorted.len() - 1)]
+}
+
+/// p50, p99 and max, in ms, of the µs readings whose arrival (epoch s) falls in [w0, w1).
+fn percentiles_in(readings: &[(f64, u32)], w0: f64, w1: f64) -> Percentiles {
+    let mut ms: Vec<f64> =
+        readings.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, us)| f64::from(*us) / 1000.0).collect();
+    ms.sort_by(f64::total_cmp);
+    Percentiles { p50: percentile(&ms, 0.5), p99: percentile(&ms, 0.99), max: ms.last().copied().unwrap_or(f64::NAN) }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -503,13 +518,6 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         .map(|(_, _, us)| f64::from(*us) / 1000.0)
         .collect();
     lat.sort_by(f64::total_cmp);
-    let mut tf_late: Vec<f64> = report
-        .tf_written_late
-        .iter()
-        .filter(|(at, _)| *at >= w0 && *at < w1)
-        .map(|(_, us)| f64::from(*us) / 1000.0)
-        .collect();
-    tf_late.sort_by(f64::total_cmp);
     let spacing: Vec<f64> =
         report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
     let startup =
@@ -527,11 +535,9 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         },
         latency_samples: lat.len(),
         latency_before_stamp: report.before_stamp,
-        plant_tf_written_late_ms: Percentiles {
-            p50: percentile(&tf_late, 0.5),
-            p99: percentile(&tf_late, 0.99),
-            max: tf_late.last().copied().unwrap_or(f64::NAN),
-        },
+        latency_without_source: report.without_source,
+        echo_delivery_ms: percentiles_in(&report.echo_delivery, w0, w1),
+        plant_tf_written_late_ms: percentiles_in(&report.tf_written_late, w0, w1),
         follower_cpu_pct_mean: fcpu.iter().sum::<f64>() / fcpu.len() as f64,
         follower_cpu_pct_max: fcpu.iter().copied().fold(0.0, f64::max),
         plant_cpu_pct: cpu[0],
@@ -832,13 +838,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                         Run::failed(imp, n, hz, format!("{e:#}"))
                     });
                     eprintln!(
-                        "  latency p50 {:.3} ms p99 {:.3} ms ({} echoes; the plant wrote /tf p50 {:.3} ms p99 {:.3} ms \
-                         after its stamp), follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
+                        "  latency p50 {:.3} ms p99 {:.3} ms ({} echoes; of it the plant's, to its /tf: p50 {:.3} ms \
+                         p99 {:.3} ms; besides it, echo to probe p50 {:.3} ms), follower CPU {:.2} %, RSS {:.1} MB, \
+                         start-up {:.2} s",
                         r.latency_ms.p50,
                         r.latency_ms.p99,
                         r.latency_samples,
                         r.plant_tf_written_late_ms.p50,
                         r.plant_tf_written_late_ms.p99,
+                        r.echo_delivery_ms.p50,
                         r.follower_cpu_pct_mean,
                         r.follower_rss_mb_max,
                         r.startup_secs

@@ -6,11 +6,13 @@
 //! with the own odometry sample it answers).
 //!
 //! * **Latency**: from a step's stamp (the plant stamps each step's
-//!   odometry with the time it was due, on its wall clock) to the time
-//!   RustDDS in the probe received follower I's echo stamped with that step,
-//!   on the same host's wall clock: the loop from odometry to command as a
-//!   robot lives it, the plant's own delay in sending that step included.
-//!   Every echo counts; none needs to be matched to anything else.
+//!   odometry with the time it was due, on its wall clock) to follower I's
+//!   write of its echo stamped with that step (the sample's source
+//!   timestamp, which the follower's DDS sets, right after the command), on
+//!   the same host's wall clock: the loop from odometry to command as a
+//!   robot lives it, the plant's own delay in sending that step included,
+//!   the probe's reception not. Every echo counts; none needs to be matched
+//!   to anything else.
 //! * **Start-up**: the first echo of each follower, i.e. the first command
 //!   its law computed from its leader's odometry (a follower that waits for
 //!   its leader commands zero and echoes nothing).
@@ -33,8 +35,14 @@ use std::time::{Duration, Instant};
 pub struct ProbeReport {
     /// When each follower's first answering command arrived, epoch seconds (robot 0: none).
     pub first_answer_epoch_secs: Vec<Option<f64>>,
-    /// Per echo: arrival (epoch s), robot, latency from its stamp (µs).
+    /// Per echo: arrival (epoch s), robot, and the latency (µs) from its
+    /// stamp to the follower's write of it (its source timestamp).
     pub latency: Vec<(f64, usize, u32)>,
+    /// Per echo: arrival (epoch s), and how long after the follower wrote it
+    /// RustDDS in the probe received it (µs): the probe's side, not the loop's.
+    pub echo_delivery: Vec<(f64, u32)>,
+    /// Echoes without a source timestamp, measured to their reception instead.
+    pub without_source: u64,
     /// Per `/tf`: arrival (epoch s) and how long after its stamp the plant
     /// wrote it (µs, from the sample's source timestamp): the plant's own
     /// part of the latency, its ticker's lateness and the sending of every
@@ -45,7 +53,7 @@ pub struct ProbeReport {
     /// Per `/tf`: arrival (epoch s), the distance the leader and the last
     /// follower had travelled since the probe's first `/tf`, metres.
     pub travelled_m: Vec<(f64, f64, f64)>,
-    /// Echoes received before their stamp by the wall clock (counted as 0 µs
+    /// Echoes written before their stamp by the wall clock (counted as 0 µs
     /// above): none on one host, whose processes share one clock.
     pub before_stamp: u64,
 }
@@ -241,7 +249,20 @@ async fn listen(
                         let _ = news.send(News::Answering);
                     }
                 }
-                let nanos = received_nanos - echo.header.stamp.to_nanos();
+                // The loop ends where the follower wrote the echo (its DDS's source
+                // timestamp, right after the command); without one, on reception.
+                let written_nanos = match info.source_timestamp() {
+                    Some(w) => {
+                        let delivery = (received_nanos - w.to_nanos()).max(0) / 1000;
+                        report.echo_delivery.push((epoch, u32::try_from(delivery).unwrap_or(u32::MAX)));
+                        w.to_nanos()
+                    }
+                    None => {
+                        report.without_source += 1;
+                        received_nanos
+                    }
+                };
+                let nanos = written_nanos - echo.header.stamp.to_nanos();
                 report.before_stamp += u64::from(nanos < 0);
                 report.latency.push((epoch, i, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
             },
