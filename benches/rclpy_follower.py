@@ -14,8 +14,9 @@ odometry sample it answers (a zero command while it waits echoes nothing).
 
 QoS: with `--qos convoy` (what `convoy bench` calls "rclpy") it subscribes as
 convoy's followers do, best effort keep-last 10, and publishes reliable
-keep-last 10 (the echo best effort, as convoy's follower sends it); with `--qos defaults` it uses rclpy's default profile (reliable,
-keep-last 10) for its subscriptions too.
+keep-last 10 (the echo best effort, as convoy's follower sends it); with
+`--qos defaults` it uses rclpy's default profile (reliable, keep-last 10) for
+its subscriptions too.
 """
 
 import argparse

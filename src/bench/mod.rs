@@ -8,10 +8,10 @@
 //! adds a stamped echo of the commands its law computed.
 //!
 //! * **Control-loop latency**: from a step's stamp (when the plant's step
-//!   was due, on its wall clock) to the probe's reception of the echo of the
-//!   command follower I computed from that step's odometry, on the same
-//!   host's wall clock. The echo carries the sample's stamp, so every echo
-//!   is measured by identity, not by timing.
+//!   was due, on its wall clock) to follower I's write of the echo of the
+//!   command it computed from that step's odometry (the echo's source
+//!   timestamp, on the same host's wall clock). The echo carries the
+//!   sample's stamp, so every echo is measured by identity, not by timing.
 //! * **Cost per process**: CPU (% of one core, from /proc utime + stime over
 //!   the measurement window) and peak RSS (VmHWM) of every follower and of the
 //!   plant.
