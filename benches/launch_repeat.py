@@ -20,8 +20,10 @@ A run holds when:
 - the shutdown was clean: `convoy launch` exited 0 and needed no SIGTERM.
 
 It also counts the followers' "leader odometry stale" warnings and the
-plant's "no cmd_vel" stops in the run's log. Prints one row per run and a
-summary; exits 0 when every run held.
+plant's "no cmd_vel" stops in the run's log, up to the launcher's shutdown
+(after it, the followers stop first and the plant stops their robots).
+Prints one row per run and a summary; exits 0 when every run held.
+`--reread` judges the runs already in `--out` again without running them.
 """
 
 import argparse
@@ -77,14 +79,24 @@ def one_run(args, k: int) -> dict:
         except subprocess.TimeoutExpired:
             rc = None
     wall = time.monotonic() - started
+    (out / "exit.json").write_text(json.dumps({"exit": rc, "wall_s": wall}) + "\n")
+    return judge(args, k, out)
+
+
+def judge(args, k: int, out: Path) -> dict:
+    """Whether run `k`, kept in `out`, held (see the module's doc)."""
+    ended = json.loads((out / "exit.json").read_text())
     text = (out / "launch.log").read_text(errors="replace")
+    # Warnings after the launcher began its shutdown are the shutdown's: the
+    # followers stop first, and the plant stops each robot whose commands ended.
+    running = text.split("[launch] shutting down:")[0]
     row = {
         "run": k + 1,
-        "exit": rc,
-        "wall_s": wall,
+        "exit": ended["exit"],
+        "wall_s": ended["wall_s"],
         "sigterm": "sending SIGTERM" in text,
-        "stale": text.count("leader odometry stale"),
-        "no_cmd": text.count("no cmd_vel for"),
+        "stale": running.count("leader odometry stale"),
+        "no_cmd": running.count("no cmd_vel for"),
     }
     try:
         metrics = json.loads((out / "metrics.json").read_text())
@@ -98,7 +110,7 @@ def one_run(args, k: int) -> dict:
         row["error"] = f"{type(e).__name__}: {e}"
     row["held"] = (
         "error" not in row
-        and rc == 0
+        and row["exit"] == 0
         and not row["sigterm"]
         and row["min_fraction"] >= 0.9
         and row["covered_s"] >= args.duration - 2.0
@@ -116,6 +128,7 @@ def main() -> int:
     ap.add_argument("--domain-base", type=int, default=140)
     ap.add_argument("--convoy", default="target/release/convoy")
     ap.add_argument("--out", type=Path, default=Path("out/launch-repeat"))
+    ap.add_argument("--reread", action="store_true", help="judge the runs already in --out again, running nothing")
     args = ap.parse_args()
     if not 2 <= args.robots <= 1000 or args.runs < 1 or args.duration <= 2.0:
         ap.error("--robots must be 2 to 1000, --runs at least 1, --duration over 2 s")
@@ -127,7 +140,7 @@ def main() -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for k in range(args.runs):
-        r = one_run(args, k)
+        r = judge(args, k, args.out / f"run{k}") if args.reread else one_run(args, k)
         rows.append(r)
         if "error" in r:
             print(f"| {r['run']} | no | {r['error']} | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
