@@ -64,7 +64,18 @@ fn a_short_benchmark_run_measures_every_follower() {
             assert!(killed.is_empty(), "killed after SIGINT: {killed:?} in {run}");
         }
     }
-    assert!(json["runs"][0]["latency_samples"].as_u64().expect("samples") > 50);
+    // Every echo counts: 50 Hz × 2 followers × 1.5 s = 150 in the window (a
+    // third may go missing on a busy machine), each timed from its stamp to
+    // its DDS source timestamp, never before the stamp.
+    for run in json["runs"].as_array().expect("runs") {
+        assert_eq!(run["latency_before_stamp"], 0, "{run}");
+        assert_eq!(run["latency_without_source"], 0, "{run}");
+        if run["imp"] != "rclpy" {
+            assert!(run["latency_samples"].as_u64().expect("samples") >= 100, "{run}");
+        }
+        let plant = run["plant_tf_written_late_ms"]["p50"].as_f64().unwrap_or(f64::NAN);
+        assert!(plant.is_finite() && plant >= 0.0, "{run}");
+    }
     assert_eq!(json["goals"].as_array().expect("goals").len(), 5);
     let text = std::fs::read_to_string(&md).expect("markdown");
     assert!(text.starts_with("# Benchmarks\n\nProse that the command keeps."));
