@@ -81,7 +81,6 @@ fn timerfd(first_in: Duration, period: Duration) -> std::io::Result<tokio::io::u
 mod tests {
     use super::*;
 
-
     /// The ticker keeps its period, and ticks missed while the plant was
     /// busy are ready at once: after a stall of three and a half periods,
     /// the first tick has read at least three expirations, and two more
