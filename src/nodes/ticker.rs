@@ -81,24 +81,26 @@ fn timerfd(first_in: Duration, period: Duration) -> std::io::Result<tokio::io::u
 mod tests {
     use super::*;
 
-    /// The ticker keeps its period, and ticks missed while the plant was
-    /// busy are ready at once: after a stall of three and a half periods,
-    /// the first tick has read at least three expirations, and two more
-    /// ticks wait in it.
+    /// The ticker keeps its period, and keeps every tick missed while the
+    /// plant was busy: ten ticks take nine periods at least (the first comes
+    /// at once, and a timer never fires early); a ticker left alone for ten
+    /// and a half periods has had eleven expirations, all of which its first
+    /// read returns, so ten more ticks wait in it after the first.
     #[cfg(target_os = "linux")]
     #[tokio::test(flavor = "current_thread")]
-    async fn ticks_every_period_and_catches_up_after_a_stall() {
+    async fn ticks_every_period_and_keeps_the_ticks_missed_in_a_stall() {
         let period = Duration::from_millis(5);
-        let mut ticker = StepTicker::new(Duration::ZERO, period);
         let start = std::time::Instant::now();
+        let mut ticker = StepTicker::new(Duration::ZERO, period);
         for _ in 0..10 {
             ticker.tick().await;
         }
-        // Ten ticks, the first at once: nine periods at least.
         assert!(start.elapsed() >= period * 9, "ten ticks in {:?}", start.elapsed());
-        std::thread::sleep(period * 3 + period / 2);
-        ticker.tick().await;
-        let StepTicker::Timerfd { due, .. } = ticker else { panic!("no timerfd on Linux") };
-        assert!(due >= 2, "{due} ticks waiting after the stall");
+
+        let mut stalled = StepTicker::new(Duration::ZERO, period);
+        std::thread::sleep(period * 10 + period / 2);
+        stalled.tick().await;
+        let StepTicker::Timerfd { due, .. } = stalled else { panic!("no timerfd on Linux") };
+        assert!(due >= 10, "{due} ticks waiting after the stall");
     }
 }
