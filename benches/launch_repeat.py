@@ -31,6 +31,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -80,40 +81,41 @@ def one_run(args, k: int) -> dict:
             rc = None
     wall = time.monotonic() - started
     (out / "exit.json").write_text(json.dumps({"exit": rc, "wall_s": wall}) + "\n")
-    return judge(args, k, out)
+    return judge(k, out)
 
 
-def judge(args, k: int, out: Path) -> dict:
+def judge(k: int, out: Path) -> dict:
     """Whether run `k`, kept in `out`, held (see the module's doc)."""
-    ended = json.loads((out / "exit.json").read_text())
-    text = (out / "launch.log").read_text(errors="replace")
-    # Warnings after the launcher began its shutdown are the shutdown's: the
-    # followers stop first, and the plant stops each robot whose commands ended.
-    running = text.split("[launch] shutting down:")[0]
-    row = {
-        "run": k + 1,
-        "exit": ended["exit"],
-        "wall_s": ended["wall_s"],
-        "sigterm": "sending SIGTERM" in text,
-        "stale": running.count("leader odometry stale"),
-        "no_cmd": running.count("no cmd_vel for"),
-    }
+    row = {"run": k + 1, "exit": None, "wall_s": float("nan"), "sigterm": False, "stale": 0, "no_cmd": 0}
     try:
+        ended = json.loads((out / "exit.json").read_text())
+        text = (out / "launch.log").read_text(errors="replace")
+        # Warnings after the launcher began its shutdown are the shutdown's: the
+        # followers stop first, and the plant stops each robot whose commands ended.
+        running = text.split("[launch] shutting down:")[0]
+        row.update(
+            exit=ended["exit"],
+            wall_s=ended["wall_s"],
+            sigterm="sending SIGTERM" in text,
+            stale=running.count("leader odometry stale"),
+            no_cmd=running.count("no cmd_vel for"),
+        )
+        duration = float(re.search(r"^duration_secs: *([0-9.]+)", (out / "convoy.yaml").read_text(), re.M)[1])
         metrics = json.loads((out / "metrics.json").read_text())
         row["last_rms_m"] = metrics["followers"][-1]["spacing_error_rms_m"]
-        lengths, t_last = path_lengths(out / "trajectory.csv", args.robots)
+        lengths, t_last = path_lengths(out / "trajectory.csv", metrics["robots"])
         row["leader_m"] = lengths[0]
         row["min_fraction"] = min(lengths[1:]) / lengths[0] if lengths[0] > 0 else 0.0
         row["last_fraction"] = lengths[-1] / lengths[0] if lengths[0] > 0 else 0.0
         row["covered_s"] = t_last
-    except (OSError, KeyError, IndexError, ValueError) as e:
-        row["error"] = f"{type(e).__name__}: {e}"
+    except (OSError, KeyError, IndexError, ValueError, TypeError) as e:
+        row["error"] = f"{out}: {type(e).__name__}: {e}"
     row["held"] = (
         "error" not in row
         and row["exit"] == 0
         and not row["sigterm"]
         and row["min_fraction"] >= 0.9
-        and row["covered_s"] >= args.duration - 2.0
+        and row["covered_s"] >= duration - 2.0
         and row["last_rms_m"] < 0.01
     )
     return row
@@ -132,6 +134,8 @@ def main() -> int:
     args = ap.parse_args()
     if not 2 <= args.robots <= 1000 or args.runs < 1 or args.duration <= 2.0:
         ap.error("--robots must be 2 to 1000, --runs at least 1, --duration over 2 s")
+    if args.reread and not args.out.is_dir():
+        ap.error(f"--out {args.out}: no such directory to reread")
     if not 0 <= args.domain_base <= 232 - args.runs:
         ap.error(f"--domain-base must leave room for {args.runs} domains below 233")
     print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each\n")
@@ -140,7 +144,7 @@ def main() -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for k in range(args.runs):
-        r = judge(args, k, args.out / f"run{k}") if args.reread else one_run(args, k)
+        r = judge(k, args.out / f"run{k}") if args.reread else one_run(args, k)
         rows.append(r)
         if "error" in r:
             print(f"| {r['run']} | no | {r['error']} | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
