@@ -1,10 +1,11 @@
 //! The plant's step ticker. tokio's timers have a resolution of one
 //! millisecond (its timer wheel, and the millisecond timeout of the
 //! `epoll_wait` it parks in), so a 100 Hz plant on `tokio::time::interval`
-//! stepped about a millisecond after each step was due (BENCHMARKS.md), a tenth of its
-//! period, and that lateness is part of every robot's loop. On Linux the
-//! ticker is a `timerfd` in the runtime's reactor instead: the kernel wakes
-//! the plant within its timer slack (50 µs by default) of each step.
+//! stepped about a millisecond after each step was due (BENCHMARKS.md), a
+//! tenth of its period, and that lateness is part of every robot's loop. On
+//! Linux the ticker is a `timerfd` in the runtime's reactor instead: the
+//! kernel wakes the plant within its timer slack (50 µs by default) of each
+//! step.
 
 use std::time::Duration;
 
