@@ -174,12 +174,12 @@ impl Run {
             imp,
             robots,
             rate_hz,
-            latency_ms: Percentiles { p50: nan, p99: nan, max: nan },
+            latency_ms: Percentiles::NONE,
             latency_samples: 0,
             latency_before_stamp: 0,
             latency_without_source: 0,
-            echo_delivery_ms: Percentiles { p50: nan, p99: nan, max: nan },
-            plant_tf_written_late_ms: Percentiles { p50: nan, p99: nan, max: nan },
+            echo_delivery_ms: Percentiles::NONE,
+            plant_tf_written_late_ms: Percentiles::NONE,
             follower_cpu_pct_mean: nan,
             follower_cpu_pct_max: nan,
             plant_cpu_pct: nan,
@@ -203,6 +203,20 @@ struct Percentiles {
     p50: f64,
     p99: f64,
     max: f64,
+}
+
+impl Percentiles {
+    /// A failed run's: none measured.
+    const NONE: Self = Self { p50: f64::NAN, p99: f64::NAN, max: f64::NAN };
+
+    /// Of `sorted` readings.
+    fn of(sorted: &[f64]) -> Self {
+        Self {
+            p50: percentile(sorted, 0.5),
+            p99: percentile(sorted, 0.99),
+            max: sorted.last().copied().unwrap_or(f64::NAN),
+        }
+    }
 }
 
 fn epoch_secs() -> f64 {
@@ -280,12 +294,12 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-/// p50, p99 and max, in ms, of the µs readings whose arrival (epoch s) falls in [w0, w1).
-fn percentiles_in(readings: &[(f64, u32)], w0: f64, w1: f64) -> Percentiles {
+/// The µs readings whose arrival (epoch s) falls in [w0, w1), in ms, sorted.
+fn in_window_ms(readings: &[(f64, u32)], w0: f64, w1: f64) -> Vec<f64> {
     let mut ms: Vec<f64> =
         readings.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, us)| f64::from(*us) / 1000.0).collect();
     ms.sort_by(f64::total_cmp);
-    Percentiles { p50: percentile(&ms, 0.5), p99: percentile(&ms, 0.99), max: ms.last().copied().unwrap_or(f64::NAN) }
+    ms
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -511,13 +525,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     if !names.is_empty() {
         eprintln!("  did not exit within {} s of SIGINT, killed: {}", EXIT_GRACE.as_secs(), names.join(", "));
     }
-    let mut lat: Vec<f64> = report
-        .latency
-        .iter()
-        .filter(|(at, _, _)| *at >= w0 && *at < w1)
-        .map(|(_, _, us)| f64::from(*us) / 1000.0)
-        .collect();
-    lat.sort_by(f64::total_cmp);
+    let lat = in_window_ms(&report.latency, w0, w1);
     let spacing: Vec<f64> =
         report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
     let startup =
@@ -528,16 +536,12 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         imp,
         robots,
         rate_hz,
-        latency_ms: Percentiles {
-            p50: percentile(&lat, 0.5),
-            p99: percentile(&lat, 0.99),
-            max: lat.last().copied().unwrap_or(f64::NAN),
-        },
+        latency_ms: Percentiles::of(&lat),
         latency_samples: lat.len(),
         latency_before_stamp: report.before_stamp,
         latency_without_source: report.without_source,
-        echo_delivery_ms: percentiles_in(&report.echo_delivery, w0, w1),
-        plant_tf_written_late_ms: percentiles_in(&report.tf_written_late, w0, w1),
+        echo_delivery_ms: Percentiles::of(&in_window_ms(&report.echo_delivery, w0, w1)),
+        plant_tf_written_late_ms: Percentiles::of(&in_window_ms(&report.tf_written_late, w0, w1)),
         follower_cpu_pct_mean: fcpu.iter().sum::<f64>() / fcpu.len() as f64,
         follower_cpu_pct_max: fcpu.iter().copied().fold(0.0, f64::max),
         plant_cpu_pct: cpu[0],

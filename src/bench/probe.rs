@@ -35,9 +35,9 @@ use std::time::{Duration, Instant};
 pub struct ProbeReport {
     /// When each follower's first answering command arrived, epoch seconds (robot 0: none).
     pub first_answer_epoch_secs: Vec<Option<f64>>,
-    /// Per echo: arrival (epoch s), robot, and the latency (µs) from its
-    /// stamp to the follower's write of it (its source timestamp).
-    pub latency: Vec<(f64, usize, u32)>,
+    /// Per echo: arrival (epoch s), and the latency (µs) from its stamp to
+    /// the follower's write of it (its source timestamp).
+    pub latency: Vec<(f64, u32)>,
     /// Per echo: arrival (epoch s), and how long after the follower wrote it
     /// RustDDS in the probe received it (µs): the probe's side, not the loop's.
     pub echo_delivery: Vec<(f64, u32)>,
@@ -76,11 +76,6 @@ pub struct Probe {
     news: mpsc::Receiver<News>,
     heard: Vec<News>,
     thread: Option<std::thread::JoinHandle<Result<ProbeReport>>>,
-}
-
-/// Now on the wall clock, nanoseconds since the Unix epoch.
-fn epoch_nanos() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
 }
 
 /// Robot `i` of a `robotI/base_link` frame.
@@ -239,7 +234,7 @@ async fn listen(
             },
             Some((i, msg)) = echo_stream.next() => if let Ok((echo, info)) = msg {
                 // When RustDDS received it, so that the probe's own queue does not count.
-                let received_nanos = info.received_timestamp().map_or_else(epoch_nanos, |t| t.to_nanos());
+                let received_nanos = info.received_timestamp().map_or_else(crate::nodes::wall_nanos, |t| t.to_nanos());
                 let epoch = received_nanos as f64 * 1e-9;
                 let first = &mut report.first_answer_epoch_secs[i];
                 if first.is_none() {
@@ -264,7 +259,7 @@ async fn listen(
                 };
                 let nanos = written_nanos - echo.header.stamp.to_nanos();
                 report.before_stamp += u64::from(nanos < 0);
-                report.latency.push((epoch, i, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
+                report.latency.push((epoch, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
             },
             _ = check.tick() => {
                 if stop.load(Ordering::SeqCst) {

@@ -71,10 +71,7 @@ impl Monitor {
     /// that a monitor falling behind its queue does not look like clocks
     /// that disagree; now, if DDS gave none.
     fn received_nanos(info: &MessageInfo) -> i64 {
-        info.received_timestamp().map_or_else(
-            || std::time::SystemTime::UNIX_EPOCH.elapsed().map_or(0, |d| d.as_nanos() as i64),
-            |t| t.to_nanos(),
-        )
+        info.received_timestamp().map_or_else(crate::nodes::wall_nanos, |t| t.to_nanos())
     }
 
     /// Takes robot `i`'s odometry; emits every sample set that is complete.

@@ -215,8 +215,7 @@ fn take_leader(
     now: impl Fn(i64) -> i64,
     pending: &mut Vec<(LinkKind, OdomSample, i64)>,
 ) {
-    let wall_now =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64);
+    let wall_now = super::wall_nanos();
     for _ in 0..LEADER_TAKE_MAX {
         match leader.take() {
             Ok(Some((odom, info))) => {

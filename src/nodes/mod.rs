@@ -43,6 +43,13 @@ pub fn init_logging(level: Option<&str>) {
         .try_init();
 }
 
+/// This host's wall clock, nanoseconds since the Unix epoch (0 before it):
+/// the clock odometry is stamped on, and RustDDS's reception and source
+/// timestamps are read on.
+pub fn wall_nanos() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
+}
+
 /// This process's arguments with `--ros-args …` split off (see
 /// [`convoy_ros::args::split_ros_args`]); a bad one is printed as an error.
 pub fn split_args() -> Result<(Vec<String>, convoy_ros::args::RosArgs), ()> {

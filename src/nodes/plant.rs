@@ -9,7 +9,7 @@
 use super::ticker::StepTicker;
 use super::{
     diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
-    subscription, NetWatch, DIAGNOSTICS_PERIOD,
+    subscription, wall_nanos, NetWatch, DIAGNOSTICS_PERIOD,
 };
 use anyhow::Result;
 use convoy_config::LaunchConfig;
@@ -46,11 +46,6 @@ pub struct PlantArgs {
     /// of the plant's period.
     #[arg(long, value_delimiter = ',')]
     pub robots: Vec<usize>,
-}
-
-/// Nanoseconds since the Unix epoch: the wall clock odometry is stamped on.
-fn wall_nanos() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
 }
 
 /// When the plant's steps start and their ticker. Odometry is stamped on
