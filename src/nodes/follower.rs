@@ -203,28 +203,35 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
 /// At most how many leader samples one take goes through (the reader keeps 10).
 const LEADER_TAKE_MAX: usize = 32;
 
-/// Moves every leader sample waiting in `leader`'s queue into `pending`,
-/// each with its reception time on the loop's clock: `now(stamp)` (the
-/// loop's clock now, or on simulated time before the first /clock the
+/// Moves every leader sample waiting in the leader reader's queue into
+/// `pending`, each with its reception time on the loop's clock: `now(stamp)`
+/// (the loop's clock now, or on simulated time before the first /clock the
 /// sample's stamp) less how long ago, on the wall clock, RustDDS received
 /// it (a difference over milliseconds, which a step of the wall clock
 /// rarely falls in; clamped to 0-1 s). A sample that fails to deserialize
 /// is skipped, as the stream skipped it.
+///
+/// `leader` is the reader's stream, polled with a waker that does nothing:
+/// a leader sample must not wake this thread (the own sample does), and a
+/// poll of the stream takes from the reader's queue without `take()`'s
+/// drain of the reader's notification socket, three `recvfrom` calls a
+/// cycle that nothing here waits on.
 fn take_leader(
-    leader: &ros2_client::Subscription<Odometry>,
+    leader: &mut (impl futures::Stream<Item = ros2_client::ReadResult<(Odometry, ros2_client::MessageInfo)>> + Unpin),
     now: impl Fn(i64) -> i64,
     pending: &mut Vec<(LinkKind, OdomSample, i64)>,
 ) {
     let wall_now = super::wall_nanos();
+    let mut cx = std::task::Context::from_waker(futures::task::noop_waker_ref());
     for _ in 0..LEADER_TAKE_MAX {
-        match leader.take() {
-            Ok(Some((odom, info))) => {
+        match leader.poll_next_unpin(&mut cx) {
+            std::task::Poll::Ready(Some(Ok((odom, info)))) => {
                 let age = info.received_timestamp().map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, 1_000_000_000));
                 let sample = odom.to_sample();
                 pending.push((LinkKind::Leader, sample, now(sample.stamp_nanos) - age));
             }
-            Ok(None) => break,
-            Err(_) => continue,
+            std::task::Poll::Ready(Some(Err(_))) => continue,
+            std::task::Poll::Ready(None) | std::task::Poll::Pending => break,
         }
     }
 }
@@ -380,8 +387,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         // case; it waits in its reader's queue (keep-last 10) until then and
         // is taken, with its reception time, just before it (see take_leader).
         let own_odometry = own_sub.async_stream();
+        let leader_odometry = leader_sub.async_stream();
         let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
-        futures::pin_mut!(own_odometry, clock_stream);
+        futures::pin_mut!(own_odometry, leader_odometry, clock_stream);
 
         // Feeds one delivered sample to the loop and publishes the command due.
         let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
@@ -441,7 +449,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&leader_sub, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
                     feed_pending!();
                     let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
@@ -461,7 +469,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    take_leader(&leader_sub, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
                 },
