@@ -55,6 +55,11 @@ pub struct LaunchArgs {
     /// Print nothing but node logs and errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// The scheduling policy of the followers and the leader (`--sched` of
+    /// each): with `batch`, one that wakes does not preempt another node,
+    /// the plant included (see BENCHMARKS.md). The plant keeps the default.
+    #[arg(long, value_enum, default_value = "batch")]
+    pub sched: crate::nodes::sched::Sched,
 }
 
 /// How long each stage of the shutdown escalation waits.
@@ -98,7 +103,12 @@ fn node_specs(
     sim_time: bool,
     plant_per_robot: bool,
     record: Option<&str>,
+    sched: crate::nodes::sched::Sched,
 ) -> Vec<NodeSpec> {
+    let with_sched = |mut v: Vec<String>| {
+        v.extend(["--sched".into(), sched.arg().into()]);
+        v
+    };
     let sim = |mut v: Vec<String>| {
         if sim_time {
             v.push("--sim-time".into());
@@ -137,7 +147,7 @@ fn node_specs(
     if cfg.leader.is_some() {
         specs.push(NodeSpec {
             name: names::LEADER_NODE.into(),
-            args: vec!["leader".into(), "--config".into(), config.into()],
+            args: with_sched(vec!["leader".into(), "--config".into(), config.into()]),
             respawn: true,
             hub: None,
         });
@@ -145,7 +155,13 @@ fn node_specs(
     for i in 1..cfg.robots() {
         specs.push(NodeSpec {
             name: names::follower_node(i),
-            args: sim(vec!["follower".into(), "--robot".into(), i.to_string(), "--config".into(), config.into()]),
+            args: with_sched(sim(vec![
+                "follower".into(),
+                "--robot".into(),
+                i.to_string(),
+                "--config".into(),
+                config.into(),
+            ])),
             respawn: true,
             hub: None,
         });
@@ -287,7 +303,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref());
+    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched);
     if !args.nodes.is_empty() {
         let known: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
         for name in &args.nodes {
@@ -517,4 +533,24 @@ fn print_summary(cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) 
         cfg.transient_secs
     );
     crate::sim_cmd::print_table(metrics);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nodes::sched::Sched;
+
+    #[test]
+    fn the_followers_and_the_leader_get_the_launchers_scheduling_policy_and_the_plant_keeps_its_own() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
+        let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
+        for sched in [Sched::Batch, Sched::Other] {
+            let specs = node_specs(&cfg, file, false, false, Some("bag"), sched);
+            assert!(specs.iter().any(|s| s.args[0] == "leader") && specs.iter().any(|s| s.args[0] == "plant"));
+            for s in &specs {
+                let given = s.args.windows(2).any(|w| w[0] == "--sched" && w[1] == sched.arg());
+                assert_eq!(given, s.args[0] == "leader" || s.args[0] == "follower", "{}: {:?}", s.name, s.args);
+            }
+        }
+    }
 }

@@ -6,6 +6,7 @@
 pub mod follower;
 pub mod leader;
 pub mod plant;
+pub mod sched;
 pub mod ticker;
 mod writers;
 
