@@ -6,7 +6,8 @@ the launcher's monitor.
 
     python3 benches/launch_repeat.py --robots 100 --runs 10 --out out/launch100
 
-Each run is `convoy launch CONFIG --out DIR/runK --quiet` of a generated
+Each run is `convoy launch CONFIG --out DIR/runK --quiet --sched POLICY` (`--sched`
+here, default batch, as `convoy launch`'s own default) of a generated
 launch file (N robots 0.5 m apart, the leader on a circle of radius 10 m at
 1 m/s, velocity pursuit, the given rate and duration), on its own
 ROS_DOMAIN_ID, confined to this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
@@ -74,7 +75,7 @@ def one_run(args, k: int) -> dict:
     with (out / "launch.log").open("w") as log:
         try:
             rc = subprocess.run(
-                [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet"],
+                [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet", "--sched", args.sched],
                 env=env, stdout=log, stderr=subprocess.STDOUT, timeout=args.duration + 300,
             ).returncode
         except subprocess.TimeoutExpired:
@@ -129,6 +130,8 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--domain-base", type=int, default=140)
     ap.add_argument("--convoy", default="target/release/convoy")
+    ap.add_argument("--sched", choices=["batch", "other"], default="batch",
+                    help="the followers' and the leader's scheduling policy (convoy launch --sched)")
     ap.add_argument("--out", type=Path, default=Path("out/launch-repeat"))
     ap.add_argument("--reread", action="store_true", help="judge the runs already in --out again, running nothing")
     args = ap.parse_args()

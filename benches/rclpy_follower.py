@@ -17,6 +17,9 @@ convoy's followers do, best effort keep-last 10, and publishes reliable
 keep-last 10 (the echo best effort, as convoy's follower sends it); with
 `--qos defaults` it uses rclpy's default profile (reliable, keep-last 10) for
 its subscriptions too.
+
+With `--sched batch` (as `convoy bench` starts it, like convoy's followers)
+its threads run under SCHED_BATCH, set before rclpy starts any of them.
 """
 
 import argparse
@@ -108,7 +111,12 @@ def main():
     ap.add_argument("--robot", type=int, required=True)
     ap.add_argument("--spacing", type=float, required=True)
     ap.add_argument("--qos", choices=sorted(SUBSCRIBE), default="convoy")
+    ap.add_argument("--sched", choices=["batch", "other"])
     a = ap.parse_args()
+    if a.sched:
+        # The calling thread's policy; the threads started after it inherit it.
+        policy = os.SCHED_BATCH if a.sched == "batch" else os.SCHED_OTHER
+        os.sched_setscheduler(0, policy, os.sched_param(0))
     rclpy.init()
     node = Follower(a.robot, a.spacing, a.qos)
     # Like convoy's own nodes: stop when the benchmark that started us is gone.

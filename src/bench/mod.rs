@@ -90,6 +90,11 @@ pub struct BenchArgs {
     /// Give up on a run whose followers have not all answered their leaders by then, seconds.
     #[arg(long, default_value_t = 180.0)]
     pub startup_timeout_secs: f64,
+    /// The scheduling policy of the followers (Rust and rclpy alike) and the
+    /// leader: `batch`, as `convoy launch` starts them, or `other`, the
+    /// kernel's default (`--sched` of each; the plant keeps the default).
+    #[arg(long, value_enum, default_value = "batch")]
+    pub sched: crate::nodes::sched::Sched,
 }
 
 /// Which follower implementation a run uses.
@@ -126,6 +131,10 @@ struct Run {
     robots: usize,
     rate_hz: f64,
     latency_ms: Percentiles,
+    /// The latency's median of each follower, robot 1 first: the plant sends
+    /// every robot's odometry in turn, robot 0 first, and the followers
+    /// answer the same step on the same cores.
+    latency_p50_by_robot_ms: Vec<f64>,
     /// Echoes in the window: rate × (N − 1) a second when every one arrives.
     latency_samples: usize,
     /// Echoes written before their stamp by the wall clock (counted at
@@ -175,6 +184,7 @@ impl Run {
             robots,
             rate_hz,
             latency_ms: Percentiles::NONE,
+            latency_p50_by_robot_ms: Vec::new(),
             latency_samples: 0,
             latency_before_stamp: 0,
             latency_without_source: 0,
@@ -430,7 +440,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         args.startup_timeout_secs
     );
     let mut leader = Command::new(&exe);
-    leader.args(["leader", "--config", cfg_s]).envs(crate::launch::node_env());
+    let sched = args.sched.arg();
+    leader.args(["leader", "--config", cfg_s, "--sched", sched]).envs(crate::launch::node_env());
     env(&mut leader);
     let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
     let mut followers = Vec::with_capacity(robots - 1);
@@ -438,14 +449,14 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         let mut c = match imp {
             Impl::Rust | Impl::RustSecured => {
                 let mut c = Command::new(&exe);
-                c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd"]);
+                c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd", "--sched", sched]);
                 c.envs(crate::launch::node_env());
                 c
             }
             Impl::Rclpy | Impl::RclpyDefaults => {
                 let mut c = Command::new(&args.python);
                 c.arg(&args.rclpy_follower).args(["--robot", &i.to_string(), "--spacing", &SPACING_M.to_string()]);
-                c.args(["--qos", if imp == Impl::Rclpy { "convoy" } else { "defaults" }]);
+                c.args(["--qos", if imp == Impl::Rclpy { "convoy" } else { "defaults" }, "--sched", sched]);
                 c
             }
         };
@@ -525,7 +536,9 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     if !names.is_empty() {
         eprintln!("  did not exit within {} s of SIGINT, killed: {}", EXIT_GRACE.as_secs(), names.join(", "));
     }
-    let lat = in_window_ms(&report.latency, w0, w1);
+    let lat = in_window_ms(&report.latency_by_robot.concat(), w0, w1);
+    let latency_p50_by_robot_ms =
+        report.latency_by_robot.iter().skip(1).map(|r| Percentiles::of(&in_window_ms(r, w0, w1)).p50).collect();
     let spacing: Vec<f64> =
         report.last_spacing_error.iter().filter(|(at, _)| *at >= w0 && *at < w1).map(|(_, e)| *e).collect();
     let startup =
@@ -537,6 +550,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         robots,
         rate_hz,
         latency_ms: Percentiles::of(&lat),
+        latency_p50_by_robot_ms,
         latency_samples: lat.len(),
         latency_before_stamp: report.before_stamp,
         latency_without_source: report.without_source,
@@ -842,12 +856,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                         Run::failed(imp, n, hz, format!("{e:#}"))
                     });
                     eprintln!(
-                        "  latency p50 {:.3} ms p99 {:.3} ms ({} echoes; of it the plant's, to its /tf: p50 {:.3} ms \
-                         p99 {:.3} ms; besides it, echo to probe p50 {:.3} ms), follower CPU {:.2} %, RSS {:.1} MB, \
-                         start-up {:.2} s",
+                        "  latency p50 {:.3} ms p99 {:.3} ms ({} echoes; p50 of follower 1 {:.3} ms, of follower {} \
+                         {:.3} ms; of it the plant's, to its /tf: p50 {:.3} ms p99 {:.3} ms; besides it, echo to \
+                         probe p50 {:.3} ms), follower CPU {:.2} %, RSS {:.1} MB, start-up {:.2} s",
                         r.latency_ms.p50,
                         r.latency_ms.p99,
                         r.latency_samples,
+                        r.latency_p50_by_robot_ms.first().copied().unwrap_or(f64::NAN),
+                        r.robots - 1,
+                        r.latency_p50_by_robot_ms.last().copied().unwrap_or(f64::NAN),
                         r.plant_tf_written_late_ms.p50,
                         r.plant_tf_written_late_ms.p99,
                         r.echo_delivery_ms.p50,
@@ -866,12 +883,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     let goals = goals(&summaries);
     let machine = machine();
-    let json = serde_json::json!({ "machine": machine, "command": command, "runs": all, "summaries": summaries, "goals": goals });
+    let json = serde_json::json!({
+        "machine": machine, "command": command, "sched": args.sched.arg(), "runs": all, "summaries": summaries, "goals": goals
+    });
     let json_path = args.out.join("benchmarks.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     let mut text = format!(
-        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower answered its leader (latency, start-up, spacing and distance from a probe node in the bench process).\n\n",
-        args.runs, args.window_secs, args.settle_secs
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower answered its leader (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
+        args.runs, args.window_secs, args.settle_secs, args.sched.name(), args.sched.arg()
     );
     text.push_str(&table(&summaries));
     text.push_str("\n| goal | measured | met |\n| --- | --- | --- |\n");

@@ -35,9 +35,10 @@ use std::time::{Duration, Instant};
 pub struct ProbeReport {
     /// When each follower's first answering command arrived, epoch seconds (robot 0: none).
     pub first_answer_epoch_secs: Vec<Option<f64>>,
-    /// Per echo: arrival (epoch s), and the latency (µs) from its stamp to
-    /// the follower's write of it (its source timestamp).
-    pub latency: Vec<(f64, u32)>,
+    /// Per follower (indexed by robot, robot 0's empty), per echo: arrival
+    /// (epoch s), and the latency (µs) from its stamp to the follower's
+    /// write of it (its source timestamp).
+    pub latency_by_robot: Vec<Vec<(f64, u32)>>,
     /// Per echo: arrival (epoch s), and how long after the follower wrote it
     /// RustDDS in the probe received it (µs): the probe's side, not the loop's.
     pub echo_delivery: Vec<(f64, u32)>,
@@ -201,7 +202,11 @@ async fn listen(
     }
     let _ = news.send(News::Up);
     let mut plant_seen = false;
-    let mut report = ProbeReport { first_answer_epoch_secs: vec![None; n], ..Default::default() };
+    let mut report = ProbeReport {
+        first_answer_epoch_secs: vec![None; n],
+        latency_by_robot: vec![Vec::new(); n],
+        ..Default::default()
+    };
     let mut told = false;
     let (mut leader, mut tail) = (Odometer::default(), Odometer::default());
     let mut poses: Vec<Option<(f64, f64)>> = vec![None; n];
@@ -259,7 +264,7 @@ async fn listen(
                 };
                 let nanos = written_nanos - echo.header.stamp.to_nanos();
                 report.before_stamp += u64::from(nanos < 0);
-                report.latency.push((epoch, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
+                report.latency_by_robot[i].push((epoch, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
             },
             _ = check.tick() => {
                 if stop.load(Ordering::SeqCst) {
