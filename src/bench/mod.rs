@@ -93,7 +93,7 @@ pub struct BenchArgs {
     /// The scheduling policy of the followers (Rust and rclpy alike) and the
     /// leader: `batch`, as `convoy launch` starts them, or `other`, the
     /// kernel's default (`--sched` of each; the plant keeps the default).
-    #[arg(long, value_enum, default_value = "batch")]
+    #[arg(long, value_enum, default_value_t = crate::nodes::sched::Sched::ON_SHARED_HOST)]
     pub sched: crate::nodes::sched::Sched,
 }
 
@@ -230,7 +230,7 @@ impl Percentiles {
 }
 
 fn epoch_secs() -> f64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    crate::nodes::wall_nanos() as f64 * 1e-9
 }
 
 /// utime + stime of a process, in clock ticks.

@@ -79,6 +79,12 @@ pub struct Probe {
     thread: Option<std::thread::JoinHandle<Result<ProbeReport>>>,
 }
 
+/// A reading of `nanos` in whole microseconds: 0 for a negative one, at
+/// most `u32::MAX` (over an hour).
+fn micros(nanos: i64) -> u32 {
+    u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)
+}
+
 /// Robot `i` of a `robotI/base_link` frame.
 fn frame_robot(frame: &str) -> Option<usize> {
     frame.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()
@@ -221,8 +227,7 @@ async fn listen(
             Some(msg) = tf_stream.next() => if let Ok((frames, info)) = msg {
                 let epoch = epoch_secs();
                 if let (Some(written), Some(t)) = (info.source_timestamp(), frames.transforms.first()) {
-                    let late = (written.to_nanos() - t.header.stamp.to_nanos()).max(0) / 1000;
-                    report.tf_written_late.push((epoch, u32::try_from(late).unwrap_or(u32::MAX)));
+                    report.tf_written_late.push((epoch, micros(written.to_nanos() - t.header.stamp.to_nanos())));
                 }
                 poses.iter_mut().for_each(|p| *p = None);
                 for t in &frames.transforms {
@@ -253,8 +258,7 @@ async fn listen(
                 // timestamp, right after the command); without one, on reception.
                 let written_nanos = match info.source_timestamp() {
                     Some(w) => {
-                        let delivery = (received_nanos - w.to_nanos()).max(0) / 1000;
-                        report.echo_delivery.push((epoch, u32::try_from(delivery).unwrap_or(u32::MAX)));
+                        report.echo_delivery.push((epoch, micros(received_nanos - w.to_nanos())));
                         w.to_nanos()
                     }
                     None => {
@@ -264,7 +268,7 @@ async fn listen(
                 };
                 let nanos = written_nanos - echo.header.stamp.to_nanos();
                 report.before_stamp += u64::from(nanos < 0);
-                report.latency_by_robot[i].push((epoch, u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)));
+                report.latency_by_robot[i].push((epoch, micros(nanos)));
             },
             _ = check.tick() => {
                 if stop.load(Ordering::SeqCst) {

@@ -58,7 +58,7 @@ pub struct LaunchArgs {
     /// The scheduling policy of the followers and the leader (`--sched` of
     /// each): with `batch`, one that wakes does not preempt another node,
     /// the plant included (see BENCHMARKS.md). The plant keeps the default.
-    #[arg(long, value_enum, default_value = "batch")]
+    #[arg(long, value_enum, default_value_t = crate::nodes::sched::Sched::ON_SHARED_HOST)]
     pub sched: crate::nodes::sched::Sched,
 }
 

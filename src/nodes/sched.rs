@@ -26,6 +26,10 @@ pub enum Sched {
 }
 
 impl Sched {
+    /// What `convoy launch` gives the followers and the leader, and `convoy
+    /// bench` too, so that it measures what the launcher runs.
+    pub const ON_SHARED_HOST: Sched = Sched::Batch;
+
     /// The value of `--sched` that selects it.
     pub const fn arg(self) -> &'static str {
         match self {
