@@ -14,6 +14,10 @@
 //! robot on the receiver's clock (each source's offset estimated by
 //! [`ClockOffset`], the way followers do) and predicts each sample to the
 //! nearest step of the plant's period on that clock, so sets line up in time.
+//! Robots whose samples come from one source ([`Pipeline::source`]: one
+//! plant's DDS participant) share its clock and are not compared with each
+//! other: a plant sends its robots one after the other, and at N = 100 on a
+//! busy machine the last one's samples arrive milliseconds after the first's.
 //! While it groups by stamp it keeps estimating every robot's offset: plants
 //! whose clocks agreed at first but drift apart (any two crystals do, by
 //! tens of ppm) are moved onto the receiver's clock once they disagree by
@@ -95,6 +99,11 @@ pub struct Pipeline {
     alignment: Alignment,
     period_nanos: i64,
     moved: Option<Moved>,
+    /// Each robot's source where the receiver knows it (the DDS writer's
+    /// participant): robots of one source are stamped on one clock.
+    sources: Vec<Option<u128>>,
+    /// Whether each robot stands for its clock: no robot before it has its source.
+    own_clock: Vec<bool>,
 }
 
 /// When a pipeline that grouped by stamp moved onto the receiver's clock.
@@ -134,7 +143,25 @@ impl Pipeline {
             alignment: Alignment::Undecided(Vec::new(), vec![0; n]),
             period_nanos: ((1e9 / rate_hz).round() as i64).max(1),
             moved: None,
+            sources: vec![None; n],
+            own_clock: vec![true; n],
         }
+    }
+
+    /// Says where `robot`'s samples come from (its odometry writer's DDS
+    /// participant, as the receiver sees it). Robots of one source share
+    /// one clock, so only robots of different sources are compared to decide
+    /// whether clocks disagree: one plant sends its robots one after the
+    /// other, and at N = 100 on a busy machine its last robot's samples
+    /// arrive milliseconds after its first's, which is not a second clock.
+    pub fn source(&mut self, robot: usize, source: u128) {
+        let Some(s) = self.sources.get_mut(robot) else { return };
+        if *s == Some(source) {
+            return;
+        }
+        *s = Some(source);
+        let sources = &self.sources;
+        self.own_clock = (0..self.n).map(|r| sources[r].is_none_or(|s| !sources[..r].contains(&Some(s)))).collect();
     }
 
     /// Whether samples are put on the receiver's clock (`Some(true)`),
@@ -191,7 +218,7 @@ impl Pipeline {
         let Some(clock) = clocks.get_mut(robot) else { return };
         clock.observe(stamp_nanos, received_nanos);
         if let Alignment::Stamp(clocks) = &mut self.alignment {
-            match drifted_apart(clocks, self.period_nanos) {
+            match drifted_apart(clocks, &self.own_clock, self.period_nanos) {
                 None => return self.odometry(robot, stamp_nanos, sample, on_set),
                 Some((shift, spread_nanos)) => {
                     let clocks = std::mem::take(clocks);
@@ -247,6 +274,7 @@ impl Pipeline {
         let n = self.n;
         // Each robot's offset from the receiver: the minimum of received − stamp.
         let mut offsets: Vec<Option<i64>> = vec![None; n];
+        let clocks = &self.own_clock;
         let mut stamps: Vec<std::collections::BTreeSet<i64>> = vec![Default::default(); n];
         for h in &held {
             if let Held::Odometry(r, stamp, received, _) = *h {
@@ -257,12 +285,9 @@ impl Pipeline {
                 }
             }
         }
-        let same_clock = offsets
-            .iter()
-            .flatten()
-            .max()
-            .zip(offsets.iter().flatten().min())
-            .is_none_or(|(hi, lo)| ((hi - lo) as f64) < SAME_CLOCK_SECS * 1e9);
+        let per_clock = || offsets.iter().zip(clocks.iter()).filter(|(_, c)| **c).filter_map(|(o, _)| *o);
+        let same_clock =
+            per_clock().max().zip(per_clock().min()).is_none_or(|(hi, lo)| ((hi - lo) as f64) < SAME_CLOCK_SECS * 1e9);
         let shared = stamps.iter().skip(1).all(|s| s.is_empty() || !s.is_disjoint(&stamps[0]));
         self.alignment = if same_clock && shared {
             Alignment::Stamp(vec![ClockOffset::new(OffsetSettings::default()); n])
@@ -389,16 +414,21 @@ impl Pipeline {
     }
 }
 
-/// Whether the clocks of robots grouped by stamp now disagree by more than
+/// Whether the clocks of robots grouped by stamp (one robot of each source,
+/// `own_clock`) now disagree by more than
 /// [`SAME_CLOCK_SECS`]: in each of the last two complete windows, the
 /// robots' minima of `received − stamp` spread that far (minima, not the
 /// extrapolated estimates, and twice, since a receiver that fell behind for
 /// a while delays samples, but only while it lasts, and drift goes on).
 /// If so, the first such robot's offset in whole `period_nanos` (what moves
 /// its stamps onto the receiver's clock) and the spread, nanoseconds.
-fn drifted_apart(clocks: &[ClockOffset], period_nanos: i64) -> Option<(i64, i64)> {
-    let settled: Vec<&ClockOffset> =
-        clocks.iter().filter(|c| c.status() == crate::clock_offset::OffsetStatus::Reliable).collect();
+fn drifted_apart(clocks: &[ClockOffset], own_clock: &[bool], period_nanos: i64) -> Option<(i64, i64)> {
+    let settled: Vec<&ClockOffset> = clocks
+        .iter()
+        .zip(own_clock)
+        .filter(|(c, own)| **own && c.status() == crate::clock_offset::OffsetStatus::Reliable)
+        .map(|(c, _)| c)
+        .collect();
     let spread = |back: usize| {
         let minima: Vec<i64> = settled.iter().filter_map(|c| c.window_minima_nanos().rev().nth(back)).collect();
         (minima.len() >= 2)
@@ -548,6 +578,48 @@ mod tests {
         assert_eq!(p.moved_onto_receivers_clock(), None);
         assert!(sets >= 2990, "{sets}");
         assert!(r.followers[0].spacing_error_max_m < 1e-12, "{:?}", r.followers[0]);
+    }
+
+    /// One plant of 100 robots that sends them one after the other, 50 µs
+    /// apart: robot 99's samples arrive 5 ms after robot 0's, always. Told
+    /// that one source writes them all, the pipeline groups by stamp, exact;
+    /// not told, it takes the 5 ms for clocks that disagree.
+    #[test]
+    fn robots_of_one_source_share_its_clock_however_late_their_samples_arrive() {
+        let n = 100;
+        for told in [true, false] {
+            let mut p = Pipeline::new(config(n), vec![Limits::UNLIMITED; n], 100.0, 10);
+            let ms = 1_000_000i64;
+            let mut sets = 0;
+            for k in 0..500i64 {
+                let t = k * 10 * ms;
+                for r in 0..n {
+                    if told {
+                        p.source(r, 7);
+                    }
+                    let received = t + ms / 10 + r as i64 * 50_000;
+                    p.odometry_received(r, t, received, at(t as f64 * 1e-9 - r as f64, 0.0), |_, _| sets += 1);
+                }
+            }
+            let r = p.finish();
+            assert_eq!(p.aligns_on_receive(), Some(!told));
+            if told {
+                assert_eq!(p.moved_onto_receivers_clock(), None);
+                assert_eq!(sets, 500);
+                assert!(r.followers.iter().all(|f| f.spacing_error_max_m < 1e-9), "{:?}", r.followers[98]);
+            }
+        }
+        // Two sources whose clocks disagree are still told apart.
+        let mut p = Pipeline::new(config(2), vec![Limits::UNLIMITED; 2], 100.0, 10);
+        let ms = 1_000_000i64;
+        for k in 0..300i64 {
+            let t = k * 10 * ms;
+            p.source(0, 1);
+            p.source(1, 2);
+            p.odometry_received(0, t, t + ms / 10, at(t as f64 * 1e-9, 0.0), |_, _| {});
+            p.odometry_received(1, t + 500 * ms, t + ms / 10, at(t as f64 * 1e-9 - 1.0, 0.0), |_, _| {});
+        }
+        assert_eq!(p.aligns_on_receive(), Some(true));
     }
 
     #[test]
