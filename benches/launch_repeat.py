@@ -20,7 +20,9 @@ A run holds when:
   under 1 cm;
 - the shutdown was clean: `convoy launch` exited 0 and needed no SIGTERM.
 
-It also counts the followers' "leader odometry stale" warnings and the
+It also gives the peak speed the plant applied to the first and the last
+follower (a wave of speed down the chain shows there first), and counts the
+followers' "leader odometry stale" warnings and the
 plant's "no cmd_vel" stops in the run's log, up to the launcher's shutdown
 (after it, the followers stop first and the plant stops their robots).
 Prints one row per run and a summary; exits 0 when every run held.
@@ -50,19 +52,22 @@ followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}
 
 
 def path_lengths(trajectory: Path, robots: int):
-    """Path length of each robot over the trajectory, and the last sample's time."""
+    """Path length and peak speed (|v| the plant applied) of each robot over
+    the trajectory, and the last sample's time."""
     last = [None] * robots
     length = [0.0] * robots
+    peak = [0.0] * robots
     t_last = 0.0
     with trajectory.open() as f:
         for row in csv.DictReader(f):
             i = int(row["robot"])
             p = (float(row["x"]), float(row["y"]))
             t_last = max(t_last, float(row["t"]))
+            peak[i] = max(peak[i], abs(float(row["v"])))
             if last[i] is not None:
                 length[i] += math.dist(p, last[i])
             last[i] = p
-    return length, t_last
+    return length, peak, t_last
 
 
 def one_run(args, k: int) -> dict:
@@ -104,7 +109,8 @@ def judge(k: int, out: Path) -> dict:
         duration = float(re.search(r"^duration_secs: *([0-9.]+)", (out / "convoy.yaml").read_text(), re.M)[1])
         metrics = json.loads((out / "metrics.json").read_text())
         row["last_rms_m"] = metrics["followers"][-1]["spacing_error_rms_m"]
-        lengths, t_last = path_lengths(out / "trajectory.csv", metrics["robots"])
+        lengths, peaks, t_last = path_lengths(out / "trajectory.csv", metrics["robots"])
+        row["peak_first_mps"], row["peak_last_mps"] = peaks[1], peaks[-1]
         row["leader_m"] = lengths[0]
         row["min_fraction"] = min(lengths[1:]) / lengths[0] if lengths[0] > 0 else 0.0
         row["last_fraction"] = lengths[-1] / lengths[0] if lengths[0] > 0 else 0.0
@@ -143,19 +149,21 @@ def main() -> int:
         ap.error(f"--domain-base must leave room for {args.runs} domains below 233")
     print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each\n")
     print("| run | held | every follower drove (least, % of leader) | last follower travelled | "
-          "sets cover (s) | last spacing RMS (mm) | stale warnings | no-cmd_vel stops | clean shutdown | wall (s) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "sets cover (s) | last spacing RMS (mm) | peak speed, first / last follower (m/s) | stale warnings | "
+          "no-cmd_vel stops | clean shutdown | wall (s) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for k in range(args.runs):
         r = judge(k, args.out / f"run{k}") if args.reread else one_run(args, k)
         rows.append(r)
         if "error" in r:
-            print(f"| {r['run']} | no | {r['error']} | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
+            print(f"| {r['run']} | no | {r['error']} | | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
         else:
             clean = "yes" if r["exit"] == 0 and not r["sigterm"] else f"no (exit {r['exit']}, SIGTERM {r['sigterm']})"
             print(f"| {r['run']} | {'yes' if r['held'] else 'no'} | {100 * r['min_fraction']:.0f} % | "
                   f"{100 * r['last_fraction']:.0f} % of {r['leader_m']:.1f} m | {r['covered_s']:.1f} | "
-                  f"{1000 * r['last_rms_m']:.2f} | {r['stale']} | {r['no_cmd']} | {clean} | {r['wall_s']:.0f} |",
+                  f"{1000 * r['last_rms_m']:.2f} | {r['peak_first_mps']:.2f} / {r['peak_last_mps']:.2f} | "
+                  f"{r['stale']} | {r['no_cmd']} | {clean} | {r['wall_s']:.0f} |",
                   flush=True)
     held = sum(r["held"] for r in rows)
     print(f"\nheld {held} of {len(rows)}")

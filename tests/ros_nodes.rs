@@ -97,6 +97,21 @@ fn a_mixed_law_convoy_runs() {
     );
     let status = launch.wait_for(60.0).expect("ends");
     assert!(status.success(), "{}", launch.log_text());
+    // The leader starts once every follower follows, so the run opens with
+    // the convoy at rest in line, d apart, as the offline simulator's does.
+    assert!(launch.log_text().contains("every follower follows (5 in"), "{}", launch.log_text());
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    let first: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect::<Vec<f64>>())
+        .take_while(|r| r[0] < 1e-9)
+        .collect();
+    assert_eq!(first.len(), 6, "the first sample set: {first:?}");
+    for r in &first[1..] {
+        let (robot, x, y) = (r[1], r[2], r[3]);
+        assert!((x + 0.5 * robot).hypot(y) < 0.01, "robot {robot} at ({x}, {y}) when the run starts");
+    }
     let m = metrics(&out);
     let laws: Vec<&str> =
         m["followers"].as_array().expect("followers").iter().map(|f| f["law"].as_str().expect("law")).collect();

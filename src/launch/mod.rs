@@ -1,6 +1,8 @@
-//! `convoy launch CONFIG`: starts the plant, the leader and one process per
-//! follower from a launch file, prefixes their log lines with their node
-//! names, shows a live status line, and shuts everything down cleanly, as
+//! `convoy launch CONFIG`: starts the plant, one process per follower and,
+//! once every follower follows its leader, the leader, from a launch file
+//! (the run's time starts with the leader's script, as in the offline
+//! simulator); prefixes their log lines with their node names, shows a live
+//! status line, and shuts everything down cleanly, as
 //! `ros2 launch` does: SIGINT, then SIGTERM after 5 s, then SIGKILL after 5 s
 //! more. A node that dies ends the run with a non-zero exit, unless the file
 //! asks for `respawn: true`.
@@ -8,11 +10,13 @@
 mod console;
 pub(crate) mod monitor;
 
+use crate::nodes::follower::control_loop_status_name;
 use crate::nodes::{shutdown_signal, Endpoint, PARENT_PID_ENV};
 use anyhow::{Context as _, Result};
 use console::Console;
 use convoy_config::LaunchConfig;
 use convoy_core::FollowerMetrics;
+use convoy_ros::msg::DiagnosticStatus;
 use convoy_ros::names;
 use futures::StreamExt;
 use rustix::process::{kill_process, Pid, Signal};
@@ -81,6 +85,9 @@ struct NodeSpec {
     /// starts, and is up, before the nodes after it (see
     /// [`crate::nodes::LOOPBACK_ANNOUNCED_IDS`]).
     hub: Option<(String, Endpoint)>,
+    /// For the leader: started only once every follower this launcher
+    /// started follows its leader (see [`wait_for_followers`]).
+    after_followers: bool,
 }
 
 /// A node that is running, and how to reach it.
@@ -125,6 +132,7 @@ fn node_specs(
             args,
             respawn: false,
             hub: Some((names::odom_topic(0), Endpoint::Reader)),
+            after_followers: false,
         });
     }
     if plant_per_robot {
@@ -134,6 +142,7 @@ fn node_specs(
                 args: vec!["plant".into(), "--config".into(), config.into(), "--robots".into(), i.to_string()],
                 respawn: true,
                 hub: Some((names::odom_topic(i), Endpoint::Writer)),
+                after_followers: false,
             });
         }
     } else {
@@ -142,14 +151,7 @@ fn node_specs(
             args: sim(vec!["plant".into(), "--config".into(), config.into()]),
             respawn: true,
             hub: Some((names::odom_topic(0), Endpoint::Writer)),
-        });
-    }
-    if cfg.leader.is_some() {
-        specs.push(NodeSpec {
-            name: names::LEADER_NODE.into(),
-            args: with_sched(vec!["leader".into(), "--config".into(), config.into()]),
-            respawn: true,
-            hub: None,
+            after_followers: false,
         });
     }
     for i in 1..cfg.robots() {
@@ -164,6 +166,19 @@ fn node_specs(
             ])),
             respawn: true,
             hub: None,
+            after_followers: false,
+        });
+    }
+    // Last, once the followers follow: a leader that drove off while they
+    // started would leave the first of them a gap to catch up, which
+    // velocity pursuit passes on, larger, down the chain (BENCHMARKS.md).
+    if cfg.leader.is_some() {
+        specs.push(NodeSpec {
+            name: names::LEADER_NODE.into(),
+            args: with_sched(vec!["leader".into(), "--config".into(), config.into()]),
+            respawn: true,
+            hub: None,
+            after_followers: true,
         });
     }
     specs
@@ -334,7 +349,25 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let mut running = Vec::with_capacity(specs.len());
     let mut generations = vec![0u32; specs.len()];
     let mut interrupted = None;
+    // The followers this launcher starts (with --nodes, maybe not all).
+    let followers: Vec<usize> =
+        (1..cfg.robots()).filter(|&i| specs.iter().any(|s| s.name == names::follower_node(i))).collect();
     for (index, spec) in specs.iter().enumerate() {
+        if spec.after_followers {
+            match wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await {
+                HubWait::Up => {}
+                HubWait::Exited(event) => {
+                    let _ = tx.send(event);
+                }
+                HubWait::Interrupted(why) => {
+                    interrupted = Some(why);
+                    break;
+                }
+            }
+            // The run, its duration and its sample sets start with the
+            // leader's script, as the offline simulator's do.
+            monitor.start_now();
+        }
         let pid = spawn(spec, index, 0, &console, &tx)?;
         running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
         if let Some((topic, side)) = &spec.hub {
@@ -362,6 +395,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let mut odoms = futures::stream::select_all(
         subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
+    // Counted from the last node's start (the leader's, where there is one).
     let deadline = tokio::time::sleep(Duration::from_secs_f64(cfg.duration_secs));
     futures::pin_mut!(deadline);
     let mut status_tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
@@ -489,6 +523,134 @@ async fn wait_for_hub(
     }
 }
 
+/// How long the launcher waits for the followers to follow before it starts
+/// the leader anyway (99 followers start in 3-10 s on two cores).
+const FOLLOWERS_WAIT: Duration = Duration::from_secs(60);
+
+/// How long a follower whose `/diagnostics` the monitor has not heard must
+/// have commanded its robot to count as following.
+const COMMANDING_FOR: Duration = Duration::from_secs(3);
+
+/// Where the wait for one follower stands.
+#[derive(Debug, Clone, Copy, Default)]
+struct FollowerReady {
+    /// What its last control-loop status said (None: none heard).
+    following: Option<bool>,
+    /// When the monitor first heard it command its robot.
+    commanding_since: Option<tokio::time::Instant>,
+}
+
+impl FollowerReady {
+    /// Whether it follows: its status says so, or, where the monitor has
+    /// heard no status of it (under load RustDDS's discovery can leave one
+    /// writer unmatched for minutes), it has commanded its robot for
+    /// [`COMMANDING_FOR`], which it does from its first own odometry, from
+    /// the plant that publishes its leader's too.
+    fn ready(&self, now: tokio::time::Instant) -> bool {
+        match self.following {
+            Some(following) => following,
+            None => self.commanding_since.is_some_and(|t| now - t >= COMMANDING_FOR),
+        }
+    }
+}
+
+/// Waits until each of `followers` (robot indices) follows its leader
+/// ([`FollowerReady`]: its control-loop status on `/diagnostics` is OK once
+/// it has its leader's odometry, which the plant publishes before the
+/// leader drives), so that the leader starts a convoy at rest at its
+/// spacing; until a node exits; or for [`FOLLOWERS_WAIT`] (then says which
+/// do not follow, and goes on).
+async fn wait_for_followers(
+    monitor: &mut monitor::Monitor,
+    followers: &[usize],
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    console: &Console,
+    quiet: bool,
+) -> HubWait {
+    // Not needed after this: dropped on return.
+    let diagnostics = monitor.diagnostics.take();
+    if followers.is_empty() {
+        return HubWait::Up;
+    }
+    let statuses: std::collections::HashMap<String, usize> =
+        followers.iter().enumerate().map(|(k, &i)| (control_loop_status_name(i), k)).collect();
+    let mut ready = vec![FollowerReady::default(); followers.len()];
+    let started = tokio::time::Instant::now();
+    let reports = futures::stream::iter(diagnostics.iter()).flat_map(|s| s.async_stream());
+    futures::pin_mut!(reports);
+    let cmd_subs = &monitor.cmd_subs;
+    let mut commands = futures::stream::select_all(
+        followers.iter().enumerate().map(|(k, &i)| Box::pin(cmd_subs[i].async_stream().map(move |m| (k, m.is_ok())))),
+    );
+    let mut tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
+    let mut check = tokio::time::interval(Duration::from_millis(500));
+    loop {
+        tokio::select! {
+            why = &mut *shutdown => return HubWait::Interrupted(why.map_or_else(|e| e.to_string(), str::to_string)),
+            Some(event) = rx.recv() => return HubWait::Exited(event),
+            Some(report) = reports.next() => if let Ok((array, _)) = report {
+                for status in &array.status {
+                    if let Some(&k) = statuses.get(&status.name) {
+                        ready[k].following = Some(status.level == DiagnosticStatus::OK);
+                    }
+                }
+            },
+            Some((k, true)) = commands.next() => {
+                ready[k].commanding_since.get_or_insert_with(tokio::time::Instant::now);
+            },
+            _ = check.tick() => {
+                let now = tokio::time::Instant::now();
+                if ready.iter().all(|r| r.ready(now)) {
+                    if !quiet {
+                        let unheard = ready.iter().filter(|r| r.following.is_none()).count();
+                        let by_commands = if unheard > 0 {
+                            format!(", {unheard} of them by their commands: their /diagnostics not heard")
+                        } else {
+                            String::new()
+                        };
+                        console.line(
+                            "launch",
+                            &format!(
+                                "every follower follows ({} in {:.1} s{by_commands}); starting the leader",
+                                followers.len(),
+                                started.elapsed().as_secs_f64()
+                            ),
+                            false,
+                        );
+                    }
+                    return HubWait::Up;
+                }
+                if started.elapsed() >= FOLLOWERS_WAIT {
+                    let behind: Vec<String> = followers
+                        .iter()
+                        .zip(&ready)
+                        .filter(|(_, r)| !r.ready(now))
+                        .map(|(&i, _)| names::follower_node(i))
+                        .collect();
+                    console.line(
+                        "launch",
+                        &format!(
+                            "{} of {} followers do not follow their leaders within {} s ({}); starting the leader anyway",
+                            behind.len(),
+                            followers.len(),
+                            FOLLOWERS_WAIT.as_secs(),
+                            behind.join(", ")
+                        ),
+                        true,
+                    );
+                    return HubWait::Up;
+                }
+            },
+            _ = tick.tick() => if !quiet {
+                let now = tokio::time::Instant::now();
+                let count = ready.iter().filter(|r| r.ready(now)).count();
+                console.status(format!("waiting for the followers to follow: {count} of {}", followers.len()));
+            },
+        }
+    }
+}
+
 /// SIGINT every node, then SIGTERM after 5 s, then SIGKILL after 5 s more.
 async fn shutdown_children(
     running: &mut [Running],
@@ -539,6 +701,34 @@ fn print_summary(cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) 
 mod tests {
     use super::*;
     use crate::nodes::sched::Sched;
+
+    #[test]
+    fn a_follower_follows_by_its_status_or_where_none_was_heard_by_commanding_for_a_while() {
+        let t0 = tokio::time::Instant::now();
+        let later = t0 + COMMANDING_FOR;
+        let status = |following| FollowerReady { following: Some(following), commanding_since: Some(t0) };
+        assert!(status(true).ready(t0));
+        // A status that says it waits outweighs its commands (zero, while it waits).
+        assert!(!status(false).ready(later));
+        let unheard = FollowerReady { following: None, commanding_since: Some(t0) };
+        assert!(!unheard.ready(later - Duration::from_millis(1)));
+        assert!(unheard.ready(later));
+        assert!(!FollowerReady::default().ready(later));
+    }
+
+    #[test]
+    fn the_leader_starts_last_once_the_followers_follow() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
+        let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
+        for plant_per_robot in [false, true] {
+            let specs = node_specs(&cfg, file, false, plant_per_robot, Some("bag"), Sched::Batch);
+            let last = specs.last().expect("nodes");
+            assert_eq!(last.name, names::LEADER_NODE);
+            assert!(last.after_followers);
+            assert!(specs.iter().filter(|s| s.after_followers).count() == 1, "{specs:?}");
+            assert_eq!(specs.iter().filter(|s| s.args[0] == "follower").count(), cfg.robots() - 1);
+        }
+    }
 
     #[test]
     fn the_followers_and_the_leader_get_the_launchers_scheduling_policy_and_the_plant_keeps_its_own() {

@@ -5,11 +5,11 @@
 //! commands and gaps, the live status line and, with `--out`, a
 //! trajectory.csv in the offline simulator's format.
 
-use crate::nodes::{start_node, subscription, RosNode};
+use crate::nodes::{start_node, subscription, subscription_with, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
 use convoy_core::{metrics_config, Pipeline, PipelineResult, RobotSample};
-use convoy_ros::msg::{Odometry, Twist};
+use convoy_ros::msg::{DiagnosticArray, Odometry, Twist};
 use convoy_ros::names;
 use ros2_client::{MessageInfo, NodeOptions, Subscription};
 use std::io::Write;
@@ -19,6 +19,10 @@ pub struct Monitor {
     pub ros: RosNode,
     pub subs: Vec<Subscription<Odometry>>,
     pub cmd_subs: Vec<Subscription<Twist>>,
+    /// `/diagnostics`, until the launcher has heard every follower follow
+    /// (made with the others, before any node starts, so that every node
+    /// discovers it as it discovers them); `None` where it may not read it.
+    pub diagnostics: Option<Subscription<DiagnosticArray>>,
     spacing_m: f64,
     pipeline: Pipeline,
     odom_topics: Vec<String>,
@@ -28,6 +32,8 @@ pub struct Monitor {
     pub latest: Option<(f64, Vec<f64>)>,
     /// Whether the move onto the monitor's clock was said.
     said_moved: bool,
+    /// Samples received before this instant (wall clock, ns) are not the run's.
+    from_nanos: i64,
 }
 
 impl Monitor {
@@ -42,6 +48,20 @@ impl Monitor {
             subs.push(subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
             cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
         }
+        let diagnostics = match subscription_with::<DiagnosticArray>(
+            &mut ros.node,
+            names::DIAGNOSTICS_TOPIC,
+            "diagnostic_msgs",
+            "DiagnosticArray",
+            convoy_ros::qos::diagnostics(),
+        ) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                // A keystore made before the monitor read /diagnostics grants it none.
+                tracing::warn!("{e:#}: the launcher takes the followers' commands as the sign that they follow");
+                None
+            }
+        };
         let csv = match csv_path {
             None => None,
             Some(p) => {
@@ -56,6 +76,7 @@ impl Monitor {
             ros,
             subs,
             cmd_subs,
+            diagnostics,
             spacing_m: cfg.spacing_m,
             // A set whose last sample is 50 stamps late was lost.
             pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
@@ -64,7 +85,16 @@ impl Monitor {
             csv,
             latest: None,
             said_moved: false,
+            from_nanos: i64::MIN,
         })
+    }
+
+    /// Starts the run now: samples received before (while the followers
+    /// started, the convoy at rest) are left out of its sets, its metrics and
+    /// its trajectory.csv, whose time then starts with the leader's script,
+    /// as the offline simulator's does.
+    pub fn start_now(&mut self) {
+        self.from_nanos = crate::nodes::wall_nanos();
     }
 
     /// When a sample arrived: the time RustDDS received it (wall clock), so
@@ -77,7 +107,13 @@ impl Monitor {
     /// Takes robot `i`'s odometry; emits every sample set that is complete.
     pub fn take(&mut self, i: usize, odom: &Odometry, info: &MessageInfo) -> Result<()> {
         let at = Self::received_nanos(info);
+        if at < self.from_nanos {
+            return Ok(());
+        }
         self.pipeline.heard(&self.odom_topics[i], at);
+        // Robots whose odometry one DDS participant writes (one plant) are
+        // stamped on one clock.
+        self.pipeline.source(i, participant_of(info));
         let Ok(state) = odom.to_state() else { return Ok(()) };
         let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
         let (csv, latest, spacing_m) = (&mut self.csv, &mut self.latest, self.spacing_m);
@@ -110,6 +146,9 @@ impl Monitor {
     /// Takes a command sent to robot `i` (for the saturation count).
     pub fn command(&mut self, i: usize, twist: &Twist, info: &MessageInfo) {
         let at = Self::received_nanos(info);
+        if at < self.from_nanos {
+            return;
+        }
         self.pipeline.heard(&self.cmd_topics[i], at);
         if let Ok(c) = twist.to_command() {
             self.pipeline.command(i, c);
@@ -126,6 +165,14 @@ impl Monitor {
         }
         Ok(self.pipeline.finish())
     }
+}
+
+/// The DDS participant that wrote a sample: its GUID prefix, the first 12
+/// bytes of the writer's GUID.
+fn participant_of(info: &MessageInfo) -> u128 {
+    let mut bytes = [0u8; 16];
+    bytes[..12].copy_from_slice(&info.publisher_gid().as_bytes()[..12]);
+    u128::from_be_bytes(bytes)
 }
 
 /// What a pipeline's move onto `whose` clock means, in one line.

@@ -186,11 +186,19 @@ fn status(
     }
     DiagnosticStatus {
         level,
-        name: format!("{}: control loop", names::follower_node(i)),
+        name: control_loop_status_name(i),
         message: message.to_owned(),
         hardware_id: format!("robot{i}"),
         values,
     }
+}
+
+/// The name of follower `i`'s control-loop status on `/diagnostics`
+/// (`node: part`, as diagnostic_updater names it). Its level is OK only
+/// while it follows its leader: `convoy launch` waits for that from every
+/// follower before it starts the leader.
+pub fn control_loop_status_name(i: usize) -> String {
+    format!("{}: control loop", names::follower_node(i))
 }
 
 /// "Now" on this follower's clock: its monotonic clock (which no NTP step

@@ -8,7 +8,7 @@
 //! | `/convoy/plant_I` (robot I alone) | as the plant, for robot I only | as the plant, for robot I only |
 //! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
 //! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom` |
-//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel` |
+//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel`, `/diagnostics` |
 //! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` |
 //! | `/convoy/convoy_play` | what it replays: the recorder's topics | nothing of the convoy's |
 //! | `/convoy/convoy_bench_probe` | nothing of the convoy's | `/tf` and every `/robotI/cmd_vel_stamped` |
@@ -98,9 +98,13 @@ pub fn grants(robots: usize) -> Vec<Grant> {
             vec![dds_topic(&names::odom_topic(i - 1)), dds_topic(&names::odom_topic(i))],
         ));
     }
-    let odom_and_cmd =
-        all.iter().flat_map(|&i| [dds_topic(&names::odom_topic(i)), dds_topic(&names::cmd_vel_topic(i))]).collect();
-    out.push(node(names::MONITOR_NODE, false, Vec::new(), odom_and_cmd));
+    // The monitor also reads /diagnostics: the launcher starts the leader once every follower follows.
+    let monitored = all
+        .iter()
+        .flat_map(|&i| [dds_topic(&names::odom_topic(i)), dds_topic(&names::cmd_vel_topic(i))])
+        .chain([dds_topic(names::DIAGNOSTICS_TOPIC)])
+        .collect();
+    out.push(node(names::MONITOR_NODE, false, Vec::new(), monitored));
     out.push(node(RECORDER_NODE, false, Vec::new(), recorded(robots)));
     out.push(node(PLAYER_NODE, false, recorded(robots), Vec::new()));
     let mut probe = vec![dds_topic(names::TF_TOPIC)];
@@ -157,6 +161,8 @@ mod tests {
         for reader in ["/convoy/convoy_launch", "/convoy/convoy_record", "/convoy/convoy_bench_probe"] {
             assert!(!grant(&all, reader).publish.iter().any(|t| t.starts_with("rt/robot")), "{reader}");
         }
+        // The launcher hears the followers follow before it starts the leader.
+        assert!(grant(&all, "/convoy/convoy_launch").subscribe.contains(&"rt/diagnostics".to_string()));
         assert!(!grant(&all, "/convoy/convoy_play").subscribe.iter().any(|t| t.starts_with("rt/robot")));
     }
 }
