@@ -17,8 +17,9 @@
 //!   plant.
 //! * **Start-up**: from starting the processes until every follower's first
 //!   command that answers its leader's odometry (a follower without its
-//!   leader commands zero and echoes nothing): DDS discovery of plant and
-//!   leader, plus the first samples.
+//!   leader commands zero and echoes nothing): DDS discovery of the plant,
+//!   plus the first samples. The leader starts then (as `convoy launch`
+//!   starts it), and the window begins after the settling time.
 //! * **Quality**: the RMS spacing error of the last follower in the window,
 //!   and how far the leader and the last follower travelled by its end: a
 //!   convoy that never moved also rests at d, so "stable" needs both.
@@ -83,10 +84,13 @@ pub struct BenchArgs {
     /// First ROS_DOMAIN_ID to use; each run takes the next.
     #[arg(long, default_value_t = 150)]
     pub domain_base: u16,
-    /// Wait this long after every follower answered its leader before measuring, so
-    /// the convoy has settled on its circle, seconds.
-    #[arg(long, default_value_t = 5.0)]
-    pub settle_secs: f64,
+    /// Wait this long after the leader starts (once every follower answered
+    /// its leader) before measuring, so that the convoy has settled on its
+    /// circle, seconds; default 5 s, or 0.15 s per robot where that is longer
+    /// (15 s at N = 100): the wave the leader's start sends down the chain
+    /// passes the last follower first (BENCHMARKS.md).
+    #[arg(long)]
+    pub settle_secs: Option<f64>,
     /// Give up on a run whose followers have not all answered their leaders by then, seconds.
     #[arg(long, default_value_t = 180.0)]
     pub startup_timeout_secs: f64,
@@ -95,6 +99,30 @@ pub struct BenchArgs {
     /// kernel's default (`--sched` of each; the plant keeps the default).
     #[arg(long, value_enum, default_value_t = crate::nodes::sched::Sched::ON_SHARED_HOST)]
     pub sched: crate::nodes::sched::Sched,
+}
+
+/// The settling time of [`BenchArgs::settle_secs`] when none is given: at
+/// least this, seconds,
+const SETTLE_MIN_SECS: f64 = 5.0;
+/// and this per robot.
+const SETTLE_PER_ROBOT_SECS: f64 = 0.15;
+
+impl BenchArgs {
+    /// How long a run of `robots` waits after the leader's start before it measures, seconds.
+    fn settle_secs_for(&self, robots: usize) -> f64 {
+        self.settle_secs.unwrap_or((SETTLE_PER_ROBOT_SECS * robots as f64).max(SETTLE_MIN_SECS))
+    }
+
+    /// The settling time, as the table's header says it.
+    fn settle_text(&self) -> String {
+        match self.settle_secs {
+            Some(s) => format!("{s} s"),
+            None => format!(
+                "{SETTLE_MIN_SECS} s, or {SETTLE_PER_ROBOT_SECS} s per robot where longer ({} s at N = 100),",
+                SETTLE_PER_ROBOT_SECS * 100.0
+            ),
+        }
+    }
 }
 
 /// Which follower implementation a run uses.
@@ -439,11 +467,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
         "{imp:?} N={robots} {rate_hz} Hz: the probe did not discover the plant within {} s",
         args.startup_timeout_secs
     );
-    let mut leader = Command::new(&exe);
     let sched = args.sched.arg();
-    leader.args(["leader", "--config", cfg_s, "--sched", sched]).envs(crate::launch::node_env());
-    env(&mut leader);
-    let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
     let mut followers = Vec::with_capacity(robots - 1);
     for i in 1..robots {
         let mut c = match imp {
@@ -478,7 +502,12 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             silent.join(", ")
         );
     }
-    std::thread::sleep(Duration::from_secs_f64(args.settle_secs));
+    // Last, as convoy launch starts it: onto a convoy at rest at its spacing.
+    let mut leader = Command::new(&exe);
+    leader.args(["leader", "--config", cfg_s, "--sched", sched]).envs(crate::launch::node_env());
+    env(&mut leader);
+    let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
+    std::thread::sleep(Duration::from_secs_f64(args.settle_secs_for(robots)));
     let pids: Vec<u32> = std::iter::once(plant.0.id()).chain(followers.iter().map(|f| f.0.id())).collect();
     let w0 = epoch_secs();
     let t0 = Instant::now();
@@ -805,6 +834,10 @@ fn ratio_table(summaries: &[Summary], other: Impl, digits: usize, columns: &[(&s
 pub fn run(args: &BenchArgs) -> Result<()> {
     anyhow::ensure!(args.runs >= 1, "--runs: allowed 1 or more");
     anyhow::ensure!(args.window_secs > 0.0, "--window-secs: allowed a positive number of seconds");
+    anyhow::ensure!(
+        args.settle_secs.is_none_or(|s| s.is_finite() && s >= 0.0),
+        "--settle-secs: allowed 0 or more seconds"
+    );
     let mut impls = Vec::new();
     for i in &args.impls {
         impls.push(match i.as_str() {
@@ -889,8 +922,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let json_path = args.out.join("benchmarks.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     let mut text = format!(
-        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run measures a {} s window starting {} s after every follower answered its leader (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
-        args.runs, args.window_secs, args.settle_secs, args.sched.name(), args.sched.arg()
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run starts the leader once every follower answered its leader, and measures a {} s window starting {} after it (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
+        args.runs, args.window_secs, args.settle_text(), args.sched.name(), args.sched.arg()
     );
     text.push_str(&table(&summaries));
     text.push_str("\n| goal | measured | met |\n| --- | --- | --- |\n");
