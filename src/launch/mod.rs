@@ -354,15 +354,10 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         (1..cfg.robots()).filter(|&i| specs.iter().any(|s| s.name == names::follower_node(i))).collect();
     for (index, spec) in specs.iter().enumerate() {
         if spec.after_followers {
-            match wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await {
-                HubWait::Up => {}
-                HubWait::Exited(event) => {
-                    let _ = tx.send(event);
-                }
-                HubWait::Interrupted(why) => {
-                    interrupted = Some(why);
-                    break;
-                }
+            let wait = wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await;
+            if let Some(why) = after_wait(wait, &tx) {
+                interrupted = Some(why);
+                break;
             }
             // The run, its duration and its sample sets start with the
             // leader's script, as the offline simulator's do.
@@ -371,16 +366,10 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         let pid = spawn(spec, index, 0, &console, &tx)?;
         running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
         if let Some((topic, side)) = &spec.hub {
-            match wait_for_hub(&monitor.ros, &spec.name, topic, *side, &mut rx, &mut shutdown, &console).await {
-                HubWait::Up => {}
-                HubWait::Exited(event) => {
-                    // The main loop handles its exit (respawn or failure).
-                    let _ = tx.send(event);
-                }
-                HubWait::Interrupted(why) => {
-                    interrupted = Some(why);
-                    break;
-                }
+            let wait = wait_for_hub(&monitor.ros, &spec.name, topic, *side, &mut rx, &mut shutdown, &console).await;
+            if let Some(why) = after_wait(wait, &tx) {
+                interrupted = Some(why);
+                break;
             }
         }
     }
@@ -479,14 +468,29 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     }
 }
 
-/// How a wait for a hub node ended.
+/// How a wait before a node's start ended (for a hub node to be
+/// discovered, for the followers to follow).
 enum HubWait {
-    /// The monitor discovered it.
+    /// The monitor discovered it (or the followers follow), or the wait gave up.
     Up,
     /// A node exited first; the event is for the main loop.
     Exited(Event),
     /// The launcher was told to stop.
     Interrupted(String),
+}
+
+/// Acts on how a wait before the next node's start ended: a node's exit
+/// goes to the main loop (which respawns it or fails the run), and the
+/// reason to stop, if the launcher was told to, is returned.
+fn after_wait(wait: HubWait, events: &mpsc::UnboundedSender<Event>) -> Option<String> {
+    match wait {
+        HubWait::Up => None,
+        HubWait::Exited(event) => {
+            let _ = events.send(event);
+            None
+        }
+        HubWait::Interrupted(why) => Some(why),
+    }
 }
 
 /// Waits until the monitor discovers hub node `name` (an endpoint on
