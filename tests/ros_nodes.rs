@@ -204,8 +204,11 @@ fn running_launch(ros: &Ros, cfg_text: &str) -> (common::Proc, String) {
     let cfg = ros.write("convoy-under-test.yaml", cfg_text);
     let cfg = cfg.to_str().expect("utf8").to_string();
     let launch = ros.convoy("launch", &["launch", &cfg, "--duration", "300"]);
+    // The launcher starts the leader once every follower follows.
     assert!(
-        log_contains(&launch, "[plant]", 20.0) && log_contains(&launch, "leader odometry received", 20.0),
+        log_contains(&launch, "[plant]", 20.0)
+            && log_contains(&launch, "every follower follows (3 in", 30.0)
+            && log_contains(&launch, "[leader]", 20.0),
         "{}",
         launch.log_text()
     );
