@@ -370,35 +370,22 @@ impl FollowerLoop {
         // recent sample when its source's offset estimate is usable, plus the
         // minimum delay the settings give; never backwards.
         let min_delay = if self.settings.known_offset_nanos.is_some() { 0 } else { self.min_delay_nanos };
-        let horizon = |t: &Track| now_nanos - t.received_nanos + t.excess_nanos.map_or(0, |e| e + min_delay);
-        let own_horizon = horizon(&own);
-        // A leader sample with the own sample's stamp was taken at the same
-        // instant on the same clock (a plant stamps all its robots of a step
-        // alike), so both go ahead by the same time, the own's: their
-        // relative geometry stays as measured whatever each source's offset
-        // estimate says. Each by its own estimate, one falling back to
-        // arrival-only prediction under load would move one robot by the
-        // excess delay and not the other: a jump in range that every
-        // follower behind passes on, larger (README, "Delay along the chain").
-        let leader_horizon =
-            if leader.sample.stamp_nanos == own.sample.stamp_nanos { own_horizon } else { horizon(&leader) };
-        let ahead = |t: &Track, by: i64| {
-            if predict && by > 0 {
-                exact_step(&t.sample.pose, t.sample.twist, secs(by))
+        let ahead = |t: &Track| {
+            let excess = t.excess_nanos.map_or(0, |e| e + min_delay);
+            let age = now_nanos - t.received_nanos + excess;
+            if predict && age > 0 {
+                exact_step(&t.sample.pose, t.sample.twist, secs(age))
             } else {
                 t.sample.pose
             }
         };
         let l = leader.sample;
-        let observed = LeaderObservation {
-            pose: ahead(&leader, leader_horizon),
-            v_mps: l.twist.v_mps,
-            omega_radps: l.twist.omega_radps,
-        };
+        let observed =
+            LeaderObservation { pose: ahead(&leader), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
         let dt_secs =
             self.last_cycle_nanos.map_or(self.settings.nominal_period_secs, |t| secs((now_nanos - t).max(0))).min(1.0);
         self.last_cycle_nanos = Some(now_nanos);
-        match self.follower.command(&ahead(&own, own_horizon), &observed, dt_secs) {
+        match self.follower.command(&ahead(&own), &observed, dt_secs) {
             Ok(out) => {
                 if refused_before {
                     events.push(Event::LawResumed);
@@ -530,35 +517,6 @@ mod tests {
         assert!(c_on.command.v_mps > c_off.command.v_mps + 0.04, "{c_on:?} {c_off:?}");
         assert!((c_on.output.expect("ran").true_relative.range_m - 0.55).abs() < 1e-9);
         assert!((c_off.output.expect("ran").true_relative.range_m - 0.5).abs() < 1e-9);
-    }
-
-    #[test]
-    fn samples_of_one_instant_go_ahead_together_whatever_each_sources_estimate() {
-        let mut l = lp();
-        // Leader samples arrive 1 ms after their stamps, own samples 40 ms:
-        // each source's estimate takes its own fastest as the baseline.
-        for k in (0..2000).step_by(10) {
-            lead(&mut l, sample(k, 0.5 + k as f64 * 1e-3), (k + 1) * MS);
-            cycle(&mut l, sample(k, k as f64 * 1e-3), (k + 40) * MS).0.expect("accepted");
-        }
-        // Both of one step's samples arrive 51 ms after their stamp: the
-        // leader's estimate calls that 50 ms of excess delay, the own's 11 ms.
-        let k = 2000;
-        lead(&mut l, sample(k, 0.5 + k as f64 * 1e-3), (k + 51) * MS);
-        let c = l.on_own(sample(k, k as f64 * 1e-3), (k + 51) * MS, &mut Vec::new()).expect("accepted");
-        // Both went ahead by the own's 11 ms: the range is the measured one.
-        assert!((c.output.expect("ran").true_relative.range_m - 0.5).abs() < 1e-9, "{c:?}");
-        // A leader sample of an earlier step still goes ahead by its own delay.
-        let mut m = lp();
-        for k in (0..2000).step_by(10) {
-            lead(&mut m, sample(k, 0.5 + k as f64 * 1e-3), (k + 1) * MS);
-            cycle(&mut m, sample(k, k as f64 * 1e-3), (k + 1) * MS).0.expect("accepted");
-        }
-        // Step 2000's leader sample 50 ms late, with step 2050's own sample:
-        // the leader goes ahead by its 50 ms, to where it was at 2050.
-        lead(&mut m, sample(2000, 2.5), 2051 * MS);
-        let c = m.on_own(sample(2050, 2.05), 2051 * MS, &mut Vec::new()).expect("accepted");
-        assert!((c.output.expect("ran").true_relative.range_m - 0.5).abs() < 1e-9, "{c:?}");
     }
 
     #[test]
