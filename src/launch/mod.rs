@@ -343,7 +343,9 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     // The monitor first, then each hub once it is up, then the rest: on
     // loopback every node must find the hubs and the monitor, which it does
     // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
-    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref(), &monitor_name)?;
+    // Only a launcher that starts the leader waits for the followers to follow.
+    let waits_for_followers = specs.iter().any(|s| s.after_followers);
+    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref(), &monitor_name, waits_for_followers)?;
     let shutdown = shutdown_signal();
     futures::pin_mut!(shutdown);
     let mut running = Vec::with_capacity(specs.len());

@@ -21,7 +21,8 @@ pub struct Monitor {
     pub cmd_subs: Vec<Subscription<Twist>>,
     /// `/diagnostics`, until the launcher has heard every follower follow
     /// (made with the others, before any node starts, so that every node
-    /// discovers it as it discovers them); `None` where it may not read it.
+    /// discovers it as it discovers them); `None` where the launcher starts
+    /// no leader, or where the monitor may not read it.
     pub diagnostics: Option<Subscription<DiagnosticArray>>,
     spacing_m: f64,
     pipeline: Pipeline,
@@ -37,8 +38,10 @@ pub struct Monitor {
 }
 
 impl Monitor {
-    /// A monitor node named `name` (launchers on several computers each need their own).
-    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str) -> Result<Self> {
+    /// A monitor node named `name` (launchers on several computers each need
+    /// their own); with `diagnostics`, it reads `/diagnostics` too, for the
+    /// launcher's wait for the followers.
+    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str, diagnostics: bool) -> Result<Self> {
         let n = cfg.robots();
         let mut ros = start_node(name, NodeOptions::new().start_parameter_services(false))?;
         ros.warn_unless_announced("the nodes it monitors");
@@ -48,15 +51,18 @@ impl Monitor {
             subs.push(subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
             cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
         }
-        let diagnostics = match subscription_with::<DiagnosticArray>(
-            &mut ros.node,
-            names::DIAGNOSTICS_TOPIC,
-            "diagnostic_msgs",
-            "DiagnosticArray",
-            convoy_ros::qos::diagnostics(),
-        ) {
-            Ok(s) => Some(s),
-            Err(e) => {
+        let diagnostics = match diagnostics.then(|| {
+            subscription_with::<DiagnosticArray>(
+                &mut ros.node,
+                names::DIAGNOSTICS_TOPIC,
+                "diagnostic_msgs",
+                "DiagnosticArray",
+                convoy_ros::qos::diagnostics(),
+            )
+        }) {
+            None => None,
+            Some(Ok(s)) => Some(s),
+            Some(Err(e)) => {
                 // A keystore made before the monitor read /diagnostics grants it none.
                 tracing::warn!("{e:#}: the launcher takes the followers' commands as the sign that they follow");
                 None
