@@ -84,8 +84,8 @@ pub struct BenchArgs {
     /// First ROS_DOMAIN_ID to use; each run takes the next.
     #[arg(long, default_value_t = 150)]
     pub domain_base: u16,
-    /// Wait this long after the leader starts (once every follower answered
-    /// its leader) before measuring, so that the convoy has settled on its
+    /// Wait this long after the leader's robot first moves (the leader
+    /// starts once every follower answered its leader) before measuring, so that the convoy has settled on its
     /// circle, seconds; default 5 s, or 0.15 s per robot where that is longer
     /// (15 s at N = 100): the wave the leader's start sends down the chain
     /// passes the last follower first (BENCHMARKS.md).
@@ -507,6 +507,11 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     leader.args(["leader", "--config", cfg_s, "--sched", sched]).envs(crate::launch::node_env());
     env(&mut leader);
     let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
+    anyhow::ensure!(
+        probe.wait_until_leader_drives(Duration::from_secs_f64(args.startup_timeout_secs)),
+        "{imp:?} N={robots} {rate_hz} Hz: the leader did not drive within {} s of its start",
+        args.startup_timeout_secs
+    );
     std::thread::sleep(Duration::from_secs_f64(args.settle_secs_for(robots)));
     let pids: Vec<u32> = std::iter::once(plant.0.id()).chain(followers.iter().map(|f| f.0.id())).collect();
     let w0 = epoch_secs();
@@ -922,7 +927,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let json_path = args.out.join("benchmarks.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     let mut text = format!(
-        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run starts the leader once every follower answered its leader, and measures a {} s window starting {} after it (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run starts the leader once every follower answered its leader, and measures a {} s window starting {} after the leader's robot first moved (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
         args.runs, args.window_secs, args.settle_text(), args.sched.name(), args.sched.arg()
     );
     text.push_str(&table(&summaries));

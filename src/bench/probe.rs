@@ -68,6 +68,8 @@ enum News {
     Plant,
     /// Every follower has answered its leader.
     Answering,
+    /// The leader's robot has moved (its `/tf` pose, 1 cm).
+    LeaderDriving,
 }
 
 /// A running probe; dropped without [`Probe::finish`] (a run that failed to
@@ -166,6 +168,13 @@ impl Probe {
         self.wait_for(News::Answering, timeout)
     }
 
+    /// Waits until the leader's robot moves, up to `timeout`: a leader
+    /// process takes its time to start (seconds, secured), and the
+    /// settling time counts from its first motion.
+    pub fn wait_until_leader_drives(&mut self, timeout: Duration) -> bool {
+        self.wait_for(News::LeaderDriving, timeout)
+    }
+
     /// Stops the probe and returns what it heard.
     pub fn finish(mut self) -> Result<ProbeReport> {
         self.stop.store(true, Ordering::SeqCst);
@@ -214,6 +223,7 @@ async fn listen(
         ..Default::default()
     };
     let mut told = false;
+    let mut told_driving = false;
     let (mut leader, mut tail) = (Odometer::default(), Odometer::default());
     let mut poses: Vec<Option<(f64, f64)>> = vec![None; n];
     let tf_stream = tf.async_stream();
@@ -240,6 +250,10 @@ async fn listen(
                 }
                 leader.at(poses[0]);
                 tail.at(poses[n - 1]);
+                if !told_driving && leader.metres > 0.01 {
+                    told_driving = true;
+                    let _ = news.send(News::LeaderDriving);
+                }
                 report.travelled_m.push((epoch, leader.metres, tail.metres));
             },
             Some((i, msg)) = echo_stream.next() => if let Ok((echo, info)) = msg {
