@@ -28,7 +28,7 @@ fn metadata(bag: &Path) -> convoy_bag::BagMetadata {
 
 #[test]
 fn independent_readers_decode_every_message_of_a_simulated_bag_as_written() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
     let out = convoy(
         tmp.path(),

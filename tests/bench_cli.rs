@@ -9,7 +9,7 @@ use common::{root, serial, venv_python};
 #[test]
 fn a_short_benchmark_run_measures_every_follower() {
     let _serial = serial();
-    let dir = tempfile::tempdir().expect("tmp");
+    let dir = common::workdir();
     let out = dir.path().join("bench");
     let md = dir.path().join("BENCHMARKS.md");
     std::fs::write(&md, "# Benchmarks\n\nProse that the command keeps.\n").expect("write");

@@ -118,7 +118,7 @@ fn sleep_until(t: f64) {
 fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_restart_and_a_late_joiner() {
     let _serial = serial();
     let mut dep = Deployment::new("faults", 51, 51);
-    let work = tempfile::tempdir().expect("tmp");
+    let work = common::workdir();
     let followers = ["follower1", "follower2", "follower3", "follower4"];
     dep.create();
     dep.observer_namespace();
@@ -241,6 +241,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     for i in 1..5 {
         let r = circle_radius(&settled, i);
         let _ = writeln!(report, "| R{i} | {r:.4} | {:.4} |", closed(i));
+        common::figure(&format!("R{i}: radius off the closed form (m)"), (r - closed(i)).abs(), 0.02 * closed(i));
         assert!((r - closed(i)).abs() < 0.02 * closed(i), "R{i}: radius {r} vs closed form {}", closed(i));
     }
     let _ = writeln!(report);
@@ -252,6 +253,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         let rms: Vec<String> = (1..5).map(|i| format!("{:.2}", spacing_rms(w, i) * 1e6)).collect();
         let _ = writeln!(report, "| {name} | {} | {:.2} | {dropped} |", rms.join(" / "), spacing_max(w) * 1e6);
         assert!(w.len() > 500, "{name}: {} steps observed", w.len());
+        common::figure(&format!("UDP loss {name}: largest spacing error (m)"), spacing_max(w), TOLERANCE_M);
         assert!(spacing_max(w) < TOLERANCE_M, "{name}: spacing error reached {} m", spacing_max(w));
     }
     assert!(dropped_10 > 1000 && dropped_30 > dropped_10, "the loss rules dropped {dropped_10} / {dropped_30} packets");
@@ -276,6 +278,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         );
         let (first, last) = (during[0], during[during.len() - 1]);
         let drift = (last.x - first.x).hypot(last.y - first.y);
+        common::figure(&format!("cut: R{i} drift while stopped (m)"), drift, 0.02);
         assert!(drift < 0.02, "R{i} drifted {drift} m while its follower (or its leader's) was cut off");
     }
     let cut_rec = recovered_at(&steps, restored_at, killed_at, &[2, 3, 4])
@@ -286,6 +289,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         TOLERANCE_M * 100.0,
         cut_rec - restored_at
     );
+    common::figure("cut: recovery after the link's return (s)", cut_rec - restored_at, 10.0);
     assert!(cut_rec - restored_at < 10.0, "recovery after the cut took {} s", cut_rec - restored_at);
 
     // The plant restart: the convoy starts again from its initial line (as /reset does),
@@ -305,6 +309,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     let plant_rec = recovered_at(&steps, restarted_at, t0 + total_secs, &[1, 2, 3, 4])
         .expect("the convoy comes back after the plant restart");
     let _ = writeln!(report, "| core (plant, leader) killed, restarted 2 s later | robots reset to the initial line | {:.1} s after the restart |", plant_rec - restarted_at);
+    common::figure("plant restart: recovery (s)", plant_rec - restarted_at, 30.0);
     assert!(plant_rec - restarted_at < 30.0, "recovery after the plant restart took {} s", plant_rec - restarted_at);
 
     // The late joiner found its leader and joined.
@@ -314,6 +319,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         "| follower 4 started 10 s late | - | joined (spacing error under 5 cm) {:.1} s after its start |",
         joined - late_at
     );
+    common::figure("late joiner: joined after (s)", joined - late_at, 30.0);
     assert!(joined - late_at < 30.0);
 
     assert!(metrics_written, "core wrote no metrics.json on its way down");
@@ -341,7 +347,7 @@ fn control_qos_under_loss() {
         dep.vars.push(("CONVOY_CONTROL_QOS".into(), qos.into()));
         dep.create();
         dep.observer_namespace();
-        let work = tempfile::tempdir().expect("tmp");
+        let work = common::workdir();
         let recording = work.path().join("observed.csv");
         let recorder = dep.peer_start(
             "kilted",
@@ -407,7 +413,7 @@ fn the_compose_files_deploy_one_plant_or_one_plant_per_robot() {
     for i in 1..=4 {
         assert!(per_robot.contains(&format!("- plant_{i},follower_{i}")), "robot {i}: {per_robot}");
     }
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     for f in ["docker-compose.yml", "plant-per-robot.yml", "followers.sh"] {
         std::fs::copy(dir.join(f), tmp.path().join(f)).expect("copy");
     }
@@ -472,6 +478,7 @@ fn network_comes_back_changed(per_robot: bool) {
     dep.teardown();
     eprintln!("interfaces {before:?} then {after:?}; rejoined after {rejoined_after:?} s");
     let after_secs = rejoined_after.unwrap_or_else(|| panic!("follower 2 did not rejoin within 20 s:\n{log}"));
+    common::figure("network back changed: driven again after (s)", after_secs, 10.0);
     assert!(after_secs <= 10.0, "rejoined {after_secs} s after the link's return\n{log}");
     assert!(log.contains("network changed"), "the follower says what it did:\n{log}");
     assert!(log.contains("rebuilt its DDS participant"), "{log}");

@@ -75,11 +75,15 @@ fn compare_metrics(what: &str, live: &Value, sim: &Value) {
         let closed = f(l, "closed_form_radius_m");
         assert!((closed - (c0 * c0 - robot as f64 * 0.25).sqrt()).abs() < 1e-4);
         let radius = f(l, "steady_state_radius_m");
+        let off_sim = (radius - f(s, "steady_state_radius_m")).abs();
+        common::figure(&format!("R{robot} {what}: radius off the simulator's (m)"), off_sim, 0.005 * closed);
+        common::figure(&format!("R{robot} {what}: spacing RMS (m)"), f(l, "spacing_error_rms_m"), 5e-3);
         assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: {what} radius {radius} vs closed form {closed}");
-        assert!((radius - f(s, "steady_state_radius_m")).abs() < 0.005 * closed, "R{robot}: {what} radius vs sim");
+        assert!(off_sim < 0.005 * closed, "R{robot}: {what} radius vs sim");
         assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: {what} spacing {}", l["spacing_error_rms_m"]);
         for key in ["path_error_rms_m", "heading_error_rms_rad"] {
             let (a, b) = (f(l, key), f(s, key));
+            common::figure(&format!("R{robot} {what}: {key} off the simulator's"), (a - b).abs(), 0.1 * b + 1e-3);
             assert!((a - b).abs() <= 0.1 * b + 1e-3, "R{robot}: {key} {what} {a} vs sim {b}");
         }
     }
@@ -194,6 +198,8 @@ fn killing_a_follower_stops_the_robots_behind_it_and_a_restarted_follower_rejoin
         }
     }
     assert!(!last_errors.is_empty(), "no samples after the rejoin");
+    let worst = last_errors.iter().map(|(_, e)| e.abs()).fold(0.0, f64::max);
+    common::figure("rejoin: largest spacing error 9 s after the restart (m)", worst, 0.05);
     for (i, e) in &last_errors {
         assert!(e.abs() < 0.05, "robot {i}: spacing error {e:.3} m 9 s after follower_2 restarted");
     }
@@ -308,10 +314,16 @@ fn a_live_run_with_the_emulated_network_agrees_with_the_offline_model() {
         |fs: &[Value]| (fs.iter().map(|m| f(m, "spacing_error_rms_m").powi(2)).sum::<f64>() / fs.len() as f64).sqrt();
     let (a, b) = (convoy_rms(lf), convoy_rms(sf));
     eprintln!("convoy: live {a:.6} m, offline {b:.6} m");
+    common::figure("emulated network: convoy spacing RMS off the offline model's (m)", (a - b).abs(), 0.2 * b);
     assert!((a - b).abs() <= 0.2 * b, "convoy spacing RMS live {a} vs offline {b}");
     for (l, s) in lf.iter().zip(sf) {
         let (a, b) = (f(l, "spacing_error_rms_m"), f(s, "spacing_error_rms_m"));
         eprintln!("R{}: live {a:.6} m, offline {b:.6} m", l["robot"]);
+        common::figure(
+            &format!("emulated network: R{} spacing RMS off the offline model's (m)", l["robot"]),
+            (a - b).abs(),
+            (0.2 * b).max(4e-5),
+        );
         assert!((a - b).abs() <= (0.2 * b).max(4e-5), "R{}: spacing RMS live {a} vs offline {b}", l["robot"]);
     }
 }

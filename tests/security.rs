@@ -51,6 +51,12 @@ fn settles_on_the_closed_form(what: &str, m: &Value) {
         let robot = l["robot"].as_u64().expect("robot");
         let closed = f(l, "closed_form_radius_m");
         let radius = f(l, "steady_state_radius_m");
+        common::figure(
+            &format!("R{robot} {what}: radius off the closed form (m)"),
+            (radius - closed).abs(),
+            0.02 * closed,
+        );
+        common::figure(&format!("R{robot} {what}: spacing RMS (m)"), f(l, "spacing_error_rms_m"), 5e-3);
         assert!((radius - closed).abs() < 0.02 * closed, "R{robot}: {what} radius {radius} vs closed form {closed}");
         assert!(f(l, "spacing_error_rms_m") < 5e-3, "R{robot}: {what} spacing {}", l["spacing_error_rms_m"]);
     }
@@ -161,6 +167,7 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     let (recorded, replayed) = (counts(&ros, &bag), counts(&ros, &replayed));
     for t in &topics {
         let (a, b) = (recorded.get(t).copied().unwrap_or(0), replayed.get(t).copied().unwrap_or(0));
+        common::figure(&format!("{t}: share of the secured replay lost"), 1.0 - b as f64 / a.max(1) as f64, 0.01);
         assert!(a > 3000 && b as f64 >= 0.99 * a as f64 && b <= a, "{t}: replayed {b} of {a}");
     }
 }

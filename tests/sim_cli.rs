@@ -8,7 +8,7 @@ use common::{convoy, launch_config, launch_configs, stderr, stdout};
 
 #[test]
 fn every_launch_file_runs_and_writes_its_outputs() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     for cfg in launch_configs() {
         let name = cfg.file_stem().expect("stem").to_string_lossy().into_owned();
         let out_dir = tmp.path().join(&name);
@@ -49,7 +49,7 @@ fn every_launch_file_runs_and_writes_its_outputs() {
 
 #[test]
 fn two_runs_write_byte_identical_files() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = launch_config("example7-noise-filtered.yaml");
     let cfg = cfg.to_str().expect("utf8");
     for run in ["a", "b"] {
@@ -71,7 +71,7 @@ fn two_runs_write_byte_identical_files() {
 
 #[test]
 fn bad_launch_files_exit_non_zero_naming_file_and_key() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let good = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("read");
     let cases = [
         ("unknown-key.yaml", good.replace("rate_hz: 100", "rate_hz: 100\nrate: 5"), "unknown field `rate`"),
@@ -102,7 +102,7 @@ fn bad_launch_files_exit_non_zero_naming_file_and_key() {
 
 #[test]
 fn an_external_leader_cannot_be_simulated_offline() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let good = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("read");
     let text = good.replace("{trajectory: circle, v_mps: 1.0, omega_radps: -0.518534}", "{trajectory: external}");
     std::fs::write(tmp.path().join("ext.yaml"), text).expect("write");
@@ -113,7 +113,7 @@ fn an_external_leader_cannot_be_simulated_offline() {
 
 #[test]
 fn every_subcommand_explains_itself() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let commands: &[&[&str]] = &[
         &["sim"],
         &["check"],
@@ -141,7 +141,7 @@ fn every_subcommand_explains_itself() {
 /// bad ones and runs nothing else.
 #[test]
 fn convoy_node_runs_the_node_subcommands_with_the_same_arguments() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let node = |args: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_convoy-node"))
             .args(args)
@@ -196,7 +196,7 @@ fn convoy_node_is_position_dependent_and_both_carry_openssl() {
 
 #[test]
 fn launch_nodes_names_the_nodes_a_file_has() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = launch_config("compose-circle.yaml");
     let out =
         convoy(tmp.path(), &["launch", cfg.to_str().expect("utf8"), "--nodes", "plant,nosuch", "--duration", "1"]);
@@ -231,7 +231,7 @@ fn norms_from_csv(csv: &str, robots: usize, spacing_m: f64, transient_secs: f64)
 
 #[test]
 fn string_stability_in_metrics_json_matches_the_trajectory() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     for name in ["example2-sinusoid-velocity-pursuit.yaml", "example5-complex-path.yaml"] {
         let cfg = launch_config(name);
         let out_dir = tmp.path().join(name);
@@ -280,7 +280,7 @@ fn with_network(dir: &std::path::Path, network: &str) -> std::path::PathBuf {
 
 #[test]
 fn the_network_model_is_deterministic_and_hurts_as_it_should() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = with_network(
         tmp.path(),
         "network:\n  latency_secs: 0.1\n  jitter_secs: 0.01\n  loss: 0.1\n  burst: {enter: 0.01, leave: 0.3, loss: 0.8}\n  \
@@ -325,7 +325,7 @@ fn the_network_model_is_deterministic_and_hurts_as_it_should() {
 
 #[test]
 fn prediction_sees_the_delay_beyond_the_minimum_and_min_delay_adds_the_rest() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = with_network(tmp.path(), "network: {latency_secs: 0.1}\n");
     let out = tmp.path().join("sweep");
     let o = convoy(
@@ -365,7 +365,7 @@ fn prediction_sees_the_delay_beyond_the_minimum_and_min_delay_adds_the_rest() {
 
 #[test]
 fn sweep_writes_a_row_per_point_and_a_report_and_refuses_bad_keys_first() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = launch_config("example2-sinusoid-velocity-pursuit.yaml");
     let out = tmp.path().join("sweep");
     let o = convoy(

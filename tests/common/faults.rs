@@ -70,7 +70,7 @@ impl Deployment {
             .args(["--build-arg", &format!("PREBUILT={}", prebuilt.display())])
             .args(["-t", &image, "."])
             .current_dir(root()));
-        let out = tempfile::tempdir().expect("tmp");
+        let out = super::workdir();
         Self {
             bridge: format!("cvy{octet}br"),
             prefix: format!("172.28.{octet}"),

@@ -27,6 +27,29 @@ pub fn launch_configs() -> Vec<PathBuf> {
     v
 }
 
+/// A test's working directory, removed when dropped, unless the variable
+/// `CONVOY_TEST_KEEP` is set: then it is kept (its path printed), so that the
+/// logs, bags and reports of a run that failed can be read afterwards
+/// (`tests/soak.sh` sets it for the runs it repeats).
+pub fn workdir() -> tempfile::TempDir {
+    let mut dir = tempfile::Builder::new().prefix("convoy-test-").tempdir().expect("a temporary directory");
+    if std::env::var_os("CONVOY_TEST_KEEP").is_some() {
+        dir.disable_cleanup(true);
+        eprintln!("keeping {}", dir.path().display());
+    }
+    dir
+}
+
+/// Says what a test measured against the bound it asserts (for
+/// `tests/soak.sh`, which prints each run's figure nearest its bound):
+/// `figure: NAME = VALUE (bound BOUND, P % of it)`. An upper bound; for a
+/// lower one, pass the margin's complement (what is missing against what
+/// may be).
+pub fn figure(name: &str, value: f64, bound: f64) {
+    let share = if bound != 0.0 { 100.0 * value / bound } else { f64::INFINITY };
+    eprintln!("figure: {name} = {value:.6} (bound {bound}, {share:.1} % of it)");
+}
+
 /// Runs `convoy ARGS` in `dir` and returns its output.
 pub fn convoy(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_convoy")).args(args).current_dir(dir).output().expect("convoy runs")
@@ -130,7 +153,7 @@ pub struct Ros {
 
 impl Ros {
     pub fn new(domain: u16) -> Self {
-        Self { domain, dir: tempfile::tempdir().expect("tmp") }
+        Self { domain, dir: workdir() }
     }
 
     fn env(&self, cmd: &mut Command) {
