@@ -7,8 +7,16 @@
 //! saturated commands from `/robotI/cmd_vel` run through the robot's limits
 //! against the velocity the plant last applied. The launch file comes from
 //! the bag's `convoy` record, or from `--config`.
+//!
+//! Which robots one plant stamped comes from the bag's `convoy_writers`
+//! record (the participants that wrote each topic): robots of one writer
+//! share its clock and are grouped by stamp, however late the recorder
+//! logged them. Only robots of different writers (a plant per robot) are
+//! compared to decide whether their clocks disagree, as the live monitor
+//! does. A bag without the record (an older recorder's) has every robot
+//! compared.
 
-use crate::bag_topics::{Recordable, CONFIG_RECORD};
+use crate::bag_topics::{Recordable, CONFIG_RECORD, WRITERS_RECORD};
 use anyhow::{bail, Context as _, Result};
 use convoy_bag::Bag;
 use convoy_config::LaunchConfig;
@@ -203,6 +211,7 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool, pipeline: &mut Pipeline,
             Some(_) => {}
         }
     }
+    tell_sources(bag, n, quiet, pipeline)?;
     let total = bag.metadata().message_count;
     let mut progress = crate::progress::Progress::new("decoding bag", total, !quiet && total > 200_000);
     let mut rejected = 0;
@@ -245,6 +254,32 @@ fn from_bag(bag: &Bag, cfg: &LaunchConfig, quiet: bool, pipeline: &mut Pipeline,
     pipeline.flush(|t, set| out.take(t, set));
     progress.done();
     Ok(rejected)
+}
+
+/// Tells the pipeline which robots' odometry the same writers wrote, from the
+/// bag's [`WRITERS_RECORD`] (robots with the same list of writers are one
+/// source).
+fn tell_sources(bag: &Bag, n: usize, quiet: bool, pipeline: &mut Pipeline) -> Result<()> {
+    let Some(writers) = bag.last_metadata_record(WRITERS_RECORD)? else {
+        if !quiet {
+            eprintln!(
+                "convoy analyze: {} names no writers (an older recorder's bag): every robot's log times are \
+                 compared to tell whether one plant stamped them",
+                bag.dir().display()
+            );
+        }
+        return Ok(());
+    };
+    let mut sources: Vec<&str> = Vec::new();
+    for i in 0..n {
+        let Some(list) = writers.get(&convoy_ros::names::odom_topic(i)) else { continue };
+        let id = sources.iter().position(|s| s == list).unwrap_or_else(|| {
+            sources.push(list);
+            sources.len() - 1
+        });
+        pipeline.source(i, id as u128);
+    }
+    Ok(())
 }
 
 /// Feeds a trajectory.csv's rows through the pipeline; returns the

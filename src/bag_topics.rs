@@ -122,6 +122,17 @@ pub fn live_topics(robots: usize) -> Vec<(String, Recordable)> {
 /// The name of the MCAP metadata record that carries the launch file of a run.
 pub const CONFIG_RECORD: &str = "convoy";
 
+/// The name of the MCAP metadata record of who wrote each topic: topic name
+/// → its writers, comma separated, in the order they first wrote: DDS
+/// participants' GUID prefixes (24 hexadecimal digits) in a recording, or
+/// [`SIM_WRITER`] in a bag of `convoy sim`. Robots whose odometry the same
+/// writers wrote were stamped on one clock (one plant), which is what
+/// `convoy analyze` needs to group them by stamp whatever their log times.
+pub const WRITERS_RECORD: &str = "convoy_writers";
+
+/// The writer [`WRITERS_RECORD`] names for every topic of `convoy sim --bag`.
+pub const SIM_WRITER: &str = "convoy sim";
+
 /// That record: the launch file's text and where it came from.
 pub fn config_record(text: &str, file: &std::path::Path) -> (String, std::collections::BTreeMap<String, String>) {
     let mut map = std::collections::BTreeMap::new();

@@ -2,10 +2,15 @@
 //! those named, or every topic of a type convoy knows) and writes a rosbag2
 //! bag directory in MCAP storage, as `ros2 bag record -s mcap` does.
 //!
-//! Log time is the receive time on this host's clock; publish time is the
-//! DDS source timestamp. SIGINT or SIGTERM finishes the bag; after SIGKILL,
-//! `convoy bag reindex` recovers everything up to the last chunk, and chunks
-//! close at least once a second.
+//! Log time is the instant DDS received the sample, on this host's clock
+//! (rosbag2's receive time), not when this node got round to it; publish time
+//! is the DDS source timestamp. Every file also carries a `convoy_writers`
+//! record ([`crate::bag_topics::WRITERS_RECORD`]): the DDS participants that
+//! wrote each topic, so that `convoy analyze` knows which robots one plant
+//! stamped, however late their samples were logged. SIGINT or SIGTERM
+//! finishes the bag and says how long samples waited in this node; after
+//! SIGKILL, `convoy bag reindex` recovers everything up to the last chunk, and
+//! chunks close at least once a second.
 
 use crate::bag_topics::{self, Recordable};
 use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
@@ -51,7 +56,72 @@ struct Sample {
     topic: TopicId,
     log_time_ns: u64,
     publish_time_ns: u64,
+    /// The DDS participant that wrote it ([`convoy_ros::writer_participant`]).
+    writer: u128,
+    /// How long it waited in this node after DDS received it, ns.
+    waited_ns: u64,
     data: Vec<u8>,
+}
+
+/// The participants that wrote each topic, in the order they first did:
+/// the bag's [`bag_topics::WRITERS_RECORD`], kept up to date.
+#[derive(Debug, Default)]
+struct Writers {
+    by_topic: std::collections::BTreeMap<TopicId, (String, Vec<u128>)>,
+}
+
+impl Writers {
+    /// Notes that `writer` wrote on `topic` (named `name`); true if that is new.
+    fn note(&mut self, topic: TopicId, name: &str, writer: u128) -> bool {
+        let (_, seen) = self.by_topic.entry(topic).or_insert_with(|| (name.to_owned(), Vec::new()));
+        let new = !seen.contains(&writer);
+        if new {
+            seen.push(writer);
+        }
+        new
+    }
+
+    /// The record: topic name → its writers' GUID prefixes, comma separated.
+    fn record(&self) -> std::collections::BTreeMap<String, String> {
+        self.by_topic
+            .values()
+            .map(|(name, ws)| {
+                (name.clone(), ws.iter().map(|w| convoy_ros::participant_hex(*w)).collect::<Vec<_>>().join(","))
+            })
+            .collect()
+    }
+}
+
+/// How long samples waited in this node between DDS's receipt and the writer.
+#[derive(Debug, Default)]
+struct Waits {
+    samples: u64,
+    over_10_ms: u64,
+    over_100_ms: u64,
+    max_ns: u64,
+}
+
+impl Waits {
+    fn take(&mut self, waited_ns: u64) {
+        self.samples += 1;
+        self.over_10_ms += u64::from(waited_ns > 10_000_000);
+        self.over_100_ms += u64::from(waited_ns > 100_000_000);
+        self.max_ns = self.max_ns.max(waited_ns);
+    }
+}
+
+impl std::fmt::Display for Waits {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "samples waited in this node up to {:.1} ms after DDS received them ({} of {} over 10 ms, {} over 100 ms; \
+             their log time is DDS's receipt, so the wait does not move them)",
+            self.max_ns as f64 * 1e-6,
+            self.over_10_ms,
+            self.samples,
+            self.over_100_ms
+        )
+    }
 }
 
 fn wall_ns() -> u64 {
@@ -105,6 +175,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     ros.warn_unless_announced("the nodes it records");
 
     let (tx, mut rx) = mpsc::unbounded_channel::<Sample>();
+    let mut writers = Writers::default();
+    let mut waits = Waits::default();
     let mut subscribed: BTreeSet<String> = BTreeSet::new();
     let mut skipped: BTreeSet<String> = BTreeSet::new();
     let wanted: BTreeSet<String> = args.topics.iter().cloned().collect();
@@ -124,7 +196,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     let reason = loop {
         tokio::select! {
             why = &mut shutdown => break why?,
-            Some(s) = rx.recv() => bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?,
+            Some(s) = rx.recv() => write(&mut bag, &mut writers, &mut waits, s)?,
             _ = poll.tick() => {
                 bag.tick(wall_ns())?;
                 for t in ros.context().discovered_topics() {
@@ -158,17 +230,27 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     };
     // What arrived before the signal is written too.
     while let Ok(s) = rx.try_recv() {
-        bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?;
+        write(&mut bag, &mut writers, &mut waits, s)?;
     }
     let metadata = bag.finish()?;
     info!(
-        "stopped ({reason}); wrote {} messages on {} topics to {}",
+        "stopped ({reason}); wrote {} messages on {} topics to {}; {waits}",
         metadata.message_count,
         metadata.topics_with_message_count.len(),
         output.display()
     );
     ros.stop().await;
     Ok(())
+}
+
+/// Writes one sample; a topic's first sample from a participant updates the
+/// bag's record of writers first.
+fn write(bag: &mut BagWriter, writers: &mut Writers, waits: &mut Waits, s: Sample) -> Result<()> {
+    if writers.note(s.topic, bag.topic_name(s.topic)?, s.writer) {
+        bag.update_metadata(bag_topics::WRITERS_RECORD, writers.record())?;
+    }
+    waits.take(s.waited_ns);
+    Ok(bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?)
 }
 
 fn subscribe(
@@ -210,11 +292,15 @@ where
         futures::pin_mut!(stream);
         while let Some(item) = stream.next().await {
             let Ok((message, info)) = item else { continue };
-            let log_time_ns = wall_ns();
+            let now_ns = wall_ns();
+            // When DDS received it: this task may run long after, on a busy host.
+            let log_time_ns = info.received_timestamp().map_or(now_ns, |t| t.to_nanos().max(0) as u64);
             let publish_time_ns = info.source_timestamp().map_or(log_time_ns, |t| t.to_nanos().max(0) as u64);
+            let (writer, waited_ns) = (convoy_ros::writer_participant(&info), now_ns.saturating_sub(log_time_ns));
             match convoy_ros::cdr::encode(&message) {
                 Ok(data) => {
-                    if tx.send(Sample { topic, log_time_ns, publish_time_ns, data }).is_err() {
+                    let sample = Sample { topic, log_time_ns, publish_time_ns, writer, waited_ns, data };
+                    if tx.send(sample).is_err() {
                         break;
                     }
                 }

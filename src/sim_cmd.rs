@@ -47,13 +47,17 @@ impl SimBag {
         };
         let mut writer = convoy_bag::BagWriter::create(dir, options)?;
         let (mut odom, mut cmd) = (Vec::new(), Vec::new());
+        let mut writers = std::collections::BTreeMap::new();
         for (name, kind) in crate::bag_topics::convoy_topics(cfg.robots()) {
             let id = writer.add_topic(&kind.spec(&name))?;
             match kind {
                 crate::bag_topics::Recordable::Odometry => odom.push(id),
                 _ => cmd.push(id),
             }
+            writers.insert(name, crate::bag_topics::SIM_WRITER.to_owned());
         }
+        // One process wrote every topic, on the simulator's one clock.
+        writer.update_metadata(crate::bag_topics::WRITERS_RECORD, writers)?;
         Ok(Self { writer, odom, cmd })
     }
 

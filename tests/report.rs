@@ -26,7 +26,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn every_example_analysed_from_its_bag_yields_the_figures_and_the_simulators_metrics() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     for cfg in launch_configs() {
         let name = cfg.file_stem().expect("stem").to_string_lossy().into_owned();
         let (sim, bag, report) =
@@ -100,7 +100,7 @@ fn every_example_analysed_from_its_bag_yields_the_figures_and_the_simulators_met
 
 #[test]
 fn the_report_page_loads_in_headless_chromium_with_every_figure_and_no_console_error() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = common::launch_config("example7-noise-random.yaml");
     let (bag, report) = (tmp.path().join("bag"), tmp.path().join("report"));
     let out = convoy(
@@ -133,7 +133,7 @@ fn the_report_page_loads_in_headless_chromium_with_every_figure_and_no_console_e
 
 #[test]
 fn a_trajectory_csv_is_analysed_with_the_launch_file_its_metrics_json_names() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let cfg = common::launch_config("example1-circle-deviated-pursuit.yaml");
     let out = convoy(tmp.path(), &["sim", cfg.to_str().expect("utf8"), "-q", "--out", "sim"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -153,7 +153,7 @@ fn a_trajectory_csv_is_analysed_with_the_launch_file_its_metrics_json_names() {
 
 #[test]
 fn bad_input_gives_a_clear_error_and_no_panic() {
-    let tmp = tempfile::tempdir().expect("tmp");
+    let tmp = common::workdir();
     let run = |args: &[&str]| {
         let out = convoy(tmp.path(), args);
         assert!(!out.status.success(), "{args:?} succeeded");
@@ -195,4 +195,97 @@ fn bad_input_gives_a_clear_error_and_no_panic() {
         .expect("write");
     let err = run(&["analyze", "csv/trajectory.csv", "--out", "r", "--config", cfg.to_str().expect("utf8")]);
     assert!(err.contains("line 2") && err.contains("field 5"), "{err}");
+}
+
+/// A recording of one plant, logged as late as a secured recorder on a busy
+/// machine logged it: `tests/data/secured-recording-lags.txt` holds, per
+/// step and robot, how long after its stamp each sample of a failing run's
+/// bag was logged (0.05 ms to 1.3 s, rising and falling, robot by robot,
+/// with the samples it lost). Example 1 from `convoy sim --bag`, logged with
+/// those lags and those losses, in log order, with the record of writers a
+/// recorder writes (one participant wrote every robot's odometry):
+/// `convoy analyze` groups the robots by stamp and finds the simulator's
+/// spacing (at most 0.25 µm here, still settling) within 10 % on the sets
+/// the recording kept, and its radii to a micrometre. Before the bag named its
+/// writers, the first samples' lags (spread by 3 ms across robots) made the
+/// analysis take one plant for six clocks: R1's spacing RMS came out at
+/// 0.15 m over the failing run's whole bag, and at 8.7 mm on these 20 s,
+/// from 955 sets.
+#[test]
+fn a_recording_of_one_plant_is_grouped_by_stamp_however_late_it_was_logged() {
+    let tmp = common::workdir();
+    let text = std::fs::read_to_string(common::launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
+    let text =
+        text.replace("duration_secs: 60", "duration_secs: 20").replace("transient_secs: 30", "transient_secs: 10");
+    let cfg = tmp.path().join("example1-20s.yaml");
+    std::fs::write(&cfg, &text).expect("write");
+    let out = convoy(tmp.path(), &["sim", cfg.to_str().expect("utf8"), "-q", "--out", "sim", "--bag", "sim-bag"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    // Per 10 ms step, each robot's lag in ns, or None where it was lost.
+    let trace = std::fs::read_to_string(common::root().join("tests/data/secured-recording-lags.txt")).expect("trace");
+    let lags: Vec<Vec<Option<u64>>> = trace
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .enumerate()
+        .map(|(k, l)| {
+            let f: Vec<&str> = l.split(' ').collect();
+            assert_eq!(f[0].parse::<usize>().expect("step"), k, "one line per step");
+            f[1..].iter().map(|v| v.parse::<u64>().ok().map(|tenths_ms| tenths_ms * 100_000)).collect()
+        })
+        .collect();
+    assert_eq!(lags.len(), 2000);
+
+    let sim = convoy_bag::Bag::open(tmp.path().join("sim-bag")).expect("sim bag");
+    let mut relogged: Vec<convoy_bag::BagMessage> = Vec::new();
+    for mut m in sim.read_messages(|_, _| {}).expect("messages") {
+        let robot: usize =
+            m.topic.name["/robot".len()..].split('/').next().and_then(|i| i.parse().ok()).expect("robot");
+        // Simulated time is the stamp and the log time: step k at k · 10 ms.
+        let Some(Some(lag)) = lags.get((m.log_time_ns / 10_000_000) as usize).map(|step| step[robot]) else { continue };
+        m.log_time_ns += lag;
+        relogged.push(m);
+    }
+    relogged.sort_by_key(|m| m.log_time_ns);
+    let config = sim.metadata_record("convoy").expect("read").expect("the launch file's record");
+    let options = convoy_bag::WriterOptions { extra_metadata: vec![("convoy".into(), config)], ..Default::default() };
+    let mut bag = convoy_bag::BagWriter::create(tmp.path().join("recorded"), options).expect("bag");
+    let mut ids = std::collections::BTreeMap::new();
+    for t in &sim.metadata().topics_with_message_count {
+        let t = &t.topic_metadata;
+        let spec = convoy_bag::TopicSpec {
+            name: t.name.clone(),
+            type_name: t.type_name.clone(),
+            offered_qos_profiles: t.offered_qos_profiles.clone(),
+        };
+        ids.insert(t.name.clone(), bag.add_topic(&spec).expect("topic"));
+    }
+    let plant = "010f5e7a9c3d4b2a00000001".to_string();
+    let writers = ids.keys().map(|t| (t.clone(), plant.clone())).collect();
+    bag.update_metadata("convoy_writers", writers).expect("record");
+    for m in &relogged {
+        bag.write(ids[&m.topic.name], m.log_time_ns, m.publish_time_ns, &m.data).expect("write");
+    }
+    bag.finish().expect("finish");
+
+    let out = convoy(tmp.path(), &["analyze", "recorded", "--out", "report"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("clocks disagree"), "{}", stderr(&out));
+    let (report, sim) = (json(&tmp.path().join("report/metrics.json")), json(&tmp.path().join("sim/metrics.json")));
+    let sets = report["samples"].as_u64().expect("samples");
+    assert!(sets > 1500, "{sets} sample sets of 2000 steps, some lost by the recorder");
+    for (r, s) in report["followers"].as_array().expect("f").iter().zip(sim["followers"].as_array().expect("f")) {
+        let (spacing, simulated) =
+            (r["spacing_error_rms_m"].as_f64().expect("rms"), s["spacing_error_rms_m"].as_f64().expect("rms"));
+        assert!(
+            (spacing - simulated).abs() <= 0.1 * simulated,
+            "R{}: spacing RMS {spacing} m from the late-logged recording, {simulated} m simulated",
+            r["robot"]
+        );
+        let (a, b) = (
+            r["steady_state_radius_m"].as_f64().expect("radius"),
+            s["steady_state_radius_m"].as_f64().expect("radius"),
+        );
+        assert!((a - b).abs() < 1e-6, "R{}: radius {a} vs the simulator's {b}", r["robot"]);
+    }
 }

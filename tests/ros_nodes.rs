@@ -56,6 +56,9 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
         let out = common::convoy(ros.dir.path(), &["analyze", bag.to_str().expect("utf8"), "--out", report, "-q"]);
         assert!(out.status.success(), "analyze {}: {}", bag.display(), common::stderr(&out));
     }
+    // One plant wrote every robot's odometry, and the recording says so.
+    let writers = common::odom_writers(&live_bag, 6);
+    assert!(writers.iter().all(|w| w == &writers[0] && w.len() == 24), "{writers:?}");
     // The monitor's live metrics against the simulator's, and the recording's analysis
     // against the simulator's bag: the same tolerances.
     compare_metrics("launched", &metrics(&live), &metrics(&sim));

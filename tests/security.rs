@@ -153,6 +153,9 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     );
     assert!(out.status.success(), "{}", common::stderr(&out));
     settles_on_the_closed_form("secured recording", &metrics(&report));
+    // One plant wrote every robot's odometry, and the bag says so (what the analysis groups by).
+    let writers = common::odom_writers(&bag, 6);
+    assert!(writers.iter().all(|w| w == &writers[0] && !w.contains(',')), "{writers:?}");
 
     // The secured recording, played back secured at 3× into a secured recorder.
     let replayed = ros.path("replayed-bag");

@@ -119,7 +119,7 @@ impl Monitor {
         self.pipeline.heard(&self.odom_topics[i], at);
         // Robots whose odometry one DDS participant writes (one plant) are
         // stamped on one clock.
-        self.pipeline.source(i, participant_of(info));
+        self.pipeline.source(i, convoy_ros::writer_participant(info));
         let Ok(state) = odom.to_state() else { return Ok(()) };
         let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
         let (csv, latest, spacing_m) = (&mut self.csv, &mut self.latest, self.spacing_m);
@@ -171,14 +171,6 @@ impl Monitor {
         }
         Ok(self.pipeline.finish())
     }
-}
-
-/// The DDS participant that wrote a sample: its GUID prefix, the first 12
-/// bytes of the writer's GUID.
-fn participant_of(info: &MessageInfo) -> u128 {
-    let mut bytes = [0u8; 16];
-    bytes[..12].copy_from_slice(&info.publisher_gid().as_bytes()[..12]);
-    u128::from_be_bytes(bytes)
 }
 
 /// What a pipeline's move onto `whose` clock means, in one line.

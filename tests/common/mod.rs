@@ -262,6 +262,16 @@ pub fn pids_matching(needle: &str) -> Vec<u32> {
     out
 }
 
+/// The writers a recording's `convoy_writers` record names for each robot's
+/// odometry, `/robot0/odom` first.
+pub fn odom_writers(bag: &Path, robots: usize) -> Vec<String> {
+    let bag = convoy_bag::Bag::open(bag).expect("the bag opens");
+    let record = bag.last_metadata_record("convoy_writers").expect("the bag reads").expect("a record of writers");
+    (0..robots)
+        .map(|i| record.get(&format!("/robot{i}/odom")).cloned().unwrap_or_else(|| panic!("no writer of robot {i}")))
+        .collect()
+}
+
 /// Waits until `cond` holds or `secs` pass; returns whether it held.
 pub fn eventually(secs: f64, mut cond: impl FnMut() -> bool) -> bool {
     let end = Instant::now() + Duration::from_secs_f64(secs);

@@ -266,6 +266,21 @@ impl Bag {
         }
         Ok(None)
     }
+
+    /// The bag's last MCAP metadata record of the given name: the last one of the last file
+    /// that has it (a record that a recorder updated as it went,
+    /// [`crate::BagWriter::update_metadata`]).
+    pub fn last_metadata_record(&self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
+        for path in self.files().iter().rev() {
+            let bytes = std::fs::read(path).map_err(Error::io(path))?;
+            // A later record of one name replaces an earlier one as the file is visited.
+            let mut contents = visit(&bytes, path, &mut |_| Ok(()))?;
+            if let Some(found) = contents.metadata_records.remove(name) {
+                return Ok(Some(found));
+            }
+        }
+        Ok(None)
+    }
 }
 
 /// What [`reindex`] did to one file.

@@ -314,6 +314,8 @@ pub struct BagWriter {
     counts: Vec<u64>,
     done_files: Vec<FileInformation>,
     current: Option<(String, McapFileWriter<BufWriter<File>>)>,
+    /// Records of [`BagWriter::update_metadata`], written again at the start of every file.
+    updated: BTreeMap<String, BTreeMap<String, String>>,
 }
 
 impl BagWriter {
@@ -337,6 +339,7 @@ impl BagWriter {
             counts: Vec::new(),
             done_files: Vec::new(),
             current: None,
+            updated: BTreeMap::new(),
         };
         bag.open_next()?;
         Ok(bag)
@@ -355,7 +358,24 @@ impl BagWriter {
         for t in &self.topics {
             writer.add_topic(t)?;
         }
+        for (record, map) in &self.updated {
+            writer.write_metadata(record, map.clone())?;
+        }
         self.current = Some((name, writer));
+        Ok(())
+    }
+
+    /// Writes the MCAP metadata record `name` into the open file now, and again at the start
+    /// of every file the bag splits to, until it is updated once more: for what a recorder
+    /// learns as it goes (which participants write each topic). Each file then says what was
+    /// known while it was written, and the last such record of the last file says it all
+    /// ([`crate::Bag::last_metadata_record`]); a recording killed mid-file keeps what its last
+    /// complete chunk came after.
+    pub fn update_metadata(&mut self, name: &str, map: BTreeMap<String, String>) -> Result<()> {
+        if let Some((_, w)) = self.current.as_mut() {
+            w.write_metadata(name, map.clone())?;
+        }
+        self.updated.insert(name.to_owned(), map);
         Ok(())
     }
 
@@ -371,6 +391,14 @@ impl BagWriter {
         self.topics.push(meta);
         self.counts.push(0);
         Ok(TopicId(self.topics.len() - 1))
+    }
+
+    /// The name of a topic added to the bag.
+    pub fn topic_name(&self, topic: TopicId) -> Result<&str> {
+        self.topics
+            .get(topic.0)
+            .map(|t| t.name.as_str())
+            .ok_or_else(|| Error::UnknownTopic { topic: format!("#{}", topic.0) })
     }
 
     fn should_split(&self, log_time_ns: u64) -> bool {

@@ -136,3 +136,31 @@ fn bad_input_gives_errors_that_name_the_path() {
     let mut bag = BagWriter::create(dir.path().join("fresh"), WriterOptions::default()).expect("create");
     assert!(bag.add_topic(&unknown).expect_err("unknown").to_string().contains("sensor_msgs/msg/Imu"));
 }
+
+/// A record updated as the recording goes (`update_metadata`): written into
+/// the open file at once and again at the start of every file after a split,
+/// so the last one of the last file is the last update, and a file split
+/// off before an update keeps what was known then.
+#[test]
+fn a_record_updated_while_recording_reaches_every_later_file_and_the_last_update_wins() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let path = dir.path().join("run");
+    let options = WriterOptions { max_bag_duration_ns: Some(100 * MS), ..WriterOptions::default() };
+    let mut bag = BagWriter::create(&path, options).expect("create");
+    let odom = bag.add_topic(&spec("/robot0/odom", "nav_msgs/msg/Odometry")).expect("odom");
+    let record = |writers: &str| [("/robot0/odom".to_string(), writers.to_string())].into_iter().collect();
+    bag.update_metadata("writers", record("a")).expect("update");
+    for i in 0..30 {
+        if i == 25 {
+            bag.update_metadata("writers", record("a,b")).expect("update");
+        }
+        bag.write(odom, T0 + i * 10 * MS, T0 + i * 10 * MS, &payload(i)).expect("write");
+    }
+    let written = bag.finish().expect("finish");
+    assert_eq!(written.relative_file_paths.len(), 3, "split every 100 ms");
+    let bag = Bag::open(&path).expect("open");
+    assert_eq!(bag.last_metadata_record("writers").expect("scan"), Some(record("a,b")));
+    // The first file has only the first value; the first file that has the record gives it.
+    assert_eq!(bag.metadata_record("writers").expect("scan"), Some(record("a")));
+    assert_eq!(bag.last_metadata_record("no such record").expect("scan"), None);
+}

@@ -34,6 +34,21 @@ use thiserror::Error;
 
 pub use env::{DiscoveryRange, IdPlacement, NetworkSnapshot, RosEnv, LOOPBACK_ANNOUNCED_IDS};
 
+/// The DDS participant that wrote a sample: the GUID prefix of its writer
+/// (the first 12 bytes of the writer's GUID), as a number. Samples of one
+/// participant come from one process and so were stamped on one clock.
+pub fn writer_participant(info: &ros2_client::MessageInfo) -> u128 {
+    let mut bytes = [0u8; 16];
+    bytes[..12].copy_from_slice(&info.publisher_gid().as_bytes()[..12]);
+    u128::from_be_bytes(bytes)
+}
+
+/// A participant of [`writer_participant`] as its GUID prefix is written:
+/// 24 hexadecimal digits.
+pub fn participant_hex(participant: u128) -> String {
+    format!("{:024x}", participant >> 32)
+}
+
 /// What the ROS layer can refuse.
 #[derive(Debug, Error)]
 pub enum RosError {
