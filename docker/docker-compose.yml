@@ -31,8 +31,9 @@ x-convoy: &convoy
   init: true
   stop_signal: SIGINT
   stop_grace_period: 15s
-  # NET_ADMIN lets the fault harness impose packet loss with nftables inside.
-  cap_add: [NET_ADMIN]
+  # NET_ADMIN lets the fault harness impose packet loss with nftables inside;
+  # SYS_NICE lets the control nodes run above ordinary work (their --nice).
+  cap_add: [NET_ADMIN, SYS_NICE]
 
 services:
   core:

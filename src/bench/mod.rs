@@ -99,6 +99,12 @@ pub struct BenchArgs {
     /// kernel's default (`--sched` of each; the plant keeps the default).
     #[arg(long, value_enum, default_value_t = crate::nodes::sched::Sched::ON_SHARED_HOST)]
     pub sched: crate::nodes::sched::Sched,
+    /// The nice value of every process of a run, as `convoy launch --nice`:
+    /// the bench sets its own and every node it starts inherits it, the
+    /// rclpy followers too, so that the rows compare like with like.
+    #[arg(long, default_value_t = crate::nodes::sched::CONTROL_NICE, allow_negative_numbers = true,
+          value_parser = clap::value_parser!(i32).range(-20..=19))]
+    pub nice: i32,
 }
 
 /// The settling time of [`BenchArgs::settle_secs`] when none is given: at
@@ -452,7 +458,9 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     let spawn_epoch = epoch_secs();
     let mut plant = Command::new(&exe);
     // convoy's nodes get what convoy launch gives them; the rclpy peer runs as a user runs it.
-    plant.args(["plant", "--config", cfg_s]).envs(crate::launch::node_env());
+    // What the bench runs at (`run` set it); the nodes inherit it and are told so.
+    let nice = crate::nodes::sched::current_nice().unwrap_or(args.nice).to_string();
+    plant.args(["plant", "--config", cfg_s, "--nice", &nice]).envs(crate::launch::node_env());
     env(&mut plant);
     // Each process's log (the nodes' default filter) in the run's directory, for a run that fails.
     let log = |name: &str| -> Result<Stdio> {
@@ -474,6 +482,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
             Impl::Rust | Impl::RustSecured => {
                 let mut c = Command::new(&exe);
                 c.args(["follower", "--robot", &i.to_string(), "--config", cfg_s, "--stamped-cmd", "--sched", sched]);
+                c.args(["--nice", &nice]);
                 c.envs(crate::launch::node_env());
                 c
             }
@@ -504,7 +513,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
     }
     // Last, as convoy launch starts it: onto a convoy at rest at its spacing.
     let mut leader = Command::new(&exe);
-    leader.args(["leader", "--config", cfg_s, "--sched", sched]).envs(crate::launch::node_env());
+    leader.args(["leader", "--config", cfg_s, "--sched", sched, "--nice", &nice]).envs(crate::launch::node_env());
     env(&mut leader);
     let mut leader = Guard(leader.stdout(Stdio::null()).stderr(log("leader")?).spawn().context("starting the leader")?);
     anyhow::ensure!(
@@ -856,6 +865,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for n in &args.sizes {
         anyhow::ensure!(*n >= 2, "--sizes: {n} robots; allowed 2 or more");
     }
+    // First, so that every process of every run inherits it (see `--nice`).
+    if let Err(e) = crate::nodes::sched::set_nice(args.nice) {
+        eprintln!("warning: --nice {}: {e}", args.nice);
+    }
     if impls.iter().any(|i| !i.is_rust()) {
         anyhow::ensure!(
             args.python.exists(),
@@ -921,13 +934,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     let goals = goals(&summaries);
     let machine = machine();
+    let nice = crate::nodes::sched::current_nice().unwrap_or(args.nice);
     let json = serde_json::json!({
-        "machine": machine, "command": command, "sched": args.sched.arg(), "runs": all, "summaries": summaries, "goals": goals
+        "machine": machine, "command": command, "sched": args.sched.arg(), "nice": nice, "runs": all,
+        "summaries": summaries, "goals": goals
     });
     let json_path = args.out.join("benchmarks.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     let mut text = format!(
-        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run starts the leader once every follower answered its leader, and measures a {} s window starting {} after the leader's robot first moved (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default.\n\n",
+        "Machine: {machine}. Command: `{command}`. Each figure is the median of {} runs; each run starts the leader once every follower answered its leader, and measures a {} s window starting {} after the leader's robot first moved (latency, start-up, spacing and distance from a probe node in the bench process). The followers and the leader run under {} (`--sched {}`), the plant under the kernel's default; every process at nice {nice}.\n\n",
         args.runs, args.window_secs, args.settle_text(), args.sched.name(), args.sched.arg()
     );
     text.push_str(&table(&summaries));

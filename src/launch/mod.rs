@@ -64,6 +64,15 @@ pub struct LaunchArgs {
     /// the plant included (see BENCHMARKS.md). The plant keeps the default.
     #[arg(long, value_enum, default_value_t = crate::nodes::sched::Sched::ON_SHARED_HOST)]
     pub sched: crate::nodes::sched::Sched,
+    /// The nice value the convoy runs at, -20 to 19: the launcher sets its own
+    /// (its monitor), and every node it starts (plant, followers, leader,
+    /// recorder) inherits it, so that other busy processes on the host do not
+    /// delay the convoy's steps and commands. Raising a priority needs root,
+    /// CAP_SYS_NICE or an RLIMIT_NICE that permits it; where the host refuses,
+    /// the launcher says so once and the convoy runs at the value it has.
+    #[arg(long, default_value_t = crate::nodes::sched::CONTROL_NICE, allow_negative_numbers = true,
+          value_parser = clap::value_parser!(i32).range(-20..=19))]
+    pub nice: i32,
 }
 
 /// How long each stage of the shutdown escalation waits.
@@ -111,10 +120,17 @@ fn node_specs(
     plant_per_robot: bool,
     record: Option<&str>,
     sched: crate::nodes::sched::Sched,
+    nice: i32,
 ) -> Vec<NodeSpec> {
+    // The nice value each control node would set by default, made what the
+    // launcher runs at: inherited already, so no node tries (and warns) again.
+    let with_nice = |mut v: Vec<String>| {
+        v.extend(["--nice".into(), nice.to_string()]);
+        v
+    };
     let with_sched = |mut v: Vec<String>| {
         v.extend(["--sched".into(), sched.arg().into()]);
-        v
+        with_nice(v)
     };
     let sim = |mut v: Vec<String>| {
         if sim_time {
@@ -139,7 +155,13 @@ fn node_specs(
         for i in 0..cfg.robots() {
             specs.push(NodeSpec {
                 name: names::plant_node(Some(&[i])),
-                args: vec!["plant".into(), "--config".into(), config.into(), "--robots".into(), i.to_string()],
+                args: with_nice(vec![
+                    "plant".into(),
+                    "--config".into(),
+                    config.into(),
+                    "--robots".into(),
+                    i.to_string(),
+                ]),
                 respawn: true,
                 hub: Some((names::odom_topic(i), Endpoint::Writer)),
                 after_followers: false,
@@ -148,7 +170,7 @@ fn node_specs(
     } else {
         specs.push(NodeSpec {
             name: names::PLANT_NODE.into(),
-            args: sim(vec!["plant".into(), "--config".into(), config.into()]),
+            args: with_nice(sim(vec!["plant".into(), "--config".into(), config.into()])),
             respawn: true,
             hub: Some((names::odom_topic(0), Endpoint::Writer)),
             after_followers: false,
@@ -310,6 +332,11 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
     let console = Arc::new(Console::new());
+    // First, so that the monitor's DDS threads and every node started inherit it.
+    if let Err(e) = crate::nodes::sched::set_nice(args.nice) {
+        console.line("launch", &format!("warning: --nice {}: {e}", args.nice), true);
+    }
+    let nice = crate::nodes::sched::current_nice().unwrap_or(args.nice);
     let (tx, mut rx) = mpsc::unbounded_channel();
     let record = match &args.record {
         Some(dir) => {
@@ -318,7 +345,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched);
+    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
     if !args.nodes.is_empty() {
         let known: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
         for name in &args.nodes {
@@ -727,7 +754,7 @@ mod tests {
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
         let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
         for plant_per_robot in [false, true] {
-            let specs = node_specs(&cfg, file, false, plant_per_robot, Some("bag"), Sched::Batch);
+            let specs = node_specs(&cfg, file, false, plant_per_robot, Some("bag"), Sched::Batch, -10);
             let last = specs.last().expect("nodes");
             assert_eq!(last.name, names::LEADER_NODE);
             assert!(last.after_followers);
@@ -737,11 +764,28 @@ mod tests {
     }
 
     #[test]
+    fn every_control_node_is_told_the_launchers_nice_value_and_the_recorder_inherits_it() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
+        let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
+        for plant_per_robot in [false, true] {
+            for nice in [-10, 0] {
+                let specs = node_specs(&cfg, file, false, plant_per_robot, Some("bag"), Sched::Batch, nice);
+                for s in &specs {
+                    let given =
+                        s.args.windows(2).filter(|w| w[0] == "--nice").map(|w| w[1].clone()).collect::<Vec<_>>();
+                    let expected = if s.args[0] == "record" { vec![] } else { vec![nice.to_string()] };
+                    assert_eq!(given, expected, "{}: {:?}", s.name, s.args);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn the_followers_and_the_leader_get_the_launchers_scheduling_policy_and_the_plant_keeps_its_own() {
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
         let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
         for sched in [Sched::Batch, Sched::Other] {
-            let specs = node_specs(&cfg, file, false, false, Some("bag"), sched);
+            let specs = node_specs(&cfg, file, false, false, Some("bag"), sched, -10);
             assert!(specs.iter().any(|s| s.args[0] == "leader") && specs.iter().any(|s| s.args[0] == "plant"));
             for s in &specs {
                 let given = s.args.windows(2).any(|w| w[0] == "--sched" && w[1] == sched.arg());

@@ -44,10 +44,8 @@ pub struct FollowerArgs {
     /// measure the loop (and when each follower first answered its leader).
     #[arg(long, hide = true)]
     pub stamped_cmd: bool,
-    /// The scheduling policy of its threads; without it, the one it was
-    /// started under. `convoy launch` gives followers `batch`.
-    #[arg(long, value_enum)]
-    pub sched: Option<super::sched::Sched>,
+    #[command(flatten)]
+    pub scheduling: super::sched::Scheduling,
 }
 
 /// Settings shared with the parameter callbacks, and a version the control
@@ -275,9 +273,7 @@ fn node_options(shared: &Arc<Shared>) -> NodeOptions {
 
 pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     // Before its DDS participant starts the threads that inherit it.
-    if let Some(sched) = args.sched {
-        sched.apply();
-    }
+    args.scheduling.apply();
     anyhow::ensure!(
         args.robot >= 1,
         "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",

@@ -22,17 +22,13 @@ pub struct LeaderArgs {
     /// The launch file (its `leader` trajectory and `rate_hz`).
     #[arg(long)]
     pub config: PathBuf,
-    /// The scheduling policy of its threads; without it, the one it was
-    /// started under. `convoy launch` gives the leader `batch`.
-    #[arg(long, value_enum)]
-    pub sched: Option<super::sched::Sched>,
+    #[command(flatten)]
+    pub scheduling: super::sched::Scheduling,
 }
 
 pub async fn run(args: LeaderArgs) -> Result<()> {
     // Before its DDS participant starts the threads that inherit it.
-    if let Some(sched) = args.sched {
-        sched.apply();
-    }
+    args.scheduling.apply();
     let cfg = LaunchConfig::load(&args.config)?;
     let Some(trajectory) = cfg.leader.clone() else {
         anyhow::bail!(

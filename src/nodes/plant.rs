@@ -46,6 +46,8 @@ pub struct PlantArgs {
     /// of the plant's period.
     #[arg(long, value_delimiter = ',')]
     pub robots: Vec<usize>,
+    #[command(flatten)]
+    pub scheduling: super::sched::Scheduling,
 }
 
 /// When the plant's steps start and their ticker. Odometry is stamped on
@@ -112,6 +114,8 @@ fn hosted_robots(named: &[usize], cfg: &LaunchConfig) -> Result<Option<Vec<usize
 }
 
 pub async fn run(args: PlantArgs) -> Result<()> {
+    // Before its DDS participant starts the threads that inherit it.
+    args.scheduling.apply();
     let cfg = LaunchConfig::load(&args.config)?;
     let cmd_timeout = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
     anyhow::ensure!(
