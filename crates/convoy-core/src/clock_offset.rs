@@ -13,21 +13,33 @@
 //! latency, which prediction then does not make up for.
 //!
 //! The minimum is taken over windows of [`OffsetSettings::window_secs`] of
-//! our own time. Once windows are complete, the estimate is the line through
-//! the minima of the last [`WINDOWS`] windows, extrapolated to the time
-//! asked: two clocks that drift apart (crystals differ by tens of ppm) are
-//! followed without lag, and the drift is measured. Before that, it is the
-//! running minimum. Two windows' minima that differ by more than
-//! [`OffsetSettings::jump_secs`] mean the offset jumped (a clock was
-//! stepped); a change between them faster than
-//! [`OffsetSettings::max_drift_ppm`] means a clock runs too fast or too slow
-//! to trust. Either way the estimate is unreliable: the follower says so
-//! once and stops predicting that source until two windows agree again.
+//! our own time, and the last [`WINDOWS`] windows' minima are kept. Two
+//! clocks drift apart (crystals differ by tens of ppm), so the estimate is a
+//! line through time: the one that lies below every kept minimum (no delay
+//! is negative) and as close to them as it can, the lower envelope that
+//! one-way-delay clock-skew estimation uses. Its slope is the drift, taken
+//! only over minima at least [`MIN_DRIFT_SPAN_SECS`] apart: a slope from two
+//! minima a period apart would read scheduling jitter of 50 µs as thousands
+//! of ppm. A window whose samples all came late (a receiver that fell behind
+//! for a while) lies above the line and does not move it. Before there is
+//! such a span, the estimate is the lowest minimum.
+//!
+//! A window's minimum that departs from the line by more than
+//! [`OffsetSettings::jump_secs`], or a sample that arrives that far below
+//! it, means the offset jumped (a clock was stepped); a slope beyond
+//! [`OffsetSettings::max_drift_ppm`], by more than what the minima's own
+//! spread over their span leaves uncertain, means a clock runs too fast or
+//! too slow to trust. Either way the estimate is unreliable: the follower
+//! says so once and stops predicting that source until two windows agree
+//! again.
 
 use std::collections::VecDeque;
 
-/// How many windows' minima the estimate's line goes through.
-pub const WINDOWS: usize = 3;
+/// How many windows' minima the estimate's line rests on (8 s of 1 s windows).
+pub const WINDOWS: usize = 8;
+
+/// The shortest span of minima a drift is measured over, seconds.
+pub const MIN_DRIFT_SPAN_SECS: f64 = 2.0;
 
 /// The estimator's bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -128,8 +140,67 @@ pub struct ClockOffset {
     current: Option<Minimum>,
     /// The last windows' minima, oldest first.
     minima: VecDeque<Minimum>,
+    /// The line through them (see the module's notes); `None` before a window is complete.
+    line: Option<Line>,
     last_received: i64,
     status: OffsetStatus,
+}
+
+/// The estimate's line: `d` at our time `at_nanos`, changing by `ppm`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Line {
+    at_nanos: i64,
+    d_nanos: i64,
+    ppm: f64,
+    /// How far the slope is uncertain, ppm: the minima's largest distance
+    /// above the line over their span (0 while the line is flat).
+    uncertainty_ppm: f64,
+}
+
+impl Line {
+    fn at(&self, at_nanos: i64) -> i64 {
+        self.d_nanos + ((at_nanos - self.at_nanos) as f64 * self.ppm * 1e-6).round() as i64
+    }
+
+    /// The line below every minimum and closest to them on the whole (the
+    /// least sum of distances above it), where they span at least
+    /// `min_span_nanos`; otherwise flat at the lowest of them.
+    fn under(minima: &VecDeque<Minimum>, min_span_nanos: i64) -> Option<Self> {
+        let lowest = *minima.iter().min_by_key(|m| m.d_nanos)?;
+        let flat = Line { at_nanos: lowest.at_nanos, d_nanos: lowest.d_nanos, ppm: 0.0, uncertainty_ppm: 0.0 };
+        let (first, last) = (minima.front()?, minima.back()?);
+        let span = last.at_nanos - first.at_nanos;
+        if span < min_span_nanos {
+            return Some(flat);
+        }
+        let mut best: Option<(f64, Line)> = None;
+        for (i, a) in minima.iter().enumerate() {
+            for b in minima.iter().skip(i + 1) {
+                if b.at_nanos == a.at_nanos {
+                    continue;
+                }
+                let slope = (b.d_nanos - a.d_nanos) as f64 / (b.at_nanos - a.at_nanos) as f64;
+                let height =
+                    |m: &Minimum| m.d_nanos as f64 - (a.d_nanos as f64 + slope * (m.at_nanos - a.at_nanos) as f64);
+                // Below every minimum (to the rounding of a nanosecond).
+                if minima.iter().any(|m| height(m) < -1.0) {
+                    continue;
+                }
+                let sum: f64 = minima.iter().map(height).sum();
+                if best.is_none_or(|(s, _)| sum < s) {
+                    let spread = minima.iter().map(height).fold(0.0, f64::max);
+                    let line = Line {
+                        at_nanos: a.at_nanos,
+                        d_nanos: a.d_nanos,
+                        ppm: slope * 1e6,
+                        uncertainty_ppm: spread / span as f64 * 1e6,
+                    };
+                    best = Some((sum, line));
+                }
+            }
+        }
+        Some(best.map_or(flat, |(_, line)| line))
+    }
 }
 
 impl ClockOffset {
@@ -141,28 +212,36 @@ impl ClockOffset {
             jump_nanos: (settings.jump_secs * 1e9).round() as i64,
             window_start: None,
             current: None,
-            minima: VecDeque::with_capacity(WINDOWS),
+            minima: VecDeque::with_capacity(WINDOWS + 1),
+            line: None,
             last_received: 0,
             status: OffsetStatus::Unknown,
         }
     }
 
     /// The drift between the clocks over the last windows, ppm (positive:
-    /// the source's clock runs slower than ours); `None` before two windows.
+    /// the source's clock runs slower than ours); `None` before their minima
+    /// span [`MIN_DRIFT_SPAN_SECS`].
     pub fn drift_ppm(&self) -> Option<f64> {
         let (first, last) = (self.minima.front()?, self.minima.back()?);
-        let span = last.at_nanos - first.at_nanos;
-        (span > 0).then(|| (last.d_nanos - first.d_nanos) as f64 / span as f64 * 1e6)
+        let spans = last.at_nanos - first.at_nanos >= self.min_span_nanos();
+        self.line.filter(|_| spans).map(|l| l.ppm)
+    }
+
+    fn min_span_nanos(&self) -> i64 {
+        (MIN_DRIFT_SPAN_SECS * 1e9).round() as i64
     }
 
     /// The estimate at `at_nanos` of our clock, `received − stamp` at its
     /// minimum: the source's clock then reads `at − estimate` (less the
-    /// minimum delay), nanoseconds.
+    /// minimum delay), nanoseconds. A sample of the window under way that
+    /// lies below the line lowers it (no delay is negative).
     pub fn estimate_at(&self, at_nanos: i64) -> Option<i64> {
-        match (self.minima.back(), self.drift_ppm()) {
-            (Some(last), Some(ppm)) => Some(last.d_nanos + ((at_nanos - last.at_nanos) as f64 * ppm * 1e-6) as i64),
-            (Some(last), None) => Some(self.current.map_or(last.d_nanos, |c| c.d_nanos.min(last.d_nanos))),
-            (None, _) => self.current.map(|c| c.d_nanos),
+        let ppm = self.line.map_or(0.0, |l| l.ppm);
+        let current = self.current.map(|c| c.d_nanos + ((at_nanos - c.at_nanos) as f64 * ppm * 1e-6).round() as i64);
+        match (self.line.map(|l| l.at(at_nanos)), current) {
+            (Some(l), Some(c)) => Some(l.min(c)),
+            (l, c) => l.or(c),
         }
     }
 
@@ -206,6 +285,7 @@ impl ClockOffset {
 
     fn restart(&mut self, d: i64, received_nanos: i64) {
         self.minima.clear();
+        self.line = None;
         self.current = Some(Minimum { d_nanos: d, at_nanos: received_nanos });
         self.window_start = Some(received_nanos);
     }
@@ -243,26 +323,27 @@ impl ClockOffset {
         if received_nanos - start < self.window_nanos {
             return None;
         }
-        // A window is complete: compare its minimum with the last one's.
+        // A window is complete: compare its minimum with the line so far.
         let current = self.current.take().unwrap_or(sample);
         self.window_start = Some(received_nanos);
-        let previous = self.minima.back().copied();
-        if self.minima.len() == WINDOWS {
+        let predicted = self.line.map(|l| l.at(current.at_nanos));
+        self.minima.push_back(current);
+        if self.minima.len() > WINDOWS {
             self.minima.pop_front();
         }
-        self.minima.push_back(current);
-        let previous = previous?;
-        let change = current.d_nanos - previous.d_nanos;
-        if change.abs() > self.jump_nanos {
-            // Only the new level: the old one no longer holds.
-            self.minima.clear();
-            self.minima.push_back(current);
-            return self.unreliable(OffsetChange::Jumped { by_secs: change as f64 * 1e-9 });
+        if let Some(change) = predicted.map(|p| current.d_nanos - p) {
+            if change.abs() > self.jump_nanos {
+                // Only the new level: the old one no longer holds.
+                self.minima.clear();
+                self.minima.push_back(current);
+                self.line = Line::under(&self.minima, self.min_span_nanos());
+                return self.unreliable(OffsetChange::Jumped { by_secs: change as f64 * 1e-9 });
+            }
         }
-        let span = (current.at_nanos - previous.at_nanos).max(1);
-        let ppm = change as f64 / span as f64 * 1e6;
-        if ppm.abs() > self.settings.max_drift_ppm {
-            return self.unreliable(OffsetChange::Drifting { ppm });
+        self.line = Line::under(&self.minima, self.min_span_nanos());
+        predicted?;
+        if let Some(line) = self.line.filter(|l| l.ppm.abs() - l.uncertainty_ppm > self.settings.max_drift_ppm) {
+            return self.unreliable(OffsetChange::Drifting { ppm: line.ppm });
         }
         match self.status {
             OffsetStatus::Reliable => None,
@@ -366,6 +447,68 @@ mod tests {
         assert!(changes.is_empty(), "{changes:?}");
         assert_eq!(c.status(), OffsetStatus::Estimating);
         let changes = feed(&mut c, 13_050, 16_000, 0, 0.0);
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert_eq!(c.usable_nanos(), Some(MS));
+    }
+
+    /// A real trace of one host (tests/data/one-host-receive-delays.txt):
+    /// one clock, delays from 0 to 150 ms above their least (a start-up
+    /// backlog, then scheduling jitter of tenths of a millisecond). The
+    /// estimator of before measured drift between two windows' minima whose
+    /// samples were 9.8 ms apart and called it −24 385 ppm; this one says
+    /// nothing but that it settled, and measures no drift.
+    #[test]
+    fn scheduling_jitter_on_one_host_is_no_drift_in_a_recorded_trace() {
+        let trace = include_str!("../tests/data/one-host-receive-delays.txt");
+        let offset = 1_797_520_000 * 1_000 * MS;
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let mut changes = Vec::new();
+        for line in trace.lines().filter(|l| !l.starts_with('#')) {
+            let (k, us) = line.split_once(' ').expect("two fields");
+            let (k, us): (i64, i64) = (k.parse().expect("step"), us.parse().expect("delay"));
+            let stamp = k * 10 * MS;
+            changes.extend(c.observe(stamp, stamp + offset + 200_000 + us * 1000));
+        }
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert_eq!(c.status(), OffsetStatus::Reliable);
+        let ppm = c.drift_ppm().expect("measured");
+        assert!(ppm.abs() < 50.0, "{ppm} ppm on one clock");
+        let excess = c.usable_nanos().expect("reliable") - (offset + 200_000);
+        assert!((0..500_000).contains(&excess), "{excess} ns above the least delay");
+    }
+
+    /// Adversarial jitter: each window's minimum is its last sample, 50 µs,
+    /// or the next window's first, 150 µs, 10 ms later. Between those two
+    /// alone the offset rises 100 µs in 10 ms, 10 000 ppm; over seconds it
+    /// does not move.
+    #[test]
+    fn minima_a_period_apart_are_no_drift() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let mut changes = Vec::new();
+        for k in 0..3000i64 {
+            let (window, at) = (k / 100, k % 100);
+            let delay = match (window % 2, at) {
+                (1, 99) => 50_000,
+                (0, 0) if window > 0 => 150_000,
+                _ => 300_000,
+            };
+            changes.extend(c.observe(k * 10 * MS, k * 10 * MS + delay));
+        }
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert!(c.drift_ppm().expect("measured").abs() < 100.0, "{:?}", c.drift_ppm());
+    }
+
+    /// A receiver that falls behind for a whole window (every sample of it
+    /// 40 ms late, under the jump bound) is no drift and no jump, and the
+    /// estimate stays at the minimum delay.
+    #[test]
+    fn a_window_of_late_samples_moves_nothing() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let mut changes = feed(&mut c, 0, 5000, 0, 0.0);
+        for k in (5000..6000).step_by(10) {
+            changes.extend(c.observe(k * MS, (k + 40) * MS));
+        }
+        changes.extend(feed(&mut c, 6000, 9000, 0, 0.0));
         assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
         assert_eq!(c.usable_nanos(), Some(MS));
     }
