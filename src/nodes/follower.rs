@@ -217,9 +217,15 @@ const LEADER_TAKE_MAX: usize = 32;
 /// `pending`, each with its reception time on the loop's clock: `now(stamp)`
 /// (the loop's clock now, or on simulated time before the first /clock the
 /// sample's stamp) less how long ago, on the wall clock, RustDDS received
-/// it (a difference over milliseconds, which a step of the wall clock
-/// rarely falls in; clamped to 0-1 s). A sample that fails to deserialize
-/// is skipped, as the stream skipped it.
+/// it. That age is bounded by the time since the queue was last drained
+/// (`drained`, on the monotonic clock, plus [`DRAIN_SLACK_NANOS`]): no
+/// sample in the queue can have waited longer. So a step of the wall clock
+/// between RustDDS's receipt and this take (an NTP step, or a clock that one
+/// thread sees stepped before another, as libfaketime's does for up to a
+/// second) moves a sample by one cycle at most, not by the step; it once
+/// moved one by a second, which looked like a jump of the offset and a
+/// stale leader at once. A sample that fails to deserialize is skipped, as
+/// the stream skipped it.
 ///
 /// `leader` is the reader's stream, polled with a waker that does nothing:
 /// a leader sample must not wake this thread (the own sample does), and a
@@ -229,14 +235,19 @@ const LEADER_TAKE_MAX: usize = 32;
 fn take_leader(
     leader: &mut (impl futures::Stream<Item = ros2_client::ReadResult<(Odometry, ros2_client::MessageInfo)>> + Unpin),
     now: impl Fn(i64) -> i64,
+    drained: &mut Option<std::time::Instant>,
     pending: &mut Vec<(LinkKind, OdomSample, i64)>,
 ) {
     let wall_now = super::wall_nanos();
+    let waited_max = drained.map_or(1_000_000_000, |t| (t.elapsed().as_nanos() as i64).min(1_000_000_000));
+    *drained = Some(std::time::Instant::now());
     let mut cx = std::task::Context::from_waker(futures::task::noop_waker_ref());
     for _ in 0..LEADER_TAKE_MAX {
         match leader.poll_next_unpin(&mut cx) {
             std::task::Poll::Ready(Some(Ok((odom, info)))) => {
-                let age = info.received_timestamp().map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, 1_000_000_000));
+                let age = info
+                    .received_timestamp()
+                    .map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, waited_max + DRAIN_SLACK_NANOS));
                 let sample = odom.to_sample();
                 pending.push((LinkKind::Leader, sample, now(sample.stamp_nanos) - age));
             }
@@ -245,6 +256,11 @@ fn take_leader(
         }
     }
 }
+
+/// What a leader sample's age may exceed the time since the last drain by:
+/// RustDDS stamps a sample's receipt a moment before the sample is in the
+/// queue, so one received just before a drain may be taken at the next.
+const DRAIN_SLACK_NANOS: i64 = 2_000_000;
 
 /// The node's options: its parameters as they are now, checked by the
 /// core's validation, and applied to the shared settings.
@@ -402,6 +418,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         let leader_odometry = leader_sub.async_stream();
         let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
         futures::pin_mut!(own_odometry, leader_odometry, clock_stream);
+        // When the leader's queue was last drained (see take_leader).
+        let mut drained: Option<std::time::Instant> = None;
 
         // Feeds one delivered sample to the loop and publishes the command due.
         let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
@@ -461,7 +479,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut drained, &mut pending);
                     feed_pending!();
                     let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
@@ -481,7 +499,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut drained, &mut pending);
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
                 },
