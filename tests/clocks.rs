@@ -1,60 +1,88 @@
-//! Clocks that disagree: a 5-robot convoy on Example 2's sinusoid with one
-//! plant per robot, each plant and follower on its own clock shifted by
-//! libfaketime (LD_PRELOAD, installed by tests/run.sh), against the same
-//! convoy on one clock. The recorder and the analysis run on the real clock;
-//! `convoy analyze` puts the robots on the bag's receive time. Each run ends
-//! by killing robot 3's plant while robot 4's keeps publishing: follower 4
-//! must command zero within its staleness timeout + 0.1 s, whatever its
-//! clock. In one run follower 2's wall clock steps 2 s ahead mid-run, as an
-//! NTP step or `date -s` would (its monotonic clock, which Linux never
-//! steps, is left alone), and it must keep following. A case over its
-//! spacing bound runs once more and fails only if it is over again (twelve
-//! processes share two cores). DDS stays on loopback, in this test's own
-//! domains.
+//! Clocks that disagree: two 5-robot convoys on Example 2's sinusoid, each
+//! with a plant per robot and each plant and follower in its own process,
+//! run at the same time (each in its own domain), so that they share the
+//! machine's conditions:
+//!
+//! - **one clock**, the reference;
+//! - **skewed**: every follower and all but one plant on a clock shifted by
+//!   libfaketime (±0.5 s, ±5 s; LD_PRELOAD, installed by tests/run.sh), so
+//!   that each follower's leader and own odometry come from clocks 0.5 to
+//!   10 s apart; the followers' clocks also run 500 ppm fast or slow; one
+//!   follower's wall clock steps 2 s ahead mid-run, as an NTP step or
+//!   `date -s` would (its monotonic clock, which Linux never steps, is left
+//!   alone); and the last robot's plant runs 500 ppm slow.
+//!
+//! What clock handling guarantees, and what is asserted: each follower
+//! estimates each source's offset from its samples alone, and logs it: every
+//! estimate equals the offset the test gave libfaketime to within 5 ms
+//! (libfaketime's own offsets are exact to a millisecond or two, a follower's
+//! estimate includes the minimum one-way delay, and 500 ppm adds half a
+//! millisecond a second); the stepped follower, whose control runs on the
+//! monotonic clock, notices nothing (no jump, never stale); no follower
+//! raises a drift alarm; every follower's spacing RMS stays under 2 mm,
+//! in both convoys; and when robot 3's plant is killed, follower 4 commands
+//! zero within its staleness timeout + 0.1 s, whatever its clock.
+//!
+//! The convoys' spacing is compared, and printed, not asserted: it cannot be
+//! measured alike. The reference's bag is grouped by stamp, exactly; the
+//! skewed one's must be put on the recorder's clock from receive times, where
+//! each robot's minimum one-way delay is indistinguishable from its clock's
+//! offset (0.1-0.2 mm of error at 1 m/s on one host), and pairing by the
+//! offsets asked of libfaketime is only as exact as libfaketime (a plant at
+//! "+0" once stamped 1.7 ms off the real clock, 1.7 mm at 1 m/s). An earlier
+//! version asserted 1.5× of one clock's RMS on such figures and re-ran a case
+//! that came out over it: the ratio measured the two methods' difference.
+//! DDS stays on loopback, in this test's own domains.
 
 mod common;
 
-use common::{launch_config, serial, stderr, Ros};
+use common::{figure, launch_config, serial, stderr, Ros};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const FAKETIME: &str = "/usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1";
 const ROBOTS: usize = 5;
-/// Recording from the start; the metrics skip Example 2's 10 s transient.
-const RECORD_SECS: f64 = 24.0;
+/// When robot 3's plant is killed, seconds into the run; the recording
+/// goes on until 2 s after, to see follower 4 stop.
+const KILL_SECS: f64 = 24.0;
 const STALE_TIMEOUT_SECS: f64 = 0.3;
+/// The nice value the control nodes run at (their `--nice` default).
+const CONTROL_NICE: i32 = -10;
+/// How far a follower's logged estimate of a source's offset may be from
+/// the offset given to libfaketime, seconds (see the module's notes).
+const ESTIMATE_TOLERANCE_SECS: f64 = 5e-3;
 
-/// Each process's clock: a libfaketime spec (`+5`, `-0.5`, `+0 x1.0005`),
-/// or `None` for the real one.
-#[derive(Debug, Clone, Copy, Default)]
+/// One convoy's clocks: for each process, a libfaketime spec (`+5`, `-0.5`,
+/// `+0 x1.0005`) or `None` for the real clock.
+#[derive(Debug, Clone, Copy)]
 struct Clocks {
+    name: &'static str,
     plants: [Option<&'static str>; ROBOTS],
     followers: [Option<&'static str>; ROBOTS - 1],
     /// This follower's wall clock steps: (robot, seconds into the run, its spec after).
     step: Option<(usize, f64, &'static str)>,
 }
 
-impl Clocks {
-    /// Every follower at `f`; the plants of robots 1 and 3 at `p` (so a
-    /// follower's leader and own odometry come from clocks that disagree too).
-    fn mixed(f: &'static str, p: &'static str) -> Self {
-        Self { plants: [None, Some(p), None, Some(p), None], followers: [Some(f); ROBOTS - 1], step: None }
-    }
+/// A spec's offset, seconds (its rate aside).
+fn offset_secs(spec: Option<&str>) -> f64 {
+    spec.map_or(0.0, |s| s.split(' ').next().and_then(|o| o.parse().ok()).expect("an offset in seconds"))
 }
 
-struct Outcome {
-    /// Each follower's spacing RMS, metres.
-    rms_m: Vec<f64>,
-    /// From the kill of robot 3's plant to follower 4's first zero command, seconds.
-    stopped_after_secs: f64,
-    logs: String,
-}
+const ONE_CLOCK: Clocks =
+    Clocks { name: "one clock", plants: [None; ROBOTS], followers: [None; ROBOTS - 1], step: None };
 
-impl Outcome {
-    /// The convoy's spacing RMS: the root mean square over its followers, metres.
-    fn convoy_rms_m(&self) -> f64 {
-        (self.rms_m.iter().map(|r| r * r).sum::<f64>() / self.rms_m.len() as f64).sqrt()
-    }
-}
+/// Follower i's leader and own plants disagree by 0.5, 5.5, 10 and 5.5 s,
+/// and its own clock differs from both and drifts 500 ppm against them;
+/// follower 2's wall clock steps from +0.5 s to +2.5 s at 12 s. Robot 4's
+/// plant runs 500 ppm slow: a robot whose wheels turn 500 ppm slow, an
+/// actuator error that the constant-distance law answers with a steady
+/// spacing error of about 500·10⁻⁶ · v / k_r = 0.5 mm, which no handling of
+/// clocks removes.
+const SKEWED: Clocks = Clocks {
+    name: "skewed",
+    plants: [None, Some("+0.5"), Some("-5"), Some("+5"), Some("-0.5 x0.9995")],
+    followers: [Some("-0.5 x1.0005"), Some("+0.5 x0.9995"), Some("+5 x1.0005"), Some("-5 x0.9995")],
+    step: Some((2, 12.0, "+2.5 x0.9995")),
+};
 
 fn epoch_nanos() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).expect("after 1970").as_nanos() as u64
@@ -79,8 +107,18 @@ fn faked(spec: Option<&str>, step_file: Option<&std::path::Path>) -> Vec<(String
     v
 }
 
-/// Runs the convoy with `clocks`.
-fn run(domain: u16, clocks: Clocks) -> Outcome {
+/// A convoy running: its processes, its recorder and its world.
+struct Running {
+    clocks: Clocks,
+    ros: Ros,
+    recorder: common::Proc,
+    procs: Vec<common::Proc>,
+    step_file: std::path::PathBuf,
+}
+
+/// Starts a convoy with `clocks` in `domain`: its recorder, its plants,
+/// its followers and its leader.
+fn start(domain: u16, clocks: Clocks) -> Running {
     let ros = Ros::new(domain);
     let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
     let text = text.replace("robots: 6", &format!("robots: {ROBOTS}"));
@@ -91,14 +129,18 @@ fn run(domain: u16, clocks: Clocks) -> Outcome {
     topics.extend((0..ROBOTS).map(|i| format!("/robot{i}/cmd_vel")));
     let mut args = vec!["record", "-o", "bag", "--config", cfg];
     args.extend(topics.iter().map(String::as_str));
-    let mut recorder = ros.convoy("record", &args);
-    let mut watcher = ros.convoy("watch", &["record", "-o", "stop", "/robot4/cmd_vel"]);
+    // The measuring instrument keeps up with the nodes it measures: it runs
+    // at their priority (`convoy launch --record` starts it so), not below it.
+    let recorder = ros.convoy_niced("record", &args, CONTROL_NICE);
     let step_file = ros.path("step");
     let mut procs = Vec::new();
     for (i, clock) in clocks.plants.iter().enumerate() {
-        let name = format!("plant_{i}");
         let robot = i.to_string();
-        procs.push(ros.convoy_with_env(&name, &["plant", "--config", cfg, "--robots", &robot], &faked(*clock, None)));
+        procs.push(ros.convoy_with_env(
+            &format!("plant_{i}"),
+            &["plant", "--config", cfg, "--robots", &robot],
+            &faked(*clock, None),
+        ));
     }
     for (k, clock) in clocks.followers.iter().enumerate() {
         let i = k + 1;
@@ -111,36 +153,47 @@ fn run(domain: u16, clocks: Clocks) -> Outcome {
         ));
     }
     procs.push(ros.convoy("leader", &["leader", "--config", cfg]));
-    let start = Instant::now();
-    let until = |secs: f64| {
-        if let Some(d) = Duration::from_secs_f64(secs).checked_sub(start.elapsed()) {
-            std::thread::sleep(d);
-        }
-    };
-    if let Some((_, at, after)) = clocks.step {
-        until(at);
-        std::fs::write(&step_file, format!("{after}\n")).expect("step");
+    Running { clocks, ros, recorder, procs, step_file }
+}
+
+/// What one convoy measured.
+struct Outcome {
+    clocks: Clocks,
+    /// Each follower's spacing RMS from `convoy analyze` of the recording, metres.
+    rms_m: Vec<f64>,
+    /// From the kill of robot 3's plant to follower 4's first zero command, seconds.
+    stopped_after_secs: f64,
+    /// Each follower's log.
+    follower_logs: Vec<String>,
+    logs: String,
+}
+
+impl Outcome {
+    /// The convoy's spacing RMS: the root mean square of its followers', metres.
+    fn convoy_rms_m(&self) -> f64 {
+        (self.rms_m.iter().map(|r| r * r).sum::<f64>() / self.rms_m.len() as f64).sqrt()
     }
-    until(RECORD_SECS);
-    assert!(recorder.interrupt(10.0).is_some_and(|s| s.success()), "recorder: {}", recorder.log_text());
-    until(RECORD_SECS + 0.5);
-    let plant3 = procs.iter_mut().find(|p| p.name == "plant_3").expect("plant 3");
-    plant3.signal("KILL");
-    let killed_ns = epoch_nanos();
-    until(RECORD_SECS + 2.0);
-    assert!(watcher.interrupt(10.0).is_some_and(|s| s.success()), "watcher: {}", watcher.log_text());
+}
+
+/// Stops a convoy that ran (robot 3's plant killed at `killed_ns`) and measures it.
+fn finish(mut c: Running, killed_ns: u64) -> Outcome {
+    let name = c.clocks.name;
+    assert!(c.recorder.interrupt(10.0).is_some_and(|s| s.success()), "{name}: recorder: {}", c.recorder.log_text());
     let mut logs = String::new();
-    for mut p in procs {
+    let mut follower_logs = Vec::new();
+    for mut p in c.procs {
         if p.name != "plant_3" {
-            assert!(p.interrupt(10.0).is_some(), "{} did not stop within 10 s of SIGINT", p.name);
+            assert!(p.interrupt(10.0).is_some(), "{name}: {} did not stop within 10 s of SIGINT", p.name);
+        }
+        if p.name.starts_with("follower_") {
+            follower_logs.push(p.log_text());
         }
         logs.push_str(&format!("--- {}\n{}", p.name, p.log_text()));
     }
-
-    let o = common::convoy(ros.dir.path(), &["analyze", "bag", "--out", "analysis", "-q"]);
-    assert!(o.status.success(), "analyze: {}\n{logs}", stderr(&o));
+    let o = common::convoy(c.ros.dir.path(), &["analyze", "bag", "--out", "analysis", "-q"]);
+    assert!(o.status.success(), "{name}: analyze: {}\n{logs}", stderr(&o));
     let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ros.path("analysis/metrics.json")).expect("metrics"))
+        serde_json::from_str(&std::fs::read_to_string(c.ros.path("analysis/metrics.json")).expect("metrics"))
             .expect("json");
     let rms_m = m["followers"]
         .as_array()
@@ -150,12 +203,12 @@ fn run(domain: u16, clocks: Clocks) -> Outcome {
         .collect();
 
     // Follower 4's commands after the kill: the first zero, and nothing but zeros after it.
-    let bag = convoy_bag::Bag::open(ros.path("stop")).expect("watch bag");
+    let bag = convoy_bag::Bag::open(c.ros.path("bag")).expect("bag");
     let mut after: Vec<(u64, bool)> = Vec::new();
     bag.for_each_message(
         |_, _| {},
         |msg| {
-            if msg.log_time_ns > killed_ns {
+            if msg.topic.name == "/robot4/cmd_vel" && msg.log_time_ns > killed_ns {
                 let t: convoy_ros::msg::Twist = convoy_ros::cdr::decode(msg.data).expect("twist");
                 after.push((msg.log_time_ns, t.linear.x == 0.0 && t.angular.z == 0.0));
             }
@@ -163,91 +216,119 @@ fn run(domain: u16, clocks: Clocks) -> Outcome {
         },
     )
     .expect("reads");
-    let first_zero = after.iter().position(|a| a.1).unwrap_or_else(|| panic!("follower 4 never stopped\n{logs}"));
-    assert!(after[first_zero..].iter().all(|a| a.1), "follower 4 moved again after stopping");
+    after.sort_unstable();
+    let first_zero =
+        after.iter().position(|a| a.1).unwrap_or_else(|| panic!("{name}: follower 4 never stopped\n{logs}"));
+    assert!(after[first_zero..].iter().all(|a| a.1), "{name}: follower 4 moved again after stopping");
     let stopped_after_secs = (after[first_zero].0 - killed_ns) as f64 * 1e-9;
-    Outcome { rms_m, stopped_after_secs, logs }
+    Outcome { clocks: c.clocks, rms_m, stopped_after_secs, follower_logs, logs }
+}
+
+/// Every offset a follower's log gives for `source` ("leader" or "own"):
+/// its clock less this host's wall clock, seconds.
+fn logged_offsets(log: &str, source: &str) -> Vec<f64> {
+    let needle = format!("{source} odometry: its clock reads ");
+    log.lines().filter_map(|l| l.split(&needle).nth(1)?.split(' ').next()?.parse().ok()).collect()
+}
+
+/// Follower i's clock handling in `o`: each logged estimate of its leader's
+/// and its own plant's clock against the offsets given, nothing but the
+/// stop after the kill said as a warning, and the stepped follower calm.
+fn check_clock_handling(o: &Outcome) {
+    let c = &o.clocks;
+    for (k, log) in o.follower_logs.iter().enumerate() {
+        let i = k + 1;
+        let own_clock = offset_secs(c.followers[k]);
+        for (source, plant) in [("leader", i - 1), ("own", i)] {
+            let truth = offset_secs(c.plants[plant]) - own_clock;
+            let logged = logged_offsets(log, source);
+            assert!(!logged.is_empty(), "{}: follower {i} logged no estimate of its {source} clock:\n{log}", c.name);
+            for estimate in logged {
+                figure(
+                    &format!("{}: follower {i}'s {source} clock estimate, error (s)", c.name),
+                    (estimate - truth).abs(),
+                    ESTIMATE_TOLERANCE_SECS,
+                );
+                assert!(
+                    (estimate - truth).abs() <= ESTIMATE_TOLERANCE_SECS,
+                    "{}: follower {i} estimates its {source} clock at {estimate:+.6} s from its own, given {truth:+.3} s:\n{log}",
+                    c.name
+                );
+            }
+        }
+        let warnings: Vec<&str> = log.lines().filter(|l| l.contains("WARN")).collect();
+        let allowed = |l: &&str| i == 4 && l.contains("leader odometry stale");
+        assert!(
+            warnings.iter().all(allowed),
+            "{}: follower {i} warned (a stale leader is follower 4's after the kill only):\n{}",
+            c.name,
+            warnings.join("\n")
+        );
+    }
 }
 
 #[test]
-fn offsets_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_one_clock() {
+fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_one_clock() {
     let _serial = serial();
-    // The one-clock convoy varies from run to run (the plants' ticks fall
-    // on the timer's millisecond grid anew each time), so it runs twice,
-    // first and last, and the cases are held to the mean of the two.
-    let first = run(70, Clocks::default());
-    let stepped = Clocks { step: Some((2, 12.0, "+2.5")), ..Clocks::mixed("+0.5", "-0.5") };
-    let fast = "+0 x1.0005";
-    let slow = "+0 x0.9995";
-    let drifting =
-        Clocks { plants: [None; ROBOTS], followers: [Some(fast), Some(slow), Some(fast), Some(slow)], step: None };
-    let cases: [(&str, Clocks); 6] = [
-        ("+0.5 s, follower 2 stepped to +2.5 s at 12 s", stepped),
-        ("-0.5 s", Clocks::mixed("-0.5", "+0.5")),
-        ("+5 s", Clocks::mixed("+5", "-5")),
-        ("-5 s", Clocks::mixed("-5", "+5")),
-        ("500 ppm, followers", drifting),
-        ("500 ppm, followers and plants 1 and 3", Clocks::mixed(fast, slow)),
-    ];
-    let mut outcomes = Vec::new();
-    for (k, (name, clocks)) in cases.into_iter().enumerate() {
-        outcomes.push((k as u16, name, clocks, run(72 + k as u16, clocks)));
-    }
-    let last = run(71, Clocks::default());
-    let reference_m = (first.convoy_rms_m() + last.convoy_rms_m()) / 2.0;
-    let mut table = vec![format!(
-        "one clock: convoy {:.3} mm (runs {:.3} and {:.3}), {:?} and {:?}, stopped {:.3} and {:.3} s after the kill",
-        reference_m * 1e3,
-        first.convoy_rms_m() * 1e3,
-        last.convoy_rms_m() * 1e3,
-        first.rms_m,
-        last.rms_m,
-        first.stopped_after_secs,
-        last.stopped_after_secs
-    )];
-    let mut failures = Vec::new();
-    let line = |name: &str, o: &Outcome| {
-        format!(
-            "{name}: convoy {:.3} mm ({:.2}x), {:?}, stopped {:.3} s after the kill",
-            o.convoy_rms_m() * 1e3,
-            o.convoy_rms_m() / reference_m,
-            o.rms_m,
-            o.stopped_after_secs
-        )
+    let convoys = [(70, ONE_CLOCK), (71, SKEWED)];
+    let running: Vec<Running> = convoys.iter().map(|&(domain, clocks)| start(domain, clocks)).collect();
+    let start = Instant::now();
+    let until = |secs: f64| {
+        if let Some(d) = Duration::from_secs_f64(secs).checked_sub(start.elapsed()) {
+            std::thread::sleep(d);
+        }
     };
-    for (k, name, clocks, o) in outcomes {
-        table.push(line(name, &o));
-        // A plant whose clock runs slow is a robot whose wheels turn slow:
-        // an actuator error of 500 ppm, which the constant-distance law
-        // answers with a spacing error of about 500e-6 · v / k_r = 0.5 mm.
-        // No clock handling removes that, so that case is held to 2 mm only.
-        let physical = clocks.plants.iter().any(|p| p.is_some_and(|s| s.contains('x')));
-        let spacing_fails =
-            |o: &Outcome| (!physical && o.convoy_rms_m() > 1.5 * reference_m) || o.rms_m.iter().any(|&r| r > 2e-3);
-        // Twelve processes on two shared cores: a case over the bound runs
-        // once more (the table shows both), and fails only if it is over again.
-        let o = if spacing_fails(&o) {
-            let again = run(80 + k, clocks);
-            table.push(line(&format!("{name}, run again"), &again));
-            again
-        } else {
-            o
-        };
-        if spacing_fails(&o) {
-            failures.push(format!("{name}: spacing\n{}", o.logs));
+    for c in &running {
+        if let Some((_, at, after)) = c.clocks.step {
+            until(at);
+            std::fs::write(&c.step_file, format!("{after}\n")).expect("step");
         }
-        if clocks.step.is_some() {
-            let follower_2 = o.logs.split("--- ").find(|l| l.starts_with("follower_2")).unwrap_or_default();
-            assert!(!follower_2.contains("stale"), "{name}: follower 2 went stale:\n{follower_2}");
-        }
-        if o.stopped_after_secs > STALE_TIMEOUT_SECS + 0.1 {
-            failures.push(format!("{name}: stopped {} s after the kill\n{}", o.stopped_after_secs, o.logs));
-        }
-        assert!(o.logs.contains("clock reads"), "{name}: no offset estimate logged");
     }
+    until(KILL_SECS);
+    let mut killed = Vec::new();
+    for c in &running {
+        c.procs.iter().find(|p| p.name == "plant_3").expect("plant 3").signal("KILL");
+        killed.push(epoch_nanos());
+    }
+    until(KILL_SECS + 2.0);
+    let outcomes: Vec<Outcome> = running.into_iter().zip(killed).map(|(c, k)| finish(c, k)).collect();
+
+    let table: Vec<String> = outcomes
+        .iter()
+        .map(|o| {
+            let rms: Vec<String> = o.rms_m.iter().map(|r| format!("{:.3}", r * 1e3)).collect();
+            format!(
+                "{}: spacing RMS R1-R4 {} mm (convoy {:.3} mm), stopped {:.3} s after the kill",
+                o.clocks.name,
+                rms.join(" "),
+                o.convoy_rms_m() * 1e3,
+                o.stopped_after_secs
+            )
+        })
+        .collect();
     eprintln!("{}", table.join("\n"));
-    for r in [&first, &last] {
-        assert!(r.stopped_after_secs <= STALE_TIMEOUT_SECS + 0.1, "one clock: {}", r.stopped_after_secs);
+    eprintln!(
+        "skewed against one clock: {:.2}× (compared, not asserted: see the module's notes)",
+        outcomes[1].convoy_rms_m() / outcomes[0].convoy_rms_m()
+    );
+    for o in &outcomes {
+        let name = o.clocks.name;
+        figure(
+            &format!("{name}: follower 4 stopped after the kill (s)"),
+            o.stopped_after_secs,
+            STALE_TIMEOUT_SECS + 0.1,
+        );
+        assert!(
+            o.stopped_after_secs <= STALE_TIMEOUT_SECS + 0.1,
+            "{name}: stopped {} s after the kill\n{}",
+            o.stopped_after_secs,
+            table.join("\n")
+        );
+        // Every follower within 2 mm, the plant's drift included (its 0.5 mm of actuator error).
+        for (k, &r) in o.rms_m.iter().enumerate() {
+            figure(&format!("{name}: R{} spacing RMS (m)", k + 1), r, 2e-3);
+            assert!(r <= 2e-3, "{name}: R{}: {r} m\n{}\n{}", k + 1, table.join("\n"), o.logs);
+        }
+        check_clock_handling(o);
     }
-    assert!(failures.is_empty(), "{}\n{}", table.join("\n"), failures.join("\n"));
 }

@@ -209,6 +209,23 @@ impl Ros {
         Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
     }
 
+    /// Starts `convoy ARGS` at nice `nice` (through nice(1), which adds to
+    /// this process's value): a measuring node that must keep up with nodes
+    /// at that priority.
+    pub fn convoy_niced(&self, name: &str, args: &[&str], nice: i32) -> Proc {
+        let log = self.path(&format!("{name}.log"));
+        let file = std::fs::File::create(&log).expect("log");
+        let mut cmd = Command::new("nice");
+        cmd.args(["-n", &(nice - own_nice()).to_string(), env!("CARGO_BIN_EXE_convoy")])
+            .args(args)
+            .current_dir(self.dir.path())
+            .stdin(Stdio::null())
+            .stdout(file.try_clone().expect("dup"))
+            .stderr(file);
+        self.env(&mut cmd);
+        Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
+    }
+
     /// Runs the rclpy peer of `distro` to completion (at most `timeout_secs`)
     /// and returns its JSON summary; panics with its output if it failed.
     pub fn peer(&self, distro: &str, args: &[&str], timeout_secs: f64) -> serde_json::Value {
@@ -242,6 +259,13 @@ impl Ros {
         assert!(status.success(), "{distro} peer {args:?} failed: {out}\nstderr:\n{}", p.log_text());
         serde_json::from_str(out.lines().last().unwrap_or("{}")).unwrap_or_else(|e| panic!("peer output {out:?}: {e}"))
     }
+}
+
+/// This process's nice value (field 19 of /proc/self/stat).
+pub fn own_nice() -> i32 {
+    let stat = std::fs::read_to_string("/proc/self/stat").expect("/proc/self/stat");
+    let after = &stat[stat.rfind(')').expect("comm") + 2..];
+    after.split(' ').nth(16).and_then(|n| n.parse().ok()).expect("the nice field")
 }
 
 /// The pids of processes whose command line contains `needle`.
