@@ -288,8 +288,6 @@ fn node_options(shared: &Arc<Shared>) -> NodeOptions {
 }
 
 pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
-    // Before its DDS participant starts the threads that inherit it.
-    args.scheduling.apply();
     anyhow::ensure!(
         args.robot >= 1,
         "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",
@@ -360,6 +358,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let epoch = std::time::Instant::now();
     let mut wall_minus_now = None;
     let mut env = convoy_ros::RosEnv::from_env()?;
+    // Once its arguments are known good, and before its DDS participant
+    // starts the threads that inherit it.
+    args.scheduling.apply();
     let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
     let mut rebuilds = 0u32;
     let mut rebuilt_for_network = false;

@@ -27,8 +27,6 @@ pub struct LeaderArgs {
 }
 
 pub async fn run(args: LeaderArgs) -> Result<()> {
-    // Before its DDS participant starts the threads that inherit it.
-    args.scheduling.apply();
     let cfg = LaunchConfig::load(&args.config)?;
     let Some(trajectory) = cfg.leader.clone() else {
         anyhow::bail!(
@@ -38,6 +36,9 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
     };
     let dt = 1.0 / cfg.rate_hz;
     let env = convoy_ros::RosEnv::from_env()?;
+    // Once its arguments are known good, and before its DDS participant
+    // starts the threads that inherit it.
+    args.scheduling.apply();
     let shutdown = shutdown_signal().fuse();
     futures::pin_mut!(shutdown);
     let cmd_topic = names::cmd_vel_topic(0);

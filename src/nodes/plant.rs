@@ -114,8 +114,6 @@ fn hosted_robots(named: &[usize], cfg: &LaunchConfig) -> Result<Option<Vec<usize
 }
 
 pub async fn run(args: PlantArgs) -> Result<()> {
-    // Before its DDS participant starts the threads that inherit it.
-    args.scheduling.apply();
     let cfg = LaunchConfig::load(&args.config)?;
     let cmd_timeout = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
     anyhow::ensure!(
@@ -165,6 +163,9 @@ pub async fn run(args: PlantArgs) -> Result<()> {
     futures::pin_mut!(shutdown);
     let mut step: u64 = 0;
     let mut env = convoy_ros::RosEnv::from_env()?;
+    // Once its arguments are known good, and before its DDS participant
+    // starts the threads that inherit it.
+    args.scheduling.apply();
     let mut rebuilds = 0u32;
 
     // The node and its DDS participant, built again (the robots' state
