@@ -101,7 +101,8 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
     let ros = Ros::new(41);
     let bag = ros.path("killed");
     let topic = "/robot0/cmd_vel";
-    let mut recorder = ros.convoy("record", &["record", "--all", "-o", bag.to_str().expect("utf8")]);
+    // The recorder and the player are measured against an rclpy peer at the nodes' priority: so are they.
+    let mut recorder = ros.convoy_instrument("record", &["record", "--all", "-o", bag.to_str().expect("utf8")], &[]);
     assert!(log_contains(&recorder, "recording to", 15.0), "{}", recorder.log_text());
     let sent = ros.path("sent.csv");
     let publisher = ros
@@ -155,7 +156,7 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
     let expect = values.len().to_string();
     let subscriber = ros.peer_start("jazzy", &["count-sub", "--topic", topic, "--expect", &expect, "--secs", "40"]);
     assert!(log_contains(&subscriber, "subscribed", 20.0), "{}", subscriber.log_text());
-    let mut player = ros.convoy("play", &["play", "killed", "--rate", "2", "--delay", "2"]);
+    let mut player = ros.convoy_instrument("play", &["play", "killed", "--rate", "2", "--delay", "2"], &[]);
     let got = ros.peer_finish(subscriber, 60.0);
     let status = player.wait_for(30.0).expect("play ends with the bag");
     assert!(status.success(), "{}", player.log_text());

@@ -45,8 +45,6 @@ const ROBOTS: usize = 5;
 /// goes on until 2 s after, to see follower 4 stop.
 const KILL_SECS: f64 = 24.0;
 const STALE_TIMEOUT_SECS: f64 = 0.3;
-/// The nice value the control nodes run at (their `--nice` default).
-const CONTROL_NICE: i32 = -10;
 /// How far a follower's logged estimate of a source's offset may be from
 /// the offset given to libfaketime, seconds (see the module's notes).
 const ESTIMATE_TOLERANCE_SECS: f64 = 5e-3;
@@ -131,7 +129,7 @@ fn start(domain: u16, clocks: Clocks) -> Running {
     args.extend(topics.iter().map(String::as_str));
     // The measuring instrument keeps up with the nodes it measures: it runs
     // at their priority (`convoy launch --record` starts it so), not below it.
-    let recorder = ros.convoy_niced("record", &args, CONTROL_NICE);
+    let recorder = ros.convoy_instrument("record", &args, &[]);
     let step_file = ros.path("step");
     let mut procs = Vec::new();
     for (i, clock) in clocks.plants.iter().enumerate() {

@@ -162,9 +162,10 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     let topics: Vec<String> = (0..6).flat_map(|i| [format!("/robot{i}/odom"), format!("/robot{i}/cmd_vel")]).collect();
     let mut args = vec!["record", "-o", replayed.to_str().expect("utf8"), "--config", cfg];
     args.extend(topics.iter().map(String::as_str));
-    let mut rec = ros.convoy_with_env("record", &args, &enforce);
+    // Recorder and player measure each other here: both at the nodes' priority (common::instrument).
+    let mut rec = ros.convoy_instrument("record", &args, &enforce);
     std::thread::sleep(std::time::Duration::from_secs(3));
-    let play = ros.run(&["play", bag.to_str().expect("utf8"), "--rate", "3", "--delay", "2"], &enforce);
+    let play = ros.run_instrument(&["play", bag.to_str().expect("utf8"), "--rate", "3", "--delay", "2"], &enforce);
     assert!(play.status.success(), "{}", common::stderr(&play));
     assert!(rec.interrupt(20.0).expect("stops").success(), "{}", rec.log_text());
     let (recorded, replayed) = (counts(&ros, &bag), counts(&ros, &replayed));

@@ -267,6 +267,8 @@ impl Deployment {
         cmd.args(["netns", "exec", ns, "env"])
             .arg(format!("ROS_DOMAIN_ID={}", self.domain))
             .arg("ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET")
+            // At the nodes' priority, as every test's instrument (super::instrument).
+            .args(["nice", "-n", &(super::CONTROL_NICE - super::own_nice()).to_string()])
             .arg(venv_python(distro))
             .arg(root().join("tests/interop/peer.py"))
             .args(args)

@@ -170,7 +170,15 @@ impl Ros {
     /// Runs `convoy ARGS` to its end in this test's directory and domain,
     /// with extra environment variables; returns its output.
     pub fn run(&self, args: &[&str], vars: &[(String, String)]) -> Output {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_convoy"));
+        self.run_command(Command::new(env!("CARGO_BIN_EXE_convoy")), args, vars)
+    }
+
+    /// [`Ros::run`] as an [`instrument`] (a player whose delivery is measured).
+    pub fn run_instrument(&self, args: &[&str], vars: &[(String, String)]) -> Output {
+        self.run_command(instrument(Path::new(env!("CARGO_BIN_EXE_convoy"))), args, vars)
+    }
+
+    fn run_command(&self, mut cmd: Command, args: &[&str], vars: &[(String, String)]) -> Output {
         cmd.args(args).current_dir(self.dir.path()).stdin(Stdio::null());
         self.env(&mut cmd);
         cmd.envs(vars.iter().map(|(k, v)| (k, v)));
@@ -196,9 +204,18 @@ impl Ros {
 
     /// Starts `convoy ARGS` with extra environment variables (libfaketime's, say).
     pub fn convoy_with_env(&self, name: &str, args: &[&str], vars: &[(String, String)]) -> Proc {
+        self.spawn_convoy(Command::new(env!("CARGO_BIN_EXE_convoy")), name, args, vars)
+    }
+
+    /// Starts `convoy ARGS` as an [`instrument`]: a recorder or a player
+    /// that measures nodes and must keep up with them.
+    pub fn convoy_instrument(&self, name: &str, args: &[&str], vars: &[(String, String)]) -> Proc {
+        self.spawn_convoy(instrument(Path::new(env!("CARGO_BIN_EXE_convoy"))), name, args, vars)
+    }
+
+    fn spawn_convoy(&self, mut cmd: Command, name: &str, args: &[&str], vars: &[(String, String)]) -> Proc {
         let log = self.path(&format!("{name}.log"));
         let file = std::fs::File::create(&log).expect("log");
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_convoy"));
         cmd.args(args)
             .current_dir(self.dir.path())
             .stdin(Stdio::null())
@@ -209,23 +226,6 @@ impl Ros {
         Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
     }
 
-    /// Starts `convoy ARGS` at nice `nice` (through nice(1), which adds to
-    /// this process's value): a measuring node that must keep up with nodes
-    /// at that priority.
-    pub fn convoy_niced(&self, name: &str, args: &[&str], nice: i32) -> Proc {
-        let log = self.path(&format!("{name}.log"));
-        let file = std::fs::File::create(&log).expect("log");
-        let mut cmd = Command::new("nice");
-        cmd.args(["-n", &(nice - own_nice()).to_string(), env!("CARGO_BIN_EXE_convoy")])
-            .args(args)
-            .current_dir(self.dir.path())
-            .stdin(Stdio::null())
-            .stdout(file.try_clone().expect("dup"))
-            .stderr(file);
-        self.env(&mut cmd);
-        Proc { name: name.into(), child: cmd.spawn().expect("convoy starts"), log }
-    }
-
     /// Runs the rclpy peer of `distro` to completion (at most `timeout_secs`)
     /// and returns its JSON summary; panics with its output if it failed.
     pub fn peer(&self, distro: &str, args: &[&str], timeout_secs: f64) -> serde_json::Value {
@@ -233,10 +233,11 @@ impl Ros {
         self.peer_finish(p, timeout_secs)
     }
 
-    /// Starts the rclpy peer of `distro` in the background.
+    /// Starts the rclpy peer of `distro` in the background, at the nodes'
+    /// priority ([`instrument`]).
     pub fn peer_start(&self, distro: &str, args: &[&str]) -> Proc {
         let log = self.path(&format!("peer-{distro}-{}.log", args[0]));
-        let mut cmd = Command::new(venv_python(distro));
+        let mut cmd = instrument(&venv_python(distro));
         cmd.arg(root().join("tests/interop/peer.py")).args(args).current_dir(self.dir.path());
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(std::fs::File::create(&log).expect("log"));
         self.env(&mut cmd);
@@ -259,6 +260,20 @@ impl Ros {
         assert!(status.success(), "{distro} peer {args:?} failed: {out}\nstderr:\n{}", p.log_text());
         serde_json::from_str(out.lines().last().unwrap_or("{}")).unwrap_or_else(|e| panic!("peer output {out:?}: {e}"))
     }
+}
+
+/// The nice value the control nodes run at (their `--nice` default).
+pub const CONTROL_NICE: i32 = -10;
+
+/// A command for `program` that runs it at [`CONTROL_NICE`] (through
+/// nice(1), which adds to this process's value): a test's measuring
+/// instrument (an rclpy observer, a recorder) must keep up with the nodes it
+/// measures, which run at that priority; below them, on a busy machine it
+/// would be the first to fall behind and the test would measure itself.
+pub fn instrument(program: &Path) -> Command {
+    let mut cmd = Command::new("nice");
+    cmd.args(["-n", &(CONTROL_NICE - own_nice()).to_string()]).arg(program);
+    cmd
 }
 
 /// This process's nice value (field 19 of /proc/self/stat).
