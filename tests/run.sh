@@ -1,69 +1,132 @@
 #!/usr/bin/env bash
-# Runs every check and every test of convoy, from a fresh machine.
-# It installs what the tests need, then: cargo fmt --check, clippy with
-# -D warnings, every test (unit, per-crate, process-level, interoperability),
-# the benchmarks once in test mode, and cargo doc with -D warnings.
-# .ci/run calls exactly this script.
+# Runs every check and every test of convoy, from a fresh machine, and says
+# how long each phase took. .ci/run calls exactly this script.
+#
+#   1. the build's own prerequisites (rustfmt, clippy; OpenSSL's headers);
+#   2. at once, on the two cores:
+#      - ONE build of every target (lib, bins, tests, benches) in the test
+#        profile, with clippy as the compiler's wrapper so that its lints
+#        (-D warnings) run on every target as it compiles: the build that
+#        the lints, the benchmarks' smoke run and the tests share; then
+#        cargo doc -D warnings;
+#      - the installs the tests need, pinned: the Kilted and Jazzy rclpy venvs
+#        and the bag readers, Debian's chromium, debootstrap and faketime,
+#        and the container tests' local base image;
+#   3. cargo fmt --check;
+#   4. every test (cargo-nextest: unit, per-crate, process-level,
+#      interoperability, containers, the benchmarks once in test mode; see
+#      .config/nextest.toml for what runs beside what), then the doc tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*"; }
+sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
+# Debian packages, installed if missing; the index is refreshed only if the
+# first attempt fails (a fresh image's index can be stale).
+apt_install() {
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$@" >/dev/null \
+    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$@" >/dev/null; }
+}
 
-step "toolchain components"
+# Each phase's wall time, printed at the end, whatever the outcome.
+phases=()
+suite_start=$(date +%s)
+phase_start=$suite_start
+phase_done() {
+  local now; now=$(date +%s)
+  phases+=("$(printf '%-58s %5d s' "$1" $((now - phase_start)))")
+  phase_start=$now
+}
+report() {
+  local rc=$?
+  printf '\n==> phase times\n'
+  for p in "${phases[@]}"; do printf '    %s\n' "$p"; done
+  printf '    %-58s %5d s (%s)\n' "total" $(($(date +%s) - suite_start)) "$([ "$rc" = 0 ] && echo passed || echo "FAILED, exit $rc")"
+}
+trap report EXIT
+
+step "toolchain components and the build's prerequisites"
 if command -v rustup >/dev/null; then
   rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup component add rustfmt
   rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 fi
-
-if [ -x tests/interop/setup.sh ]; then
-  step "interoperability peers (pinned rclpy venvs)"
-  tests/interop/setup.sh
-fi
-
-# Pinned to the bookworm build the report test was written against; if the
-# mirror has moved on (a security update), the current build is taken instead.
-CHROMIUM_VERSION="156.0.8078.149-1~deb12u1"
-if ! command -v chromium >/dev/null; then
-  step "headless Chromium for the report page test (Debian's chromium $CHROMIUM_VERSION)"
-  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
-  apt_install() { $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "$@" >/dev/null; }
-  apt_install "chromium=$CHROMIUM_VERSION" || { $sudo apt-get update >/dev/null; apt_install "chromium=$CHROMIUM_VERSION" || apt_install chromium; }
-fi
-
-if ! command -v debootstrap >/dev/null; then
-  step "debootstrap, for the container tests' local base image (docker/base-image.sh)"
-  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
-  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends debootstrap >/dev/null \
-    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends debootstrap >/dev/null; }
-fi
-
-if ! pkg-config --exists openssl 2>/dev/null; then
-  step "OpenSSL headers and pkg-config, for DDS Security (RustDDS) and convoy keystore"
-  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
-  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >/dev/null \
-    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libssl-dev pkg-config >/dev/null; }
-fi
-
-if [ ! -e /usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1 ]; then
-  step "libfaketime, for the tests of clocks that disagree (tests/clocks.rs)"
-  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
-  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends faketime >/dev/null \
-    || { $sudo apt-get update >/dev/null; $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends faketime >/dev/null; }
-fi
+# OpenSSL headers and pkg-config, for DDS Security (RustDDS) and convoy keystore.
+pkg-config --exists openssl 2>/dev/null || apt_install libssl-dev pkg-config
+# cargo-nextest runs the tests; the machines of this project carry it, and
+# it is built, pinned, where one does not.
+NEXTEST_VERSION="0.9.143"
+cargo nextest --version >/dev/null 2>&1 || cargo install --locked cargo-nextest --version "$NEXTEST_VERSION"
+phase_done "toolchain components, OpenSSL headers, cargo-nextest"
 
 step "cargo fmt --check"
 cargo fmt --all --check
+phase_done "cargo fmt --check"
 
-step "cargo clippy -D warnings"
-cargo clippy --workspace --all-targets --locked -- -D warnings
+# Clippy as the workspace's compiler wrapper: each crate is compiled once,
+# with clippy's lints, into the artefacts the tests run. (Dependencies are
+# compiled by rustc alone, with their lints capped, as `cargo clippy` does.)
+CLIPPY_DRIVER="$(rustc --print sysroot)/bin/clippy-driver"
+[ -x "$CLIPPY_DRIVER" ] || { echo "run.sh: $CLIPPY_DRIVER is missing (rustup component add clippy)" >&2; exit 1; }
+export RUSTC_WORKSPACE_WRAPPER="$CLIPPY_DRIVER"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
-# In the test profile: the benchmarks' code runs once, without building the
-# whole workspace again with the release profile's fat LTO (minutes, for a smoke run).
-step "benchmarks, once each in test mode (a smoke run, not a measurement)"
-cargo test --workspace --benches --locked
+logs="target/run-logs"
+mkdir -p "$logs"
+step "at once: the build (clippy -D warnings, every target) with cargo doc, and the installs (logs in $logs)"
+build() {
+  local t0; t0=$(date +%s)
+  cargo test --workspace --all-targets --locked --no-run
+  echo "build and clippy: $(( $(date +%s) - t0 )) s"
+  t0=$(date +%s)
+  RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+  echo "cargo doc: $(( $(date +%s) - t0 )) s"
+}
+installs() {
+  local t0; t0=$(date +%s)
+  # The rclpy venvs (pip) beside Debian's packages (apt): neither waits for the other.
+  tests/interop/setup.sh &
+  local venvs=$!
+  # Pinned to the bookworm build the report test was written against; if the
+  # mirror has moved on (a security update), the current build is taken instead.
+  local chromium="chromium=156.0.8078.149-1~deb12u1"
+  local want=()
+  command -v chromium >/dev/null || want+=("$chromium")
+  command -v debootstrap >/dev/null || want+=(debootstrap)
+  [ -e /usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1 ] || want+=(faketime)
+  if [ "${#want[@]}" -gt 0 ]; then
+    apt_install "${want[@]}" || { want=("${want[@]/$chromium/chromium}"); apt_install "${want[@]}"; }
+  fi
+  echo "Debian packages: $(( $(date +%s) - t0 )) s"
+  # The container tests' base image (docker/base-image.sh keeps it cached by tag).
+  docker/base-image.sh
+  echo "container base image: $(( $(date +%s) - t0 )) s"
+  wait "$venvs"
+  echo "rclpy venvs: $(( $(date +%s) - t0 )) s"
+}
+build >"$logs/build.log" 2>&1 &
+build_pid=$!
+installs >"$logs/installs.log" 2>&1 &
+installs_pid=$!
+build_rc=0; wait "$build_pid" || build_rc=$?
+installs_rc=0; wait "$installs_pid" || installs_rc=$?
+grep -E '^(build and clippy|cargo doc): ' "$logs/build.log" || true
+grep -E '^(Debian packages|container base image|rclpy venvs): ' "$logs/installs.log" || true
+if [ "$build_rc" != 0 ]; then
+  tail -n 80 "$logs/build.log"
+  echo "run.sh: the build, clippy or cargo doc failed (all of it in $logs/build.log)" >&2
+  exit "$build_rc"
+fi
+if [ "$installs_rc" != 0 ]; then
+  tail -n 40 "$logs/installs.log"
+  echo "run.sh: an install failed (all of it in $logs/installs.log)" >&2
+  exit "$installs_rc"
+fi
+phase_done "build + clippy + cargo doc, beside the installs"
 
-step "cargo doc -D warnings"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+step "every test (cargo nextest; .config/nextest.toml)"
+cargo nextest run --workspace --all-targets --locked --no-fail-fast
+phase_done "tests"
 
-step "cargo test"
-cargo test --workspace --locked
+step "doc tests"
+cargo test --workspace --doc --locked
+phase_done "doc tests"
