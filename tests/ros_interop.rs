@@ -169,8 +169,15 @@ fn on_simulated_time_the_plant_publishes_clock_and_the_convoy_runs_on_it() {
     assert!(status.success(), "{}", launch.log_text());
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics")).expect("json");
+    // On /clock every node shares one clock and each follower predicts every
+    // sample by now − stamp exactly (measured: 0.06-0.42 mm largest, where `convoy sim`
+    // gives 0.04-0.06). Estimating each source's offset there instead, as
+    // between machines, read the /clock's 10 ms steps as delays and put the
+    // followers 3-27 mm off.
     for f in m["followers"].as_array().expect("followers") {
-        assert!(f["spacing_error_max_m"].as_f64().expect("max") < 0.01, "on simulated time: {f}");
+        let max = f["spacing_error_max_m"].as_f64().expect("max");
+        common::figure(&format!("on simulated time: R{} largest spacing error (m)", f["robot"]), max, 1e-3);
+        assert!(max < 1e-3, "on simulated time: {f}");
     }
 }
 

@@ -227,6 +227,11 @@ const LEADER_TAKE_MAX: usize = 32;
 /// stale leader at once. A sample that fails to deserialize is skipped, as
 /// the stream skipped it.
 ///
+/// On simulated time (`sim_time`) no age is taken off: the loop's clock is
+/// the last /clock, which a wall-clock age does not measure, and the clock
+/// is the one every node shares, so the loop predicts each sample by
+/// `now − stamp` (a known offset of 0) whatever its receipt time says.
+///
 /// `leader` is the reader's stream, polled with a waker that does nothing:
 /// a leader sample must not wake this thread (the own sample does), and a
 /// poll of the stream takes from the reader's queue without `take()`'s
@@ -235,6 +240,7 @@ const LEADER_TAKE_MAX: usize = 32;
 fn take_leader(
     leader: &mut (impl futures::Stream<Item = ros2_client::ReadResult<(Odometry, ros2_client::MessageInfo)>> + Unpin),
     now: impl Fn(i64) -> i64,
+    sim_time: bool,
     drained: &mut Option<std::time::Instant>,
     pending: &mut Vec<(LinkKind, OdomSample, i64)>,
 ) {
@@ -245,9 +251,10 @@ fn take_leader(
     for _ in 0..LEADER_TAKE_MAX {
         match leader.poll_next_unpin(&mut cx) {
             std::task::Poll::Ready(Some(Ok((odom, info)))) => {
-                let age = info
-                    .received_timestamp()
-                    .map_or(0, |r| (wall_now - r.to_nanos()).clamp(0, waited_max + DRAIN_SLACK_NANOS));
+                let age = match info.received_timestamp() {
+                    Some(r) if !sim_time => (wall_now - r.to_nanos()).clamp(0, waited_max + DRAIN_SLACK_NANOS),
+                    _ => 0,
+                };
                 let sample = odom.to_sample();
                 pending.push((LinkKind::Leader, sample, now(sample.stamp_nanos) - age));
             }
@@ -387,11 +394,16 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 super::now_nanos(&ros.node) - epoch.elapsed().as_nanos() as i64
             }
         });
-        if clocks_synchronized && control.settings().known_offset_nanos.is_none() {
-            // The plants stamp on wall clocks that agree with this one.
+        if (clocks_synchronized || args.sim_time) && control.settings().known_offset_nanos.is_none() {
+            // The plants stamp on wall clocks that agree with this one, or on
+            // the /clock this loop runs on (then `wall_minus_now` is 0).
             let s = LoopSettings { known_offset_nanos: Some(-wall_minus_now), ..*control.settings() };
             control.set_params(*control.params(), s);
-            info!("clocks synchronized (followers.clocks): prediction covers each sample's whole delay");
+            if args.sim_time {
+                info!("simulated time (/clock): one clock for every node; prediction covers each sample's whole delay");
+            } else {
+                info!("clocks synchronized (followers.clocks): prediction covers each sample's whole delay");
+            }
         }
         let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
         let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
@@ -480,7 +492,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut drained, &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
                     feed_pending!();
                     let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
@@ -500,7 +512,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), &mut drained, &mut pending);
+                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
                 },
