@@ -2,20 +2,22 @@
 # Runs every check and every test of convoy, from a fresh machine, and says
 # how long each phase took. .ci/run calls exactly this script.
 #
-#   1. the build's own prerequisites (rustfmt, clippy; OpenSSL's headers);
-#   2. at once, on the two cores:
+#   1. the build's own prerequisites (rustfmt, clippy, OpenSSL's headers,
+#      cargo-nextest);
+#   2. cargo fmt --check;
+#   3. at once, on the two cores:
 #      - ONE build of every target (lib, bins, tests, benches) in the test
 #        profile, with clippy as the compiler's wrapper so that its lints
 #        (-D warnings) run on every target as it compiles: the build that
-#        the lints, the benchmarks' smoke run and the tests share; then
-#        cargo doc -D warnings;
+#        the lints, the benchmarks' smoke run and the tests share;
 #      - the installs the tests need, pinned: the Kilted and Jazzy rclpy venvs
 #        and the bag readers, Debian's chromium, debootstrap and faketime,
 #        and the container tests' local base image;
-#   3. cargo fmt --check;
 #   4. every test (cargo-nextest: unit, per-crate, process-level,
 #      interoperability, containers, the benchmarks once in test mode; see
-#      .config/nextest.toml for what runs beside what), then the doc tests.
+#      .config/nextest.toml for what runs beside what), with cargo doc
+#      -D warnings beside them at nice 19; then the doc tests.
+# A failing test does not stop the phases after it; the exit code says whether all passed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -62,24 +64,17 @@ step "cargo fmt --check"
 cargo fmt --all --check
 phase_done "cargo fmt --check"
 
-# Clippy as the workspace's compiler wrapper: each crate is compiled once,
-# with clippy's lints, into the artefacts the tests run. (Dependencies are
-# compiled by rustc alone, with their lints capped, as `cargo clippy` does.)
-CLIPPY_DRIVER="$(rustc --print sysroot)/bin/clippy-driver"
-[ -x "$CLIPPY_DRIVER" ] || { echo "run.sh: $CLIPPY_DRIVER is missing (rustup component add clippy)" >&2; exit 1; }
-export RUSTC_WORKSPACE_WRAPPER="$CLIPPY_DRIVER"
-export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+# Clippy as the workspace's compiler wrapper (-D warnings): one build for
+# the lints, the benchmarks' smoke run and the tests.
+. tests/clippy-env.sh
 
 logs="target/run-logs"
 mkdir -p "$logs"
-step "at once: the build (clippy -D warnings, every target) with cargo doc, and the installs (logs in $logs)"
+step "at once: the build (clippy -D warnings, every target) and the installs (logs in $logs)"
 build() {
   local t0; t0=$(date +%s)
   cargo test --workspace --all-targets --locked --no-run
   echo "build and clippy: $(( $(date +%s) - t0 )) s"
-  t0=$(date +%s)
-  RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
-  echo "cargo doc: $(( $(date +%s) - t0 )) s"
 }
 installs() {
   local t0; t0=$(date +%s)
@@ -109,11 +104,11 @@ installs >"$logs/installs.log" 2>&1 &
 installs_pid=$!
 build_rc=0; wait "$build_pid" || build_rc=$?
 installs_rc=0; wait "$installs_pid" || installs_rc=$?
-grep -E '^(build and clippy|cargo doc): ' "$logs/build.log" || true
+grep -E '^build and clippy: ' "$logs/build.log" || true
 grep -E '^(Debian packages|container base image|rclpy venvs): ' "$logs/installs.log" || true
 if [ "$build_rc" != 0 ]; then
   tail -n 80 "$logs/build.log"
-  echo "run.sh: the build, clippy or cargo doc failed (all of it in $logs/build.log)" >&2
+  echo "run.sh: the build or clippy failed (all of it in $logs/build.log)" >&2
   exit "$build_rc"
 fi
 if [ "$installs_rc" != 0 ]; then
@@ -121,12 +116,34 @@ if [ "$installs_rc" != 0 ]; then
   echo "run.sh: an install failed (all of it in $logs/installs.log)" >&2
   exit "$installs_rc"
 fi
-phase_done "build + clippy + cargo doc, beside the installs"
+phase_done "build + clippy, beside the installs"
 
-step "every test (cargo nextest; .config/nextest.toml)"
-cargo nextest run --workspace --all-targets --locked --no-fail-fast
+# cargo doc runs beside the tests, at nice 19: the tests leave most of a
+# core idle (the convoys run one at a time, at nice -10), and the kernel gives
+# the documentation only what they leave. It starts once nextest has built
+# and listed the tests, so that it never holds cargo's lock while nextest
+# wants it.
+step "every test (cargo nextest; .config/nextest.toml), and beside them cargo doc -D warnings (log in $logs/doc.log)"
+rm -f "$logs/nextest.out" "$logs/nextest.done"
+docs() {
+  until grep -q 'Starting' "$logs/nextest.out" 2>/dev/null || [ -e "$logs/nextest.done" ]; do sleep 1; done
+  local t0; t0=$(date +%s)
+  RUSTDOCFLAGS="-D warnings" nice -n 19 cargo doc --workspace --no-deps --locked
+  echo "cargo doc: $(( $(date +%s) - t0 )) s"
+}
+docs >"$logs/doc.log" 2>&1 &
+docs_pid=$!
+tests_rc=0
+cargo nextest run --workspace --all-targets --locked --no-fail-fast 2>&1 | tee "$logs/nextest.out" || tests_rc=$?
+touch "$logs/nextest.done"
 phase_done "tests"
+docs_rc=0; wait "$docs_pid" || docs_rc=$?
+grep -E '^cargo doc: ' "$logs/doc.log" || true
+if [ "$docs_rc" != 0 ]; then tail -n 40 "$logs/doc.log"; echo "run.sh: cargo doc failed (all of it in $logs/doc.log)" >&2; fi
+phase_done "cargo doc (what was left of it after the tests)"
 
 step "doc tests"
-cargo test --workspace --doc --locked
+doctests_rc=0
+cargo test --workspace --doc --locked || doctests_rc=$?
 phase_done "doc tests"
+[ "$tests_rc" = 0 ] && [ "$docs_rc" = 0 ] && [ "$doctests_rc" = 0 ] || exit 1

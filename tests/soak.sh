@@ -27,8 +27,9 @@ filter="${3:-}"
 case "$runs" in ''|*[!0-9]*) echo "soak.sh: N = $runs: allowed a whole number of runs, 1 or more" >&2; exit 2 ;; esac
 [ "$runs" -ge 1 ] || { echo "soak.sh: N = $runs: allowed 1 or more" >&2; exit 2; }
 
-# The binary, built once (cargo prints its path).
-binary="$(cargo test --locked --test "$test_name" --no-run 2>&1 | sed -n 's/.*Executable .*(\(.*\))$/\1/p' | tail -1)"
+# The binary, built once (cargo prints its path), as tests/run.sh builds it.
+. tests/clippy-env.sh
+binary="$(cargo test --workspace --locked --test "$test_name" --no-run 2>&1 | sed -n 's/.*Executable .*(\(.*\))$/\1/p' | tail -1)"
 [ -x "$binary" ] || { echo "soak.sh: could not build tests/$test_name.rs" >&2; exit 2; }
 
 dir="target/soak/$test_name-$(date -u +%Y%m%dT%H%M%SZ)"
