@@ -68,6 +68,33 @@ fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, StepTicker) 
 }
 
 /// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
+/// How many received commands a step takes first, per robot it hosts (see
+/// the step in `run`).
+const CMD_DRAIN_PER_ROBOT: usize = 4;
+
+/// Hands robot `i`'s (the `k`-th hosted) received command to the plant,
+/// stamped `now_nanos`, when it is taken.
+fn take_command(
+    plant: &mut Plant,
+    watch: &mut NetWatch,
+    (i, k): (usize, usize),
+    msg: ros2_client::ReadResult<(Twist, ros2_client::MessageInfo)>,
+    now_nanos: i64,
+) {
+    watch.heard();
+    match msg {
+        Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), now_nanos) {
+            Ok(()) => {}
+            Err(Rejected { count, .. }) => {
+                if count == 1 || count % 100 == 0 {
+                    warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
+                }
+            }
+        },
+        Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
+    }
+}
+
 fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64) -> DiagnosticStatus {
     let age_secs = r.received_nanos.map(|at| (now_nanos - at) as f64 * 1e-9);
     let (level, message) = match (age_secs, r.timed_out) {
@@ -211,6 +238,19 @@ pub async fn run(args: PlantArgs) -> Result<()> {
             tokio::select! {
                 why = &mut shutdown => break Err(why),
                 _ = ticker.tick() => {
+                    // Every command already received first, so that this step
+                    // judges staleness on what has arrived: a plant whose task
+                    // was held up (a busy host) wakes to a due step and queued
+                    // commands at once, and with the step chosen first it
+                    // stopped a robot whose commands were waiting (seen under
+                    // load in tests/clocks.rs: "no cmd_vel for 0.3 s; stopping
+                    // it", "cmd_vel received" 0.2 ms later, 17 mm of spacing
+                    // error). At most a few a robot: a flood of commands does
+                    // not hold the steps up.
+                    for _ in 0..CMD_DRAIN_PER_ROBOT * n {
+                        let Some(Some((k, msg))) = cmds.next().now_or_never() else { break };
+                        take_command(&mut plant, &mut watch, (robots[k], k), msg, mono_nanos());
+                    }
                     let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
                     let mut frames = Vec::with_capacity(n);
                     plant.tick(mono_nanos(), |k, r, event| {
@@ -234,17 +274,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     }
                     step += 1;
                 }
-                Some((k, msg)) = cmds.next() => { let i = robots[k]; watch.heard(); match msg {
-                    Ok((twist, _info)) => match plant.command(k, twist.to_raw_command(), mono_nanos()) {
-                        Ok(()) => {}
-                        Err(Rejected { count, .. }) => {
-                            if count == 1 || count % 100 == 0 {
-                                warn!("robot {i}: rejected non-finite cmd_vel; {count} rejected so far, keeping the last good command");
-                            }
-                        }
-                    },
-                    Err(e) => warn!("robot {i}: cmd_vel read error: {e:?}"),
-                }},
+                Some((k, msg)) = cmds.next() => take_command(&mut plant, &mut watch, (robots[k], k), msg, mono_nanos()),
                 _ = diagnostics_ticker.tick() => {
                     let now = mono_nanos();
                     let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
