@@ -67,7 +67,6 @@ fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, StepTicker) 
     (start_nanos, StepTicker::new(first_in, Duration::from_secs_f64(dt)))
 }
 
-/// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
 /// How many received commands a step takes first, per robot it hosts (see
 /// the step in `run`).
 const CMD_DRAIN_PER_ROBOT: usize = 4;
@@ -95,6 +94,7 @@ fn take_command(
     }
 }
 
+/// Robot `i`'s diagnostic status at `now_nanos` (the plant's monotonic clock).
 fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64) -> DiagnosticStatus {
     let age_secs = r.received_nanos.map(|at| (now_nanos - at) as f64 * 1e-9);
     let (level, message) = match (age_secs, r.timed_out) {
