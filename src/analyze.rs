@@ -52,6 +52,7 @@ const SET_WINDOW: usize = 1000;
 struct Collected {
     t_secs: Vec<f64>,
     poses: Vec<Vec<Pose>>,
+    speeds_mps: Vec<Vec<f64>>,
     noise: Vec<Vec<(f64, f64)>>,
     sensors: Vec<Option<NoiseSource>>,
 }
@@ -62,6 +63,7 @@ impl Collected {
         Self {
             t_secs: Vec::new(),
             poses: vec![Vec::new(); n],
+            speeds_mps: vec![Vec::new(); n],
             noise: vec![Vec::new(); n - 1],
             sensors: cfg
                 .followers
@@ -82,8 +84,9 @@ impl Collected {
                 self.noise[k].push((t, reading.los_noise_rad));
             }
         }
-        for (p, s) in self.poses.iter_mut().zip(set) {
+        for ((p, v), s) in self.poses.iter_mut().zip(&mut self.speeds_mps).zip(set) {
             p.push(s.pose);
+            v.push(s.command.v_mps);
         }
     }
 }
@@ -138,6 +141,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         laws: cfg.followers.iter().map(|f| f.law.law.name().to_owned()).collect(),
         t_secs: collected.t_secs,
         poses: collected.poses,
+        speeds_mps: collected.speeds_mps,
+        headways_secs: cfg.followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
         noise: collected.noise,
         gaps: file.gaps.clone(),
     };

@@ -8,7 +8,7 @@
 use crate::nodes::{start_node, subscription, subscription_with, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
-use convoy_core::{metrics_config, Pipeline, PipelineResult, RobotSample};
+use convoy_core::{metrics_config, spacing_error_m, Pipeline, PipelineResult, RobotSample};
 use convoy_ros::msg::{DiagnosticArray, Odometry, Twist};
 use convoy_ros::names;
 use ros2_client::{MessageInfo, NodeOptions, Subscription};
@@ -25,11 +25,14 @@ pub struct Monitor {
     /// no leader, or where the monitor may not read it.
     pub diagnostics: Option<Subscription<DiagnosticArray>>,
     spacing_m: f64,
+    /// Each follower's h, seconds (0 at constant distance).
+    headways_secs: Vec<f64>,
     pipeline: Pipeline,
     odom_topics: Vec<String>,
     cmd_topics: Vec<String>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
-    /// The last complete sample: time since the first, and r − d per follower.
+    /// The last complete sample: time since the first, and each follower's
+    /// spacing error r − (d + h·v).
     pub latest: Option<(f64, Vec<f64>)>,
     /// Whether the move onto the monitor's clock was said.
     said_moved: bool,
@@ -84,6 +87,7 @@ impl Monitor {
             cmd_subs,
             diagnostics,
             spacing_m: cfg.spacing_m,
+            headways_secs: mc.headways_secs.clone(),
             // A set whose last sample is 50 stamps late was lost.
             pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
             odom_topics: (0..n).map(names::odom_topic).collect(),
@@ -122,7 +126,7 @@ impl Monitor {
         self.pipeline.source(i, convoy_ros::writer_participant(info));
         let Ok(state) = odom.to_state() else { return Ok(()) };
         let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
-        let (csv, latest, spacing_m) = (&mut self.csv, &mut self.latest, self.spacing_m);
+        let (csv, latest, spacing_m, headways) = (&mut self.csv, &mut self.latest, self.spacing_m, &self.headways_secs);
         let mut written = Ok(());
         self.pipeline.odometry_received(i, state.stamp_nanos, at, sample, |t, set| {
             if let Some(w) = csv {
@@ -136,7 +140,10 @@ impl Monitor {
                     }
                 }
             }
-            *latest = Some((t, set.windows(2).map(|w| w[1].pose.distance_to(&w[0].pose) - spacing_m).collect()));
+            let error = |(w, h): (&[RobotSample], &f64)| {
+                spacing_error_m(w[1].pose.distance_to(&w[0].pose), spacing_m, *h, w[1].command.v_mps)
+            };
+            *latest = Some((t, set.windows(2).zip(headways).map(error).collect()));
         });
         Ok(written?)
     }

@@ -13,7 +13,7 @@ use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{
     Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, LoopState,
-    OdomSample, OffsetChange, Rejection, Source,
+    OdomSample, OffsetChange, Rejection, Source, SpacingPolicy,
 };
 use convoy_ros::args::RosArgs;
 use convoy_ros::msg::{DiagnosticStatus, Odometry, Twist, TwistStamped};
@@ -151,6 +151,8 @@ fn status(
         kv("state", format!("{:?}", control.state()).to_lowercase()),
         kv("law", p.law.law.name()),
         kv("spacing_m", p.law.spacing_m),
+        kv("spacing_policy", p.law.policy.name()),
+        kv("headway_s", p.law.policy.headway_secs()),
         kv(
             "leader_age_s",
             control.leader_age_nanos(now).map_or("none".to_string(), |a| format!("{:.3}", a as f64 * 1e-9)),
@@ -326,7 +328,17 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let shared = Arc::new(Shared { settings: Mutex::new(settings.clone()), version: AtomicU64::new(0) });
 
     let i = args.robot;
-    info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m);
+    match params.law.policy {
+        SpacingPolicy::ConstantDistance => {
+            info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m)
+        }
+        SpacingPolicy::TimeHeadway { headway_secs } => info!(
+            "robot {i} follows robot {} with {}, d = {} m + {headway_secs} s × its speed",
+            i - 1,
+            params.law.law.name(),
+            params.law.spacing_m
+        ),
+    }
     let loop_settings = |s: &FollowerSettings| LoopSettings {
         stale_timeout_secs: s.stale_timeout_secs,
         predict: cfg.as_ref().is_none_or(|c| c.predict),

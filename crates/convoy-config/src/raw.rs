@@ -213,6 +213,16 @@ pub enum RawLaw {
     ProportionalNavigation,
 }
 
+/// Spacing policies by their launch-file names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawSpacingPolicy {
+    /// Keep d (the paper's).
+    ConstantDistance,
+    /// Keep d + h·v.
+    TimeHeadway,
+}
+
 /// Feedback gains.
 #[derive(Debug, Clone, Copy, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -306,6 +316,12 @@ pub struct RawFollowers {
     /// PN's deviation limit, radians.
     #[serde(default)]
     pub pn_max_deviation_rad: Option<f64>,
+    /// What range to keep (default constant_distance).
+    #[serde(default)]
+    pub spacing_policy: Option<RawSpacingPolicy>,
+    /// h for time_headway, seconds.
+    #[serde(default)]
+    pub headway_secs: Option<f64>,
     /// Feedback gains.
     #[serde(default)]
     pub gains: Option<RawGains>,
@@ -355,6 +371,12 @@ pub struct RawOverride {
     /// Its PN deviation limit.
     #[serde(default)]
     pub pn_max_deviation_rad: Option<f64>,
+    /// Its spacing policy.
+    #[serde(default)]
+    pub spacing_policy: Option<RawSpacingPolicy>,
+    /// Its headway, seconds.
+    #[serde(default)]
+    pub headway_secs: Option<f64>,
     /// Its gains (key by key over the shared ones).
     #[serde(default)]
     pub gains: Option<RawGains>,

@@ -3,12 +3,12 @@
 
 use crate::raw::{
     RawConfig, RawFilter, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork, RawNoise,
-    RawTrajectory,
+    RawSpacingPolicy, RawTrajectory,
 };
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
     Burst, ClockParams, CoreError, FilterParams, FollowerParams, Gains, Jitter, Law, LawParams, Limits, LinkParams,
-    LosNoise, NetworkParams, NoiseParams, Pose, Segment, Trajectory, DEFAULT_STALE_TIMEOUT_SECS,
+    LosNoise, NetworkParams, NoiseParams, Pose, Segment, SpacingPolicy, Trajectory, DEFAULT_STALE_TIMEOUT_SECS,
 };
 use std::path::Path;
 
@@ -103,13 +103,14 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
     let mut followers = Vec::with_capacity(follower_count);
     for robot in 1..=follower_count {
         let found = f.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
-        let (prefix, law, alpha, k, pn_max, gains, noise, filter, lim) = match found {
+        let (prefix, law, alpha, k, pn_max, (policy, headway), gains, noise, filter, lim) = match found {
             None => (
                 "followers.".to_string(),
                 f.law,
                 f.alpha_rad,
                 f.k,
                 f.pn_max_deviation_rad,
+                (f.spacing_policy, f.headway_secs),
                 f.gains.unwrap_or_default(),
                 f.noise.unwrap_or_default(),
                 f.filter.unwrap_or_default(),
@@ -121,6 +122,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
                 o.alpha_rad.or(f.alpha_rad),
                 o.k.or(f.k),
                 o.pn_max_deviation_rad.or(f.pn_max_deviation_rad),
+                (o.spacing_policy.or(f.spacing_policy), o.headway_secs.or(f.headway_secs)),
                 f.gains.unwrap_or_default().merged(&o.gains.unwrap_or_default()),
                 f.noise.unwrap_or_default().merged(&o.noise.unwrap_or_default()),
                 f.filter.unwrap_or_default().merged(&o.filter.unwrap_or_default()),
@@ -140,11 +142,22 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
                 k: c.required(&format!("{prefix}k"), k, "for proportional_navigation, in (1, 1.1]")?,
             },
         };
+        let policy = match policy.unwrap_or(RawSpacingPolicy::ConstantDistance) {
+            RawSpacingPolicy::ConstantDistance => SpacingPolicy::ConstantDistance,
+            RawSpacingPolicy::TimeHeadway => SpacingPolicy::TimeHeadway {
+                headway_secs: c.required(
+                    &format!("{prefix}headway_secs"),
+                    headway,
+                    "for time_headway, in [0, 60] s",
+                )?,
+            },
+        };
         let mut law_params = LawParams {
             law,
             spacing_m,
             gains: gains_of(&gains),
             pn_max_deviation_rad: LawParams::DEFAULT_PN_MAX_DEVIATION_RAD,
+            policy,
         };
         if let Some(m) = pn_max {
             law_params.pn_max_deviation_rad = m;
@@ -154,6 +167,19 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         let filter = filter_of(&c, &format!("{prefix}filter."), &filter, &noise)?;
         let limits = limits(&c, &format!("{prefix}limits."), &lim)?;
         followers.push(FollowerParams { law: law_params, noise, filter, limits });
+    }
+
+    // A headway that no follower keeps is a mistake, not a default.
+    let headway_given = f.headway_secs.is_some() || f.overrides.iter().any(|o| o.headway_secs.is_some());
+    if headway_given && !followers.iter().any(|p| matches!(p.law.policy, SpacingPolicy::TimeHeadway { .. })) {
+        let key = match f.headway_secs {
+            Some(_) => "followers.headway_secs".to_string(),
+            None => {
+                let n = f.overrides.iter().position(|o| o.headway_secs.is_some()).unwrap_or(0);
+                format!("followers.overrides[{n}].headway_secs")
+            }
+        };
+        return Err(c.err(key, "is set, but no follower keeps it: it applies under spacing_policy: time_headway"));
     }
 
     let stale_timeout_secs = match f.stale_timeout_secs {

@@ -2,7 +2,7 @@
 //! with an error that names the file, the key and the allowed range.
 
 use convoy_config::{ConfigError, LaunchConfig};
-use convoy_core::Law;
+use convoy_core::{Law, SpacingPolicy};
 use std::path::{Path, PathBuf};
 
 fn launch_dir() -> PathBuf {
@@ -102,6 +102,27 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
                 + "network:\n  overrides:\n    - {robot: 2, clock_offset_secs: 0.5}\n",
             &["followers.clocks", "follower 2's clock"],
         ),
+        (
+            with("k: 1.05", "k: 1.05\n  spacing_policy: time_headway\n  headway_secs: -0.5"),
+            &["bad.yaml", "followers.headway_secs", "[0, 60] s"],
+        ),
+        (
+            with("k: 1.05", "k: 1.05\n  spacing_policy: time_headway"),
+            &["followers.headway_secs", "missing", "for time_headway"],
+        ),
+        (with("k: 1.05", "k: 1.05\n  spacing_policy: bumper"), &["unknown variant `bumper`", "time_headway"]),
+        (
+            with("k: 1.05", "k: 1.05\n  headway_secs: 0.5"),
+            &["followers.headway_secs", "no follower keeps it", "spacing_policy: time_headway"],
+        ),
+        (
+            with("k: 1.05", "k: 1.05\n  spacing_policy: time_headway\n  headway_secs: 0.5\n  gains: {k_r_per_s: 0}"),
+            &["followers.gains.k_r_per_s", "under time_headway"],
+        ),
+        (
+            with("alpha_rad: -0.1}", "alpha_rad: -0.1, spacing_policy: time_headway, headway_secs: 61}"),
+            &["followers.overrides[0].headway_secs", "[0, 60] s"],
+        ),
         ("{name: [".to_string(), &["bad.yaml"]),
     ];
     for (text, needles) in cases {
@@ -110,6 +131,17 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
             assert!(msg.contains(needle), "error {msg:?} lacks {needle:?}");
         }
     }
+}
+
+#[test]
+fn a_time_headway_is_shared_or_per_follower() {
+    let text = with("k: 1.05", "k: 1.05\n  spacing_policy: time_headway\n  headway_secs: 0.5")
+        .replace("alpha_rad: -0.1}", "alpha_rad: -0.1, headway_secs: 0.8}");
+    let cfg = parse(&text).expect("valid");
+    let h: Vec<f64> = cfg.followers.iter().map(|f| f.law.policy.headway_secs()).collect();
+    assert_eq!(h, [0.5, 0.5, 0.8, 0.5, 0.5]);
+    let cfg = parse(GOOD).expect("valid");
+    assert!(cfg.followers.iter().all(|f| f.law.policy == SpacingPolicy::ConstantDistance), "the default");
 }
 
 #[test]

@@ -27,6 +27,25 @@
 //!   the paper's: the bounds of Props 1, 4, 7 and the tracking of Props 2, 3,
 //!   5, 6, 8, 9 hold unchanged. The property tests check this numerically.
 //!
+//! **Time headway.** Under [`SpacingPolicy::TimeHeadway`] the range to keep
+//! grows with the follower's own speed: r_des = d + h·v. Written with the
+//! measured speed, v = v_law + k_r (r − d − h·v_meas), the law feeds a
+//! delayed copy of its own speed back, which amplifies near ωτ = π. So the
+//! law solves the headway for the speed it commands instead:
+//!
+//! ```text
+//! v = v_law + k_r (r − d − h·v)   ⇒   v = (v_law + k_r (r − d)) / (1 + k_r h)
+//! ```
+//!
+//! At rest on a line the predecessor's speed reaches the follower through
+//! H(s) = (s + k_r) / ((1 + k_r h) s + k_r), whose gain is below 1 at every
+//! frequency once h > 0 (at h = 0 it is exactly 1, and any delay pushes it
+//! above). With a loop delay τ it stays at most 1 while
+//! k_r h² + 2h(1 − k_r τ) ≥ 2τ, that is h ≳ τ for k_r τ ≪ 1 (docs/string-stability.md
+//! derives both). The headway applies to forward motion: a follower backing up
+//! (v < 0) keeps d, so the law is continuous through v = 0. It needs k_r > 0,
+//! for without spacing feedback nothing acts on the range.
+//!
 //! The default gains, k_θ = k_r = 1 s⁻¹, give one-second time constants:
 //! slower than the law's own heading dynamics (v_i/d, 2 s⁻¹ at 1 m/s and
 //! d = 0.5 m), so the feedback only removes drift (latency, discretisation,
@@ -140,6 +159,64 @@ impl Default for Gains {
     }
 }
 
+/// How a follower chooses the range it keeps to its predecessor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[serde(tag = "spacing_policy", rename_all = "snake_case")]
+pub enum SpacingPolicy {
+    /// The paper's: keep d whatever the speed.
+    #[default]
+    ConstantDistance,
+    /// Keep d + h·v, v the follower's own (forward) speed.
+    TimeHeadway {
+        /// h, seconds.
+        headway_secs: f64,
+    },
+}
+
+impl SpacingPolicy {
+    /// The largest headway a launch file may ask for, seconds.
+    pub const MAX_HEADWAY_SECS: f64 = 60.0;
+
+    /// The policy's name as written in launch files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SpacingPolicy::ConstantDistance => "constant_distance",
+            SpacingPolicy::TimeHeadway { .. } => "time_headway",
+        }
+    }
+
+    /// h, seconds: 0 at constant distance.
+    #[inline]
+    pub fn headway_secs(&self) -> f64 {
+        match *self {
+            SpacingPolicy::ConstantDistance => 0.0,
+            SpacingPolicy::TimeHeadway { headway_secs } => headway_secs,
+        }
+    }
+
+    /// Checks h.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            SpacingPolicy::ConstantDistance => Ok(()),
+            SpacingPolicy::TimeHeadway { headway_secs } => {
+                check_range("headway_secs", headway_secs, 0.0, Self::MAX_HEADWAY_SECS, false, "[0, 60] s").map(|_| ())
+            }
+        }
+    }
+}
+
+/// The spacing error of a follower `range_m` from its predecessor while it
+/// moves at `v_mps`: r − (d + h·max(v, 0)). Every measurement of the spacing
+/// error (the law, the metrics, the live status line, the report) uses this.
+#[inline]
+pub fn spacing_error_m(range_m: f64, spacing_m: f64, headway_secs: f64, v_mps: f64) -> f64 {
+    if headway_secs == 0.0 {
+        range_m - spacing_m
+    } else {
+        range_m - (spacing_m + headway_secs * v_mps.max(0.0))
+    }
+}
+
 /// Everything that parameterises one follower's law, validated.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LawParams {
@@ -152,6 +229,9 @@ pub struct LawParams {
     /// For proportional navigation, the largest |M(σ − σ₀)| before the law
     /// refuses to go on, radians. Default 10°.
     pub pn_max_deviation_rad: f64,
+    /// What range to keep: d, or d + h·v.
+    #[serde(flatten)]
+    pub policy: SpacingPolicy,
 }
 
 impl LawParams {
@@ -160,7 +240,20 @@ impl LawParams {
 
     /// Validated parameters with the default PN limit.
     pub fn new(law: Law, spacing_m: f64, gains: Gains) -> Result<Self> {
-        let p = Self { law, spacing_m, gains, pn_max_deviation_rad: Self::DEFAULT_PN_MAX_DEVIATION_RAD };
+        let p = Self {
+            law,
+            spacing_m,
+            gains,
+            pn_max_deviation_rad: Self::DEFAULT_PN_MAX_DEVIATION_RAD,
+            policy: SpacingPolicy::ConstantDistance,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The same parameters under `policy`, validated.
+    pub fn with_policy(self, policy: SpacingPolicy) -> Result<Self> {
+        let p = Self { policy, ..self };
         p.validate()?;
         Ok(p)
     }
@@ -178,6 +271,14 @@ impl LawParams {
             true,
             "(0, 0.7854] rad (up to 45°)",
         )?;
+        self.policy.validate()?;
+        if matches!(self.policy, SpacingPolicy::TimeHeadway { .. }) && self.gains.k_r_per_s <= 0.0 {
+            return Err(CoreError::OutOfRange {
+                name: "k_r_per_s",
+                value: self.gains.k_r_per_s,
+                allowed: "(0, 50] 1/s under time_headway (without spacing feedback nothing keeps the headway)",
+            });
+        }
         Ok(())
     }
 }
@@ -205,7 +306,8 @@ pub struct LawOutput {
     pub deviation_rad: f64,
     /// wrap(θ_ref − θ), radians.
     pub heading_error_rad: f64,
-    /// r − d, metres.
+    /// r − (d + h·max(v, 0)), metres, v the commanded speed: r − d at
+    /// constant distance.
     pub spacing_error_m: f64,
 }
 
@@ -295,9 +397,20 @@ impl Guidance {
                 deviation_rad
             }
         };
-        let spacing_error_m = rel.range_m - p.spacing_m;
         let v_law = leader.v_mps * rel.delta_leader_rad.cos() / deviation_rad.cos();
-        let v_mps = v_law + p.gains.k_r_per_s * spacing_error_m;
+        let k_r = p.gains.k_r_per_s;
+        let (v_mps, spacing_error_m) = match p.policy {
+            SpacingPolicy::ConstantDistance => {
+                let e = rel.range_m - p.spacing_m;
+                (v_law + k_r * e, e)
+            }
+            SpacingPolicy::TimeHeadway { headway_secs: h } => {
+                // v = v_law + k_r (r − d − h·v), solved for v; backing up, h·v is 0.
+                let constant = v_law + k_r * (rel.range_m - p.spacing_m);
+                let v = if constant > 0.0 { constant / (1.0 + k_r * h) } else { constant };
+                (v, spacing_error_m(rel.range_m, p.spacing_m, h, v))
+            }
+        };
         let los_rate = rel.los_rate_radps(leader.v_mps, v_mps);
         // θ_ref − θ = (σ + deviation) − θ = deviation − δ_{i+1}.
         let heading_error_rad = wrap_to_pi(deviation_rad - rel.delta_follower_rad);
@@ -386,5 +499,40 @@ mod tests {
         assert!((out.spacing_error_m - 0.5).abs() < 1e-12);
         assert!(out.command.v_mps > 0.0);
         assert!(out.command.omega_radps < 0.0);
+    }
+
+    fn headway(h: f64) -> LawParams {
+        LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT)
+            .and_then(|p| p.with_policy(SpacingPolicy::TimeHeadway { headway_secs: h }))
+            .expect("valid")
+    }
+
+    #[test]
+    fn a_time_headway_solves_for_the_speed_it_commands() {
+        let mut g = Guidance::new(headway(0.5));
+        // 1.2 m behind a leader at 1 m/s: v = (1 + 1·(1.2 − 0.5)) / (1 + 0.5).
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.2, 0.0, 0.0, 1.0), None).expect("ok");
+        assert!((out.command.v_mps - 1.7 / 1.5).abs() < 1e-12);
+        assert!((out.spacing_error_m - (1.2 - 0.5 - 0.5 * out.command.v_mps)).abs() < 1e-12);
+        // At d + h·v it holds v, with no error.
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.0, 0.0, 0.0, 1.0), None).expect("ok");
+        assert!((out.command.v_mps - 1.0).abs() < 1e-12 && out.spacing_error_m.abs() < 1e-12);
+        // Backing up it keeps d, continuously through v = 0.
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.3, 0.0, 0.0, 0.0), None).expect("ok");
+        assert!((out.command.v_mps + 0.2).abs() < 1e-12, "{}", out.command.v_mps);
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 0.0), None).expect("ok");
+        assert_eq!(out.command.v_mps, 0.0);
+    }
+
+    #[test]
+    fn a_time_headway_needs_spacing_feedback_and_a_headway_in_range() {
+        let p = LawParams::new(Law::VelocityPursuit, 0.5, Gains::PAPER).expect("valid");
+        let err = p.with_policy(SpacingPolicy::TimeHeadway { headway_secs: 0.5 }).expect_err("k_r = 0");
+        assert!(err.to_string().contains("time_headway"), "{err}");
+        let p = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        for h in [-0.1, 61.0, f64::NAN] {
+            assert!(p.with_policy(SpacingPolicy::TimeHeadway { headway_secs: h }).is_err(), "{h}");
+        }
+        assert_eq!(spacing_error_m(1.0, 0.5, 0.0, 3.0), 0.5, "h = 0 ignores the speed");
     }
 }

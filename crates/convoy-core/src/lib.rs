@@ -61,10 +61,12 @@ pub use follower_loop::{
     DEFAULT_STALE_TIMEOUT_SECS,
 };
 pub use kinematics::Relative;
-pub use law::{Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, ALPHA_MAX_RAD, K_MAX};
+pub use law::{
+    spacing_error_m, Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, SpacingPolicy, ALPHA_MAX_RAD, K_MAX,
+};
 pub use metrics::{
-    pursuit_circle_radius_m, FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig, MetricsFile, RobotSample,
-    StringStability,
+    pursuit_circle_radius_m, pursuit_headway_circle_radius_m, FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig,
+    MetricsFile, RobotSample, StringStability,
 };
 pub use network::{Burst, ClockParams, Inbound, Jitter, Link, LinkKind, LinkParams, NetworkParams};
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};

@@ -5,6 +5,7 @@
 //! offline simulator and, later, a recorded run alike.
 
 use crate::angle::wrap_to_pi;
+use crate::law::spacing_error_m;
 use crate::unicycle::{Command, Pose};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -27,8 +28,12 @@ pub struct MetricsConfig {
     pub spacing_m: f64,
     /// Samples before this time are the transient and are not counted, seconds.
     pub transient_secs: f64,
-    /// On a circle, the leader's radius |v/ω| and turn direction (sign of ω).
+    /// On a circle, the leader's radius |v/ω| and turn rate ω, rad/s (its
+    /// sign is the turn direction).
     pub leader_circle: Option<(f64, f64)>,
+    /// Each follower's time headway h, seconds (0 at constant distance): its
+    /// spacing error is r − (d + h·v), v its own speed.
+    pub headways_secs: Vec<f64>,
     /// Each follower's deviation from the line of sight if it is a pursuit
     /// (0 or α), `None` for proportional navigation: the closed-form radius
     /// exists only for pursuits.
@@ -46,14 +51,19 @@ pub struct FollowerMetrics {
     pub robot: usize,
     /// Its law.
     pub law: &'static str,
-    /// RMS of r − d after the transient, metres.
+    /// RMS of the spacing error e = r − (d + h·v) after the transient
+    /// (r − d at constant distance), metres.
     pub spacing_error_rms_m: f64,
-    /// Largest |r − d| after the transient, metres: the L∞ norm of the
-    /// spacing error.
+    /// Largest |e| after the transient, metres: the L∞ norm of the spacing
+    /// error.
     pub spacing_error_max_m: f64,
-    /// The L2 norm of r − d after the transient, √Σ(r − d)² over every
-    /// sample, metres (the string-stability measure).
+    /// The L2 norm of e after the transient, √Σe² over every sample, metres
+    /// (the string-stability measure).
     pub spacing_error_l2_m: f64,
+    /// The follower's largest |v| over the whole run, m/s.
+    pub peak_speed_mps: f64,
+    /// Its closest approach to its predecessor over the whole run, metres.
+    pub min_gap_m: f64,
     /// RMS of wrap(θ_i − θ_{i−1}) after the transient, radians.
     pub heading_error_rms_rad: f64,
     /// Largest |wrap(θ_i − θ_{i−1})| after the transient, radians.
@@ -65,7 +75,8 @@ pub struct FollowerMetrics {
     /// On circles, the radius of the circle fitted to the follower's path
     /// after the transient, metres.
     pub steady_state_radius_m: Option<f64>,
-    /// On circles under pursuit, the closed-form radius (notes, items 1-2), metres.
+    /// On circles under pursuit, the closed-form steady radius (README,
+    /// "String stability"), metres.
     pub closed_form_radius_m: Option<f64>,
     /// Commands the limits clamped, over the whole run.
     pub saturated_commands: u64,
@@ -172,6 +183,33 @@ pub struct MetricsFile {
     pub figures: Vec<String>,
 }
 
+/// The closed-form steady radius of a pursuer under a time headway
+/// `headway_secs` whose leader circles at `leader_radius_m`, the whole convoy
+/// turning at `turn_rate_radps`. In the steady state every robot circles the
+/// same centre at the same rate Ω; the follower at c₁ aims α off the line of
+/// sight to its leader at c₀, which closes the triangle
+/// c₀² = c₁² + r² + 2 s c₁ r sin α, with r = d + h|Ω|c₁ its range. That is a
+/// quadratic in c₁; its positive root is returned. h = 0 gives
+/// [`pursuit_circle_radius_m`] exactly. `None` when the circle is too small.
+pub fn pursuit_headway_circle_radius_m(
+    leader_radius_m: f64,
+    turn_rate_radps: f64,
+    alpha_rad: f64,
+    spacing_m: f64,
+    headway_secs: f64,
+) -> Option<f64> {
+    let s = turn_rate_radps.signum();
+    if headway_secs == 0.0 {
+        return pursuit_circle_radius_m(leader_radius_m, s, alpha_rad, spacing_m);
+    }
+    let (d, hw, sin_a) = (spacing_m, headway_secs * turn_rate_radps.abs(), s * alpha_rad.sin());
+    let a = 1.0 + hw * hw + 2.0 * sin_a * hw;
+    let half_b = d * (hw + sin_a);
+    let c = d * d - leader_radius_m * leader_radius_m;
+    let disc = half_b * half_b - a * c;
+    (disc >= 0.0 && a > 0.0).then(|| (-half_b + disc.sqrt()) / a).filter(|r| *r > 0.0)
+}
+
 /// The closed-form steady radius of a pursuer whose leader circles at
 /// `leader_radius_m`: c₁ = −s d sin α + √(d² sin²α + c₀² − d²), with s the
 /// turn direction. α = 0 gives √(c₀² − d²) (notes, item 1); α = −s·asin(d/2c₀)
@@ -233,33 +271,114 @@ impl CircleFit {
 }
 
 /// A robot's travelled path, thinned to points at least `min_step_m` apart.
+///
+/// The distance to its most recent `window_m` metres is the minimum over
+/// a few thousand segments (20 spacings at a hundredth of a spacing each),
+/// for every follower on every step. So the segments are kept in blocks of
+/// [`PathHistory::BLOCK`], each with a ball that holds it: a block whose
+/// ball is farther than the best segment so far cannot hold a nearer one,
+/// and is skipped. The search starts from the block that was nearest last
+/// time, so nearly every other block is skipped. The result is the same
+/// minimum a scan of every segment finds.
 #[derive(Debug, Clone)]
 struct PathHistory {
     points: Vec<(f64, f64)>,
+    /// `walked[k]`: the path's length from `points[0]` to `points[k]`.
+    walked: Vec<f64>,
+    /// Block j holds segments jB … jB + B − 1, that is points jB … (j + 1)B.
+    blocks: Vec<Ball>,
+    /// The block of the nearest segment last time.
+    cursor: usize,
     min_step_m: f64,
 }
 
+/// A ball that holds every point of a block: centre and radius.
+#[derive(Debug, Clone, Copy)]
+struct Ball {
+    x: f64,
+    y: f64,
+    r: f64,
+}
+
 impl PathHistory {
+    /// Segments per block.
+    const BLOCK: usize = 32;
+
+    fn new(start: (f64, f64), min_step_m: f64) -> Self {
+        let mut p = Self { points: Vec::new(), walked: Vec::new(), blocks: Vec::new(), cursor: 0, min_step_m };
+        p.append(start);
+        p
+    }
+
     fn push(&mut self, x: f64, y: f64) {
         match self.points.last() {
             Some(&(lx, ly)) if (x - lx).hypot(y - ly) < self.min_step_m => {}
-            _ => self.points.push((x, y)),
+            _ => self.append((x, y)),
         }
     }
 
-    /// Distance from (x, y) to the path's most recent `window_m` metres.
-    fn distance(&self, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
-        let mut best = (x - head.0).hypot(y - head.1);
-        let mut prev = head;
-        let mut walked = 0.0;
-        for &p in self.points.iter().rev() {
-            best = best.min(point_segment_distance((x, y), p, prev));
-            walked += (prev.0 - p.0).hypot(prev.1 - p.1);
-            if walked > window_m {
-                break;
-            }
-            prev = p;
+    fn append(&mut self, p: (f64, f64)) {
+        let n = self.points.len();
+        let walked = match self.points.last() {
+            Some(&(lx, ly)) => self.walked[n - 1] + (p.0 - lx).hypot(p.1 - ly),
+            None => 0.0,
+        };
+        if n > 0 {
+            // p ends segment n − 1.
+            let b = &mut self.blocks[(n - 1) / Self::BLOCK];
+            b.r = b.r.max((p.0 - b.x).hypot(p.1 - b.y));
         }
+        if n.is_multiple_of(Self::BLOCK) {
+            self.blocks.push(Ball { x: p.0, y: p.1, r: 0.0 });
+        }
+        self.points.push(p);
+        self.walked.push(walked);
+    }
+
+    /// Distance from (x, y) to the path's most recent `window_m` metres,
+    /// from `head` (where the robot is now) back: every segment up to and
+    /// including the one that takes the walk back past `window_m`.
+    fn distance(&mut self, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
+        let q = (x, y);
+        let mut best = (x - head.0).hypot(y - head.1);
+        let Some(&newest) = self.points.last() else { return best };
+        let last = self.points.len() - 1;
+        best = best.min(point_segment_distance(q, newest, head));
+        // The walk back passes `window_m` at the newest point whose walked
+        // length is below this; segments from there on count.
+        let beyond = self.walked[last] + (head.0 - newest.0).hypot(head.1 - newest.1) - window_m;
+        let first = self.walked.partition_point(|&w| w < beyond).saturating_sub(1);
+        if first >= last {
+            return best;
+        }
+        let (lo_block, hi_block) = (first / Self::BLOCK, (last - 1) / Self::BLOCK);
+        let cursor = self.cursor.clamp(lo_block, hi_block);
+        let mut nearest = cursor;
+        let scan = |j: usize, best: &mut f64| {
+            let b = self.blocks[j];
+            // Rounding cannot make a block that holds the minimum look farther.
+            if (x - b.x).hypot(y - b.y) - b.r > *best + 1e-9 {
+                return false;
+            }
+            let mut found = false;
+            for k in (j * Self::BLOCK).max(first)..((j + 1) * Self::BLOCK).min(last) {
+                let d = point_segment_distance(q, self.points[k], self.points[k + 1]);
+                if d < *best {
+                    *best = d;
+                    found = true;
+                }
+            }
+            found
+        };
+        if scan(cursor, &mut best) {
+            nearest = cursor;
+        }
+        for j in (lo_block..=hi_block).rev().filter(|&j| j != cursor) {
+            if scan(j, &mut best) {
+                nearest = j;
+            }
+        }
+        self.cursor = nearest;
         best
     }
 }
@@ -271,13 +390,29 @@ fn point_segment_distance(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
     (q.0 - a.0 - t * abx).hypot(q.1 - a.1 - t * aby)
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct FollowerAccum {
     spacing: Sums,
     heading: Sums,
     path: Sums,
     circle: CircleFit,
     saturated: u64,
+    peak_speed_mps: f64,
+    min_gap_m: f64,
+}
+
+impl Default for FollowerAccum {
+    fn default() -> Self {
+        Self {
+            spacing: Sums::default(),
+            heading: Sums::default(),
+            path: Sums::default(),
+            circle: CircleFit::default(),
+            saturated: 0,
+            peak_speed_mps: 0.0,
+            min_gap_m: f64::INFINITY,
+        }
+    }
 }
 
 /// Collects the metrics of a run, one step at a time.
@@ -302,7 +437,7 @@ impl MetricsAccumulator {
             .iter()
             .map(|p| {
                 let (s, c) = p.theta_rad.sin_cos();
-                PathHistory { points: vec![(p.x_m - behind * c, p.y_m - behind * s)], min_step_m }
+                PathHistory::new((p.x_m - behind * c, p.y_m - behind * s), min_step_m)
             })
             .collect();
         Self { paths, followers: vec![FollowerAccum::default(); n.saturating_sub(1)], config }
@@ -317,11 +452,15 @@ impl MetricsAccumulator {
             if me.saturated {
                 acc.saturated += 1;
             }
+            let (l, f) = (leader.pose, me.pose);
+            let range_m = f.distance_to(&l);
+            acc.peak_speed_mps = acc.peak_speed_mps.max(me.command.v_mps.abs());
+            acc.min_gap_m = acc.min_gap_m.min(range_m);
             if !counted {
                 continue;
             }
-            let (l, f) = (leader.pose, me.pose);
-            acc.spacing.push(f.distance_to(&l) - self.config.spacing_m);
+            let h = self.config.headways_secs.get(i).copied().unwrap_or(0.0);
+            acc.spacing.push(spacing_error_m(range_m, self.config.spacing_m, h, me.command.v_mps));
             acc.heading.push(wrap_to_pi(f.theta_rad - l.theta_rad));
             acc.path.push(self.paths[i].distance(f.x_m, f.y_m, window_m, (l.x_m, l.y_m)));
             if self.config.leader_circle.is_some() {
@@ -341,8 +480,11 @@ impl MetricsAccumulator {
             .iter()
             .enumerate()
             .map(|(i, acc)| {
+                let h = cfg.headways_secs.get(i).copied().unwrap_or(0.0);
                 closed = match (closed, cfg.leader_circle, cfg.pursuit_deviations_rad.get(i).copied().flatten()) {
-                    (Some(c), Some((_, sign)), Some(alpha)) => pursuit_circle_radius_m(c, sign, alpha, cfg.spacing_m),
+                    (Some(c), Some((_, omega)), Some(alpha)) => {
+                        pursuit_headway_circle_radius_m(c, omega, alpha, cfg.spacing_m, h)
+                    }
                     _ => None,
                 };
                 FollowerMetrics {
@@ -351,6 +493,8 @@ impl MetricsAccumulator {
                     spacing_error_rms_m: acc.spacing.rms(),
                     spacing_error_max_m: acc.spacing.max,
                     spacing_error_l2_m: acc.spacing.l2(),
+                    peak_speed_mps: acc.peak_speed_mps,
+                    min_gap_m: if acc.min_gap_m.is_finite() { acc.min_gap_m } else { 0.0 },
                     heading_error_rms_rad: acc.heading.rms(),
                     heading_error_max_rad: acc.heading.max,
                     path_error_rms_m: acc.path.rms(),
@@ -396,10 +540,51 @@ mod tests {
 
     #[test]
     fn path_distance_to_a_polyline() {
-        let mut p = PathHistory { points: vec![], min_step_m: 0.01 };
-        for k in 0..=10 {
+        let mut p = PathHistory::new((0.0, 0.0), 0.01);
+        for k in 1..=10 {
             p.push(f64::from(k) * 0.1, 0.0);
         }
         assert!((p.distance(0.55, 0.3, 10.0, (1.0, 0.0)) - 0.3).abs() < 1e-12);
+    }
+
+    /// What the blocks stand in for: every segment of the window, newest first.
+    fn distance_by_scanning(p: &PathHistory, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
+        let mut best = (x - head.0).hypot(y - head.1);
+        let mut prev = head;
+        let mut walked = 0.0;
+        for &pt in p.points.iter().rev() {
+            best = best.min(point_segment_distance((x, y), pt, prev));
+            walked += (prev.0 - pt.0).hypot(prev.1 - pt.1);
+            if walked > window_m {
+                break;
+            }
+            prev = pt;
+        }
+        best
+    }
+
+    #[test]
+    fn the_blocks_find_the_minimum_a_scan_of_every_segment_finds() {
+        // A weaving, looping path, queried from points on it, beside it and
+        // far from it, with windows shorter and longer than the path.
+        let mut rng = crate::noise::Rng::seeded(7);
+        let mut p = PathHistory::new((0.0, 0.0), 0.005);
+        let (mut x, mut y, mut th) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for step in 0..20_000 {
+            th += 0.02 * (f64::from(step) * 0.003).sin() + 0.01 * rng.standard_normal();
+            x += 0.004 * th.cos();
+            y += 0.004 * th.sin();
+            p.push(x, y);
+            if step % 37 == 0 {
+                for (dx, dy) in [(0.0, 0.0), (0.3, -0.2), (-2.0, 1.5), (25.0, 0.0)] {
+                    let (qx, qy) = (x - 0.5 * th.cos() + dx, y - 0.5 * th.sin() + dy);
+                    for window in [0.5, 10.0, 1e4] {
+                        let fast = p.distance(qx, qy, window, (x + 0.001, y));
+                        let slow = distance_by_scanning(&p, qx, qy, window, (x + 0.001, y));
+                        assert_eq!(fast, slow, "step {step}, query ({qx}, {qy}), window {window}");
+                    }
+                }
+            }
+        }
     }
 }

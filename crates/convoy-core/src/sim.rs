@@ -76,9 +76,10 @@ pub fn metrics_config(
         spacing_m,
         transient_secs,
         leader_circle: match leader {
-            Some(t @ Trajectory::Circle { omega_radps, .. }) => t.circle_radius_m().map(|r| (r, omega_radps.signum())),
+            Some(t @ Trajectory::Circle { omega_radps, .. }) => t.circle_radius_m().map(|r| (r, *omega_radps)),
             _ => None,
         },
+        headways_secs: followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
         pursuit_deviations_rad: followers
             .iter()
             .map(|f| match f.law.law {

@@ -82,6 +82,12 @@ pub struct Run {
     pub t_secs: Vec<f64>,
     /// `poses[robot][k]`: robot's pose at `t_secs[k]` (heading unwrapped).
     pub poses: Vec<Vec<Pose>>,
+    /// `speeds_mps[robot][k]`: its speed then, m/s; may be empty where no
+    /// follower keeps a time headway.
+    pub speeds_mps: Vec<Vec<f64>>,
+    /// Each follower's time headway h, seconds, R₁ first; empty: all at
+    /// constant distance.
+    pub headways_secs: Vec<f64>,
     /// Per follower (R₁ first), the line-of-sight noise n(t) in radians, as
     /// `(t_secs, n)`; empty when the sensor is noise-free.
     pub noise: Vec<Vec<(f64, f64)>>,
@@ -106,6 +112,8 @@ impl Run {
             laws,
             t_secs,
             poses,
+            speeds_mps: Vec::new(),
+            headways_secs: Vec::new(),
             noise: Vec::new(),
             gaps: Vec::new(),
         }
@@ -116,9 +124,19 @@ impl Run {
         self.poses.len()
     }
 
-    /// r_i(t) − d for follower `i` (1-based), per sample.
+    /// Follower `i`'s (1-based) spacing error r_i(t) − (d + h_i·v_i(t)), per
+    /// sample: r_i(t) − d at constant distance.
     pub fn spacing_error_m(&self, i: usize) -> Vec<f64> {
-        self.poses[i].iter().zip(&self.poses[i - 1]).map(|(f, l)| f.distance_to(l) - self.spacing_m).collect()
+        let h = self.headways_secs.get(i - 1).copied().unwrap_or(0.0);
+        let speeds = self.speeds_mps.get(i).map(Vec::as_slice).unwrap_or_default();
+        self.poses[i]
+            .iter()
+            .zip(&self.poses[i - 1])
+            .enumerate()
+            .map(|(k, (f, l))| {
+                convoy_core::spacing_error_m(f.distance_to(l), self.spacing_m, h, speeds.get(k).copied().unwrap_or(0.0))
+            })
+            .collect()
     }
 
     /// Whether any follower's sensor is noisy.

@@ -10,6 +10,8 @@
 //! | `k` | double | | 1.05, in (1, 1.1] |
 //! | `pn_max_deviation_rad` | double | rad | 0.17453 |
 //! | `k_theta_per_s`, `k_r_per_s` | double | 1/s | 1.0, in [0, 50] |
+//! | `spacing_policy` | string | | `constant_distance` (`time_headway`) |
+//! | `headway_secs` | double | s | 0.0, in [0, 60]; kept under `time_headway` only |
 //! | `filter_enabled` | bool | | false |
 //! | `filter_process_noise_m2ps3` | double | m²/s³ | 0.5 |
 //! | `filter_range_std_m` | double | m | 0.005 |
@@ -22,7 +24,7 @@
 //! a bad value is refused with the reason, a good one takes effect on the
 //! next control cycle.
 
-use convoy_core::{FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams};
+use convoy_core::{FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, SpacingPolicy};
 use ros2_client::ParameterValue;
 
 /// Every parameter name, in the order they are declared.
@@ -34,6 +36,8 @@ pub const FOLLOWER_PARAMETERS: &[&str] = &[
     "pn_max_deviation_rad",
     "k_theta_per_s",
     "k_r_per_s",
+    "spacing_policy",
+    "headway_secs",
     "filter_enabled",
     "filter_process_noise_m2ps3",
     "filter_range_std_m",
@@ -64,6 +68,10 @@ pub struct FollowerSettings {
     pub k_theta_per_s: f64,
     /// k_r, 1/s.
     pub k_r_per_s: f64,
+    /// The spacing policy's launch-file name.
+    pub spacing_policy: String,
+    /// h, seconds (time headway).
+    pub headway_secs: f64,
     /// The Kalman filter on the leader.
     pub filter_enabled: bool,
     /// Its process noise, m²/s³.
@@ -108,6 +116,8 @@ impl FollowerSettings {
             pn_max_deviation_rad: p.law.pn_max_deviation_rad,
             k_theta_per_s: p.law.gains.k_theta_per_s,
             k_r_per_s: p.law.gains.k_r_per_s,
+            spacing_policy: p.law.policy.name().into(),
+            headway_secs: p.law.policy.headway_secs(),
             filter_enabled: p.filter.is_some(),
             filter_process_noise_m2ps3: filter.process_noise_m2ps3,
             filter_range_std_m: filter.range_std_m,
@@ -137,11 +147,21 @@ impl FollowerSettings {
         // so that switching the law later cannot meet a bad value.
         Law::DeviatedPursuit { alpha_rad: self.alpha_rad }.validate().map_err(|e| e.to_string())?;
         Law::ProportionalNavigation { k: self.k }.validate().map_err(|e| e.to_string())?;
+        // h too is checked under either policy.
+        SpacingPolicy::TimeHeadway { headway_secs: self.headway_secs }.validate().map_err(|e| e.to_string())?;
+        let policy = match self.spacing_policy.as_str() {
+            "constant_distance" => SpacingPolicy::ConstantDistance,
+            "time_headway" => SpacingPolicy::TimeHeadway { headway_secs: self.headway_secs },
+            other => {
+                return Err(format!("spacing_policy {other:?} is unknown: allowed constant_distance, time_headway"))
+            }
+        };
         let law = LawParams {
             law,
             spacing_m: self.spacing_m,
             gains: Gains { k_theta_per_s: self.k_theta_per_s, k_r_per_s: self.k_r_per_s },
             pn_max_deviation_rad: self.pn_max_deviation_rad,
+            policy,
         };
         law.validate().map_err(|e| e.to_string())?;
         let los = match self.noise_los.as_str() {
@@ -174,6 +194,8 @@ impl FollowerSettings {
             ("pn_max_deviation_rad", Double(self.pn_max_deviation_rad)),
             ("k_theta_per_s", Double(self.k_theta_per_s)),
             ("k_r_per_s", Double(self.k_r_per_s)),
+            ("spacing_policy", Str(self.spacing_policy.clone())),
+            ("headway_secs", Double(self.headway_secs)),
             ("filter_enabled", Boolean(self.filter_enabled)),
             ("filter_process_noise_m2ps3", Double(self.filter_process_noise_m2ps3)),
             ("filter_range_std_m", Double(self.filter_range_std_m)),
@@ -202,6 +224,8 @@ impl FollowerSettings {
         match name {
             "law" => next.law = string(value)?,
             "noise_los" => next.noise_los = string(value)?,
+            "spacing_policy" => next.spacing_policy = string(value)?,
+            "headway_secs" => next.headway_secs = double(value)?,
             "filter_enabled" => match value {
                 ParameterValue::Boolean(b) => next.filter_enabled = *b,
                 other => return Err(format!("expects a bool, got {other:?}")),
@@ -259,5 +283,24 @@ mod tests {
         assert!(s.set("spacing_m", &ParameterValue::String("far".into())).is_err());
         assert!(s.set("no_such", &ParameterValue::Double(1.0)).is_err());
         s.set("spacing_m", &ParameterValue::Integer(1)).expect("an integer for a double is fine");
+    }
+
+    #[test]
+    fn the_spacing_policy_is_a_live_parameter() {
+        let mut s = settings();
+        s.set("headway_secs", &ParameterValue::Double(0.5)).expect("ok");
+        assert_eq!(
+            s.to_params().expect("valid").law.policy,
+            SpacingPolicy::ConstantDistance,
+            "h alone changes nothing"
+        );
+        s.set("spacing_policy", &ParameterValue::String("time_headway".into())).expect("ok");
+        assert_eq!(s.to_params().expect("valid").law.policy, SpacingPolicy::TimeHeadway { headway_secs: 0.5 });
+        let err = s.set("headway_secs", &ParameterValue::Double(-0.1)).expect_err("negative");
+        assert!(err.contains("headway_secs") && err.contains("[0, 60] s"), "{err}");
+        let err = s.set("k_r_per_s", &ParameterValue::Double(0.0)).expect_err("no spacing feedback");
+        assert!(err.contains("k_r_per_s") && err.contains("time_headway"), "{err}");
+        assert!(s.set("spacing_policy", &ParameterValue::String("bumper".into())).is_err());
+        assert_eq!(FollowerSettings::from_params(&s.to_params().expect("valid")), s);
     }
 }

@@ -1,0 +1,125 @@
+//! Time headway: the steady states it has in closed form, and the string
+//! stability it buys over the paper's constant distance (README, "String
+//! stability"; docs/string-stability.md derives both).
+
+mod common;
+
+use common::{convoy, run_metrics};
+use convoy_core::{
+    pursuit_headway_circle_radius_m, ClockParams, ConvoySpec, FollowerMetrics, Gains, Law, LinkParams,
+    MetricsAccumulator, NetworkParams, SimOptions, Simulation, SpacingPolicy, StringStability, Trajectory,
+};
+
+fn with_headway(mut spec: ConvoySpec, headway_secs: f64) -> ConvoySpec {
+    for f in &mut spec.followers {
+        f.law = f.law.with_policy(SpacingPolicy::TimeHeadway { headway_secs }).expect("valid headway");
+    }
+    spec
+}
+
+/// Runs `spec` for `secs` at 100 Hz with every follower's odometry
+/// `latency_secs` late, and counts the whole run (the start is the
+/// disturbance).
+fn run_delayed(spec: ConvoySpec, secs: f64, latency_secs: f64) -> Vec<FollowerMetrics> {
+    let link = LinkParams { latency_secs, ..LinkParams::PERFECT };
+    let network = NetworkParams { followers: vec![(link, ClockParams::default()); spec.followers.len()] };
+    let options = SimOptions { network: Some(network), ..SimOptions::default() };
+    let mut sim = Simulation::with_options(spec, 100.0, options).expect("valid spec");
+    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(0.0));
+    for _ in 0..=(secs * 100.0).round() as u64 {
+        let t = sim.time_secs();
+        sim.advance().expect("law runs");
+        metrics.push(t, sim.samples());
+    }
+    metrics.finish()
+}
+
+#[test]
+fn on_a_line_each_follower_settles_at_d_plus_h_v() {
+    let (d, h, v) = (0.5, 0.8, 1.2);
+    let line = Trajectory::Circle { v_mps: v, omega_radps: 0.0 };
+    let spec = with_headway(convoy(4, d, line, Law::VelocityPursuit, Gains::DEFAULT), h);
+    let mut sim = Simulation::new(spec, 100.0).expect("valid");
+    for _ in 0..6000 {
+        sim.advance().expect("runs");
+    }
+    let poses = sim.poses();
+    for (i, w) in poses.windows(2).enumerate() {
+        let gap = w[1].distance_to(&w[0]);
+        assert!((gap - (d + h * v)).abs() < 1e-6, "R{}: gap {gap}, wanted {}", i + 1, d + h * v);
+        let speed = sim.samples()[i + 1].command.v_mps;
+        assert!((speed - v).abs() < 1e-6, "R{} cruises at {speed}", i + 1);
+    }
+}
+
+#[test]
+fn on_a_circle_the_pursuits_settle_on_the_closed_form_radii() {
+    // c0 = 2 m, Ω = 0.5 rad/s, d = 0.3 m, h = 0.5 s: each range is
+    // d + hΩc, so each circle shrinks by more than at constant distance.
+    let (d, h) = (0.3, 0.5);
+    let lag = (d / 4.0_f64).asin();
+    for (omega, law) in [
+        (0.5, Law::VelocityPursuit),
+        (-0.5, Law::VelocityPursuit),
+        (0.5, Law::DeviatedPursuit { alpha_rad: -lag }),
+        (-0.5, Law::DeviatedPursuit { alpha_rad: lag }),
+    ] {
+        let leader = Trajectory::Circle { v_mps: 1.0, omega_radps: omega };
+        let spec = with_headway(convoy(4, d, leader, law, Gains::DEFAULT), h);
+        let metrics = run_metrics(spec, 100.0, 150.0, 100.0);
+        let mut c = 2.0;
+        for m in &metrics {
+            let alpha = match law {
+                Law::DeviatedPursuit { alpha_rad } => alpha_rad,
+                _ => 0.0,
+            };
+            c = pursuit_headway_circle_radius_m(c, omega, alpha, d, h).expect("fits");
+            assert_eq!(m.closed_form_radius_m, Some(c), "the report carries the closed form");
+            let fitted = m.steady_state_radius_m.expect("a circle");
+            assert!((fitted - c).abs() < 1e-4, "{law:?} ω {omega} R{}: fitted {fitted}, closed form {c}", m.robot);
+            // The range it keeps is d + h·v, v = Ω c.
+            assert!(m.spacing_error_max_m < 1e-4, "R{} spacing error {}", m.robot, m.spacing_error_max_m);
+        }
+    }
+}
+
+#[test]
+fn a_zero_headway_is_the_constant_distance_closed_form() {
+    for (c0, omega, alpha, d) in [(2.0, 0.5, 0.0, 0.3), (2.0, -0.5, 0.05, 0.3), (10.0, 0.1, -0.1, 0.5)] {
+        let at_zero = pursuit_headway_circle_radius_m(c0, omega, alpha, d, 0.0);
+        assert_eq!(at_zero, convoy_core::pursuit_circle_radius_m(c0, f64::signum(omega), alpha, d));
+        // And the headway's circle is continuous in h.
+        let near = pursuit_headway_circle_radius_m(c0, omega, alpha, d, 1e-9).expect("fits");
+        assert!((near - at_zero.expect("fits")).abs() < 1e-8);
+    }
+}
+
+/// Sixteen robots 0.5 m apart behind a leader on a 50 m circle at 1 m/s,
+/// from the line at rest: the start and the turn onto the circle are the
+/// disturbance every follower passes on.
+fn wide_circle(law: Law) -> ConvoySpec {
+    convoy(16, 0.5, Trajectory::Circle { v_mps: 1.0, omega_radps: 0.02 }, law, Gains::DEFAULT)
+}
+
+#[test]
+fn a_time_headway_is_string_stable_where_constant_distance_amplifies() {
+    for latency_secs in [0.0, 0.03] {
+        for law in [Law::VelocityPursuit, Law::DeviatedPursuit { alpha_rad: -0.005 }] {
+            let headway = run_delayed(with_headway(wide_circle(law), 0.5), 80.0, latency_secs);
+            let ss = StringStability::of(&headway);
+            assert!(ss.strictly_stable, "{law:?} at {latency_secs} s: L2 ratios {:?}", ss.l2_ratios);
+            for m in &headway {
+                assert!(m.peak_speed_mps <= 1.0 + 1e-9, "R{} peaks at {} m/s", m.robot, m.peak_speed_mps);
+                assert!(m.min_gap_m >= 0.5 - 1e-9, "R{} closes to {} m", m.robot, m.min_gap_m);
+            }
+            // The paper's law passes the same start on larger once delay enters.
+            let constant = run_delayed(wide_circle(law), 80.0, latency_secs);
+            let ss = StringStability::of(&constant);
+            let tail = constant.last().expect("followers").peak_speed_mps;
+            if latency_secs > 0.0 {
+                assert!(!ss.strictly_stable, "{law:?}: {:?}", ss.l2_ratios);
+                assert!(tail > 1.2, "{law:?}: the tail peaks at {tail} m/s");
+            }
+        }
+    }
+}
