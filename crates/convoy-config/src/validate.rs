@@ -169,19 +169,6 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         followers.push(FollowerParams { law: law_params, noise, filter, limits });
     }
 
-    // A headway that no follower keeps is a mistake, not a default.
-    let headway_given = f.headway_secs.is_some() || f.overrides.iter().any(|o| o.headway_secs.is_some());
-    if headway_given && !followers.iter().any(|p| matches!(p.law.policy, SpacingPolicy::TimeHeadway { .. })) {
-        let key = match f.headway_secs {
-            Some(_) => "followers.headway_secs".to_string(),
-            None => {
-                let n = f.overrides.iter().position(|o| o.headway_secs.is_some()).unwrap_or(0);
-                format!("followers.overrides[{n}].headway_secs")
-            }
-        };
-        return Err(c.err(key, "is set, but no follower keeps it: it applies under spacing_policy: time_headway"));
-    }
-
     let stale_timeout_secs = match f.stale_timeout_secs {
         Some(t) => c.range("followers.stale_timeout_secs", t, 0.0, 10.0, true, "(0, 10] s")?,
         None => DEFAULT_STALE_TIMEOUT_SECS,

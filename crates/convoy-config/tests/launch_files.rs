@@ -112,10 +112,6 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
         ),
         (with("k: 1.05", "k: 1.05\n  spacing_policy: bumper"), &["unknown variant `bumper`", "time_headway"]),
         (
-            with("k: 1.05", "k: 1.05\n  headway_secs: 0.5"),
-            &["followers.headway_secs", "no follower keeps it", "spacing_policy: time_headway"],
-        ),
-        (
             with("k: 1.05", "k: 1.05\n  spacing_policy: time_headway\n  headway_secs: 0.5\n  gains: {k_r_per_s: 0}"),
             &["followers.gains.k_r_per_s", "under time_headway"],
         ),
@@ -142,6 +138,10 @@ fn a_time_headway_is_shared_or_per_follower() {
     assert_eq!(h, [0.5, 0.5, 0.8, 0.5, 0.5]);
     let cfg = parse(GOOD).expect("valid");
     assert!(cfg.followers.iter().all(|f| f.law.policy == SpacingPolicy::ConstantDistance), "the default");
+    // Like alpha_rad beside velocity_pursuit, h waits for its policy (a sweep
+    // over spacing_policy keeps one headway_secs for every point).
+    let cfg = parse(&with("k: 1.05", "k: 1.05\n  headway_secs: 0.5")).expect("valid");
+    assert!(cfg.followers.iter().all(|f| f.law.policy == SpacingPolicy::ConstantDistance));
 }
 
 #[test]
