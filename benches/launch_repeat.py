@@ -8,17 +8,23 @@ the launcher's monitor.
 
 Each run is `convoy launch CONFIG --out DIR/runK --quiet --sched POLICY` (`--sched`
 here, default batch, as `convoy launch`'s own default) of a generated
-launch file (N robots 0.5 m apart, the leader on a circle of radius 10 m at
-1 m/s, velocity pursuit, the given rate and duration), on its own
-ROS_DOMAIN_ID, confined to this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
-A run holds when:
+launch file (N robots 0.5 m apart, the leader on a circle at 1 m/s, radius
+10 m unless `--omega` says otherwise, velocity pursuit, the given rate,
+duration and spacing policy), on its own ROS_DOMAIN_ID, confined to this
+host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). A run holds when:
 
 - every follower drove: each travelled at least 90 % of the leader's path
-  length (from the launcher's trajectory.csv);
+  length (from the launcher's trajectory.csv), over the whole run at
+  constant distance, over the last `--window` seconds under a time headway
+  (whose convoy first has to open its gaps, from the line at rest);
+- the last follower's peak speed is at most 1.1 times the leader's;
 - the monitor's sample sets cover the run (the last one within 2 s of its end);
-- the last follower's spacing RMS after the transient (metrics.json) is
-  under 1 cm;
+- at constant distance, the last follower's spacing RMS after the transient
+  (metrics.json) is under 1 cm;
 - the shutdown was clean: `convoy launch` exited 0 and needed no SIGTERM.
+
+    python3 benches/launch_repeat.py --robots 100 --runs 10 --policy time_headway \
+        --headway 0.5 --omega 0.02 --duration 120 --out out/launch100-headway
 
 It also gives the peak speed the plant applied to the first and the last
 follower (a wave of speed down the chain shows there first), and counts the
@@ -46,14 +52,14 @@ rate_hz: {rate}
 robots: {robots}
 spacing_m: 0.5
 initial: {{x_m: 0.0, y_m: 0.0, theta_rad: 0.0}}
-leader: {{trajectory: circle, v_mps: 1.0, omega_radps: 0.1}}
-followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}}}}
+leader: {{trajectory: circle, v_mps: 1.0, omega_radps: {omega}}}
+followers: {{law: velocity_pursuit, gains: {{k_theta_per_s: 1.0, k_r_per_s: 1.0}}{policy}}}
 """
 
 
-def path_lengths(trajectory: Path, robots: int):
-    """Path length and peak speed (|v| the plant applied) of each robot over
-    the trajectory, and the last sample's time."""
+def path_lengths(trajectory: Path, robots: int, since: float = 0.0):
+    """Path length from `since` seconds on and peak speed (|v| the plant
+    applied, over the whole run) of each robot, and the last sample's time."""
     last = [None] * robots
     length = [0.0] * robots
     peak = [0.0] * robots
@@ -61,10 +67,11 @@ def path_lengths(trajectory: Path, robots: int):
     with trajectory.open() as f:
         for row in csv.DictReader(f):
             i = int(row["robot"])
+            t = float(row["t"])
             p = (float(row["x"]), float(row["y"]))
-            t_last = max(t_last, float(row["t"]))
+            t_last = max(t_last, t)
             peak[i] = max(peak[i], abs(float(row["v"])))
-            if last[i] is not None:
+            if last[i] is not None and t >= since:
                 length[i] += math.dist(p, last[i])
             last[i] = p
     return length, peak, t_last
@@ -74,7 +81,12 @@ def one_run(args, k: int) -> dict:
     out = args.out / f"run{k}"
     out.mkdir(parents=True, exist_ok=True)
     cfg = out / "convoy.yaml"
-    cfg.write_text(CONFIG.format(robots=args.robots, duration=args.duration, rate=args.rate))
+    policy = ""
+    if args.policy == "time_headway":
+        policy = f", spacing_policy: time_headway, headway_secs: {args.headway}"
+    cfg.write_text(CONFIG.format(robots=args.robots, duration=args.duration, rate=args.rate, omega=args.omega,
+                                 policy=policy))
+    (out / "window.json").write_text(json.dumps({"window_s": args.window}) + "\n")
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_base + k), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     started = time.monotonic()
     with (out / "launch.log").open("w") as log:
@@ -88,6 +100,15 @@ def one_run(args, k: int) -> dict:
     wall = time.monotonic() - started
     (out / "exit.json").write_text(json.dumps({"exit": rc, "wall_s": wall}) + "\n")
     return judge(k, out)
+
+
+def t_last_of(out: Path) -> float:
+    """The time of the trajectory's last sample."""
+    t_last = 0.0
+    with (out / "trajectory.csv").open() as f:
+        for row in csv.DictReader(f):
+            t_last = max(t_last, float(row["t"]))
+    return t_last
 
 
 def judge(k: int, out: Path) -> dict:
@@ -106,11 +127,15 @@ def judge(k: int, out: Path) -> dict:
             stale=running.count("leader odometry stale"),
             no_cmd=running.count("no cmd_vel for"),
         )
-        duration = float(re.search(r"^duration_secs: *([0-9.]+)", (out / "convoy.yaml").read_text(), re.M)[1])
+        config = (out / "convoy.yaml").read_text()
+        duration = float(re.search(r"^duration_secs: *([0-9.]+)", config, re.M)[1])
+        headway = "time_headway" in config
+        window = json.loads((out / "window.json").read_text())["window_s"] if headway else duration
         metrics = json.loads((out / "metrics.json").read_text())
         row["last_rms_m"] = metrics["followers"][-1]["spacing_error_rms_m"]
-        lengths, peaks, t_last = path_lengths(out / "trajectory.csv", metrics["robots"])
-        row["peak_first_mps"], row["peak_last_mps"] = peaks[1], peaks[-1]
+        row["headway"] = headway
+        lengths, peaks, t_last = path_lengths(out / "trajectory.csv", metrics["robots"], since=t_last_of(out) - window)
+        row["peak_first_mps"], row["peak_last_mps"], row["peak_leader_mps"] = peaks[1], peaks[-1], peaks[0]
         row["leader_m"] = lengths[0]
         row["min_fraction"] = min(lengths[1:]) / lengths[0] if lengths[0] > 0 else 0.0
         row["last_fraction"] = lengths[-1] / lengths[0] if lengths[0] > 0 else 0.0
@@ -122,8 +147,9 @@ def judge(k: int, out: Path) -> dict:
         and row["exit"] == 0
         and not row["sigterm"]
         and row["min_fraction"] >= 0.9
+        and row["peak_last_mps"] <= 1.1 * row["peak_leader_mps"]
         and row["covered_s"] >= duration - 2.0
-        and row["last_rms_m"] < 0.01
+        and (row["headway"] or row["last_rms_m"] < 0.01)
     )
     return row
 
@@ -139,6 +165,12 @@ def main() -> int:
     ap.add_argument("--sched", choices=["batch", "other"], default="batch",
                     help="the followers' and the leader's scheduling policy (convoy launch --sched)")
     ap.add_argument("--out", type=Path, default=Path("out/launch-repeat"))
+    ap.add_argument("--policy", choices=["constant_distance", "time_headway"], default="constant_distance",
+                    help="followers.spacing_policy")
+    ap.add_argument("--headway", type=float, default=0.5, help="followers.headway_secs under time_headway")
+    ap.add_argument("--omega", type=float, default=0.1, help="the leader's turn rate, rad/s (radius 1/omega m)")
+    ap.add_argument("--window", type=float, default=20.0,
+                    help="under time_headway, the last seconds over which every follower must drive")
     ap.add_argument("--reread", action="store_true", help="judge the runs already in --out again, running nothing")
     args = ap.parse_args()
     if not 2 <= args.robots <= 1000 or args.runs < 1 or args.duration <= 2.0:
@@ -147,7 +179,8 @@ def main() -> int:
         ap.error(f"--out {args.out}: no such directory to reread")
     if not 0 <= args.domain_base <= 232 - args.runs:
         ap.error(f"--domain-base must leave room for {args.runs} domains below 233")
-    print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each\n")
+    print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each, "
+          f"{args.policy}\n")
     print("| run | held | every follower drove (least, % of leader) | last follower travelled | "
           "sets cover (s) | last spacing RMS (mm) | peak speed, first / last follower (m/s) | stale warnings | "
           "no-cmd_vel stops | clean shutdown | wall (s) |")

@@ -112,7 +112,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         bail!("{}: neither a bag directory nor a .csv file", input.display());
     };
     let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let mc = metrics_config(cfg.leader.as_ref(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+    let mc = metrics_config(cfg.steady_leader(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
     let mut pipeline = Pipeline::new(mc, limits, cfg.rate_hz, SET_WINDOW);
     let mut collected = Collected::new(&cfg);
     let (source, rejected) = match &bag {

@@ -228,6 +228,8 @@ fn sweep_csv(axes: &[Axis], points: &[SweepPoint]) -> String {
                 num(f.steady_state_radius_m),
                 num(f.closed_form_radius_m),
                 num(Some(f.saturated_commands as f64)),
+                num(Some(f.peak_speed_mps)),
+                num(Some(f.min_gap_m)),
             ]);
         }
         let _ = writeln!(out, "{}", row.join(","));
@@ -235,7 +237,7 @@ fn sweep_csv(axes: &[Axis], points: &[SweepPoint]) -> String {
     out
 }
 
-const FOLLOWER_COLUMNS: [&str; 10] = [
+const FOLLOWER_COLUMNS: [&str; 12] = [
     "spacing_error_rms_m",
     "spacing_error_max_m",
     "spacing_error_l2_m",
@@ -246,6 +248,8 @@ const FOLLOWER_COLUMNS: [&str; 10] = [
     "steady_state_radius_m",
     "closed_form_radius_m",
     "saturated_commands",
+    "peak_speed_mps",
+    "min_gap_m",
 ];
 
 fn csv_field(s: &str) -> String {

@@ -79,7 +79,7 @@ impl Monitor {
                 Some(w)
             }
         };
-        let mc = metrics_config(cfg.leader.as_ref(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+        let mc = metrics_config(cfg.steady_leader(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
         let limits = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
         Ok(Self {
             ros,

@@ -47,7 +47,8 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
     let mut ended = false;
     let mut driving = false;
     let mut reannounce = Reannounce::new(1);
-    info!("trajectory {}; waiting for the plant's odometry of robot 0", trajectory.name());
+    let speed = cfg.leader_speed.clone();
+    info!("trajectory {} at {} speed; waiting for the plant's odometry of robot 0", trajectory.name(), speed.name());
 
     // Only the plant needs the leader, so on loopback it takes an id above
     // the announced ones and the followers never meet it (as they do not
@@ -89,8 +90,8 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
                 why = &mut shutdown => { info!("stopping ({})", why?); break false; }
                 _ = ticker.tick() => {
                     let t = step as f64 * dt;
-                    let c = trajectory.command_over(t, dt);
-                    if !ended && trajectory.end_secs().is_some_and(|end| t >= end) {
+                    let c = speed.command_over(&trajectory, t, dt);
+                    if !ended && speed.ended(&trajectory, t) {
                         ended = true;
                         info!("end of the path at t = {t:.2} s; stopping");
                     }

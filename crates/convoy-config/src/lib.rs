@@ -24,7 +24,7 @@
 pub mod raw;
 pub mod validate;
 
-use convoy_core::{ConvoySpec, FollowerParams, Limits, NetworkParams, Pose, SimOptions, Trajectory};
+use convoy_core::{ConvoySpec, FollowerParams, Limits, NetworkParams, Pose, SimOptions, SpeedProfile, Trajectory};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -89,6 +89,8 @@ pub struct LaunchConfig {
     pub initial: Pose,
     /// R₀'s script; `None` when it is driven from outside (`external`).
     pub leader: Option<Trajectory>,
+    /// How fast R₀ travels its script (`leader.speed_profile`).
+    pub leader_speed: SpeedProfile,
     /// R₀'s limits.
     pub leader_limits: Limits,
     /// R₁ … R_{N−1}.
@@ -134,6 +136,12 @@ impl LaunchConfig {
         Ok(())
     }
 
+    /// R₀'s script where it keeps one speed (a steady state to compare
+    /// with exists): `None` for an external leader or a speed profile.
+    pub fn steady_leader(&self) -> Option<&Trajectory> {
+        self.leader.as_ref().filter(|_| self.leader_speed == SpeedProfile::Constant)
+    }
+
     /// Robots in the convoy, leader included.
     pub fn robots(&self) -> usize {
         self.followers.len() + 1
@@ -167,6 +175,7 @@ impl LaunchConfig {
             spacing_m: self.spacing_m,
             initial: self.initial,
             leader,
+            leader_speed: self.leader_speed.clone(),
             leader_limits: self.leader_limits,
             followers: self.followers.clone(),
             seed: self.seed,

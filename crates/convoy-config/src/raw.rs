@@ -184,6 +184,51 @@ pub struct RawLeader {
     /// The leader robot's limits.
     #[serde(default)]
     pub limits: Option<RawLimits>,
+    /// How fast it travels its path (default: v_mps throughout).
+    #[serde(default)]
+    pub speed_profile: Option<RawSpeedProfile>,
+}
+
+/// Speed profiles by their launch-file names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawProfileKind {
+    /// v_mps throughout.
+    Constant,
+    /// v_mps + A sin(2πt/T).
+    Sine,
+    /// Ramps to each step's speed at its time.
+    Steps,
+}
+
+/// A leader's speed profile, with the keys of every kind.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSpeedProfile {
+    /// Which kind.
+    pub profile: RawProfileKind,
+    /// Sine: A, m/s.
+    #[serde(default)]
+    pub amplitude_mps: Option<f64>,
+    /// Sine: T, seconds.
+    #[serde(default)]
+    pub period_secs: Option<f64>,
+    /// Steps: the ramps' |dv/dt|, m/s².
+    #[serde(default)]
+    pub accel_mps2: Option<f64>,
+    /// Steps: the changes.
+    #[serde(default)]
+    pub steps: Option<Vec<RawSpeedStep>>,
+}
+
+/// One change of speed.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSpeedStep {
+    /// When, seconds.
+    pub t_secs: f64,
+    /// To what speed, m/s.
+    pub v_mps: f64,
 }
 
 /// One piece of a path: `{line_m: L}` or `{arc_radius_m: R, arc_angle_rad: φ}`.

@@ -3,12 +3,13 @@
 
 use crate::raw::{
     RawConfig, RawFilter, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork, RawNoise,
-    RawSpacingPolicy, RawTrajectory,
+    RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTrajectory,
 };
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
     Burst, ClockParams, CoreError, FilterParams, FollowerParams, Gains, Jitter, Law, LawParams, Limits, LinkParams,
-    LosNoise, NetworkParams, NoiseParams, Pose, Segment, SpacingPolicy, Trajectory, DEFAULT_STALE_TIMEOUT_SECS,
+    LosNoise, NetworkParams, NoiseParams, Pose, Segment, SpacingPolicy, SpeedProfile, SpeedStep, Trajectory,
+    DEFAULT_STALE_TIMEOUT_SECS,
 };
 use std::path::Path;
 
@@ -84,6 +85,10 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         c.range("initial.theta_rad", raw.initial.theta_rad, -1.0e3, 1.0e3, false, "[-1000, 1000] rad")?,
     );
     let leader = leader(&c, &raw.leader)?;
+    let leader_speed = match &raw.leader.speed_profile {
+        None => SpeedProfile::Constant,
+        Some(p) => speed_profile(&c, p, leader.as_ref())?,
+    };
     let leader_limits = limits(&c, "leader.limits.", &raw.leader.limits.unwrap_or_default())?;
 
     let f = &raw.followers;
@@ -194,6 +199,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
         },
         initial,
         leader,
+        leader_speed,
         leader_limits,
         followers,
         predict: f.predict.unwrap_or(true),
@@ -406,6 +412,66 @@ fn leader(c: &Checker, l: &RawLeader) -> Result<Option<Trajectory>> {
     };
     tr.validate().map_err(|e| c.core("leader.", e))?;
     Ok(Some(tr))
+}
+
+fn speed_profile(c: &Checker, p: &RawSpeedProfile, path: Option<&Trajectory>) -> Result<SpeedProfile> {
+    let (name, allowed): (&str, &[&str]) = match p.profile {
+        RawProfileKind::Constant => ("constant", &[]),
+        RawProfileKind::Sine => ("sine", &["amplitude_mps", "period_secs"]),
+        RawProfileKind::Steps => ("steps", &["accel_mps2", "steps"]),
+    };
+    let given = [
+        ("amplitude_mps", p.amplitude_mps.is_some()),
+        ("period_secs", p.period_secs.is_some()),
+        ("accel_mps2", p.accel_mps2.is_some()),
+        ("steps", p.steps.is_some()),
+    ];
+    for (key, present) in given {
+        if present && !allowed.contains(&key) {
+            return Err(c.err(
+                format!("leader.speed_profile.{key}"),
+                format!("does not apply to profile `{name}` (its keys: {})", allowed.join(", ")),
+            ));
+        }
+    }
+    let need = |key: &str, v: Option<f64>| {
+        c.required(&format!("leader.speed_profile.{key}"), v, &format!("for profile `{name}`"))
+    };
+    let profile = match p.profile {
+        RawProfileKind::Constant => return Ok(SpeedProfile::Constant),
+        RawProfileKind::Sine => SpeedProfile::Sine {
+            amplitude_mps: need("amplitude_mps", p.amplitude_mps)?,
+            period_secs: need("period_secs", p.period_secs)?,
+        },
+        RawProfileKind::Steps => {
+            let accel = need("accel_mps2", p.accel_mps2)?;
+            let raw = p
+                .steps
+                .as_ref()
+                .ok_or_else(|| c.err("leader.speed_profile.steps", "missing: required for profile `steps`"))?;
+            let steps: Vec<SpeedStep> = raw.iter().map(|s| SpeedStep { t_secs: s.t_secs, v_mps: s.v_mps }).collect();
+            // Name the step a bad value sits in.
+            let v0 = path.map_or(1.0, Trajectory::speed_mps);
+            for n in 0..steps.len() {
+                if let Err(e) = SpeedProfile::steps(v0, accel, steps[..=n].to_vec()) {
+                    let prefix = match e {
+                        CoreError::OutOfRange { name: "accel_mps2", .. } => "leader.speed_profile.".to_string(),
+                        _ => format!("leader.speed_profile.steps[{n}]."),
+                    };
+                    return Err(c.core(&prefix, e));
+                }
+            }
+            SpeedProfile::steps(v0, accel, steps).map_err(|e| c.core("leader.speed_profile.", e))?
+        }
+    };
+    let Some(path) = path else {
+        return Err(c.err("leader.speed_profile", "applies to a scripted trajectory, not `external`"));
+    };
+    profile.validate(path.speed_mps()).map_err(|e| match e {
+        CoreError::OutOfRange { name: "v_mps", .. } => c.core("leader.", e),
+        e => c.core("leader.speed_profile.", e),
+    })?;
+    Ok(profile)
 }
 
 fn noise_of(c: &Checker, prefix: &str, n: &RawNoise) -> Result<NoiseParams> {

@@ -119,6 +119,40 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
             with("alpha_rad: -0.1}", "alpha_rad: -0.1, spacing_policy: time_headway, headway_secs: 61}"),
             &["followers.overrides[0].headway_secs", "[0, 60] s"],
         ),
+        (
+            with("omega_radps: 0.5}", "omega_radps: 0.5, speed_profile: {profile: sine, amplitude_mps: 1.5, period_secs: 10}}"),
+            &["leader.speed_profile.amplitude_mps", "[0, v_mps]"],
+        ),
+        (
+            with("omega_radps: 0.5}", "omega_radps: 0.5, speed_profile: {profile: sine, amplitude_mps: 0.5}}"),
+            &["leader.speed_profile.period_secs", "missing"],
+        ),
+        (
+            with(
+                "omega_radps: 0.5}",
+                "omega_radps: 0.5, speed_profile: {profile: steps, accel_mps2: 1, steps: [{t_secs: 5, v_mps: 0}, {t_secs: 9, v_mps: -1}]}}",
+            ),
+            &["leader.speed_profile.steps[1].v_mps", "a leader does not reverse"],
+        ),
+        (
+            with(
+                "omega_radps: 0.5}",
+                "omega_radps: 0.5, speed_profile: {profile: steps, accel_mps2: 1, steps: [{t_secs: 5, v_mps: 0}, {t_secs: 4, v_mps: 1}]}}",
+            ),
+            &["leader.speed_profile.steps[1].t_secs", "increasing order"],
+        ),
+        (
+            with("omega_radps: 0.5}", "omega_radps: 0.5, speed_profile: {profile: steps, accel_mps2: 0, steps: []}}"),
+            &["leader.speed_profile.accel_mps2", "(0, 100]"],
+        ),
+        (
+            with("omega_radps: 0.5}", "omega_radps: 0.5, speed_profile: {profile: sine, accel_mps2: 1}}"),
+            &["leader.speed_profile.accel_mps2", "does not apply to profile `sine`"],
+        ),
+        (
+            with("v_mps: 1.0, omega_radps: 0.5}", "v_mps: 0.0, omega_radps: 0.5, speed_profile: {profile: sine, amplitude_mps: 0, period_secs: 4}}"),
+            &["leader.v_mps", "under a speed profile"],
+        ),
         ("{name: [".to_string(), &["bad.yaml"]),
     ];
     for (text, needles) in cases {
@@ -142,6 +176,18 @@ fn a_time_headway_is_shared_or_per_follower() {
     // over spacing_policy keeps one headway_secs for every point).
     let cfg = parse(&with("k: 1.05", "k: 1.05\n  headway_secs: 0.5")).expect("valid");
     assert!(cfg.followers.iter().all(|f| f.law.policy == SpacingPolicy::ConstantDistance));
+}
+
+#[test]
+fn a_speed_profile_keeps_the_path_and_drops_the_steady_state() {
+    let text = with(
+        "omega_radps: 0.5}",
+        "omega_radps: 0.5, speed_profile: {profile: steps, accel_mps2: 2, steps: [{t_secs: 10, v_mps: 0}, {t_secs: 20, v_mps: 1}]}}",
+    );
+    let cfg = parse(&text).expect("valid");
+    assert_eq!(cfg.leader_speed.name(), "steps");
+    assert!(cfg.steady_leader().is_none(), "no steady circle to compare with under a varying speed");
+    assert!(parse(GOOD).expect("valid").steady_leader().is_some());
 }
 
 #[test]

@@ -18,6 +18,7 @@ fn convoy(robots: usize, network: Option<NetworkParams>) -> Simulation {
         // A gentle weave keeps every follower's law busy.
         leader: Trajectory::Sinusoid { v_mps: 1.0, amplitude_rad: 0.5, period_secs: 20.0 },
         leader_limits: Limits::UNLIMITED,
+        leader_speed: convoy_core::SpeedProfile::Constant,
         followers: vec![
             FollowerParams {
                 limits: Limits { v_max_mps: 2.0, omega_max_radps: 4.0, ..Limits::UNLIMITED },

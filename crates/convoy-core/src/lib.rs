@@ -18,6 +18,7 @@
 //!     initial: Pose::new(0.0, 0.0, 0.0),
 //!     leader: Trajectory::Circle { v_mps: 1.0, omega_radps: 1.0 },
 //!     leader_limits: Limits::UNLIMITED,
+//!     leader_speed: convoy_core::SpeedProfile::Constant,
 //!     followers: vec![FollowerParams::new(law)],
 //!     seed: 0,
 //! };
@@ -48,6 +49,7 @@ pub mod noise;
 pub mod pipeline;
 pub mod plant;
 pub mod sim;
+pub mod speed;
 pub mod trajectory;
 pub mod unicycle;
 
@@ -73,5 +75,6 @@ pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
 pub use pipeline::{Moved, Pipeline, PipelineResult};
 pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
 pub use sim::{initial_line, metrics_config, ConvoySpec, SimOptions, Simulation};
+pub use speed::{SpeedProfile, SpeedStep};
 pub use trajectory::{Segment, Trajectory};
 pub use unicycle::{exact_step, Command, Limits, Pose};

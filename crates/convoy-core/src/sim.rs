@@ -25,6 +25,7 @@ use crate::metrics::{MetricsConfig, RobotSample};
 use crate::network::{Inbound, LinkKind, NetworkParams};
 use crate::noise::robot_seed;
 use crate::plant::Plant;
+use crate::speed::SpeedProfile;
 use crate::trajectory::Trajectory;
 use crate::unicycle::{Command, Limits, Pose};
 use serde::Serialize;
@@ -38,6 +39,8 @@ pub struct ConvoySpec {
     pub initial: Pose,
     /// How the leader moves.
     pub leader: Trajectory,
+    /// How fast it travels that path.
+    pub leader_speed: SpeedProfile,
     /// The leader's limits.
     pub leader_limits: Limits,
     /// One entry per follower, R₁ first.
@@ -59,12 +62,14 @@ impl ConvoySpec {
 
     /// What the metrics need of this convoy.
     pub fn metrics_config(&self, transient_secs: f64) -> MetricsConfig {
-        metrics_config(Some(&self.leader), &self.followers, &self.initial, self.spacing_m, transient_secs)
+        let steady = (self.leader_speed == SpeedProfile::Constant).then_some(&self.leader);
+        metrics_config(steady, &self.followers, &self.initial, self.spacing_m, transient_secs)
     }
 }
 
-/// What the metrics need of a convoy whose leader follows `leader` (`None`
-/// when it is driven from outside), with R₀ starting at `initial`.
+/// What the metrics need of a convoy whose leader follows `leader` at its
+/// constant speed (`None` when it is driven from outside, or its speed
+/// varies: then no steady circle exists), with R₀ starting at `initial`.
 pub fn metrics_config(
     leader: Option<&Trajectory>,
     followers: &[FollowerParams],
@@ -163,6 +168,7 @@ impl Simulation {
         crate::error::check_range("rate_hz", rate_hz, 0.0, 1.0e5, true, "(0, 100000] Hz")?;
         crate::error::check_range("stale_timeout_secs", options.stale_timeout_secs, 0.0, 1.0e6, true, "(0, 1e6] s")?;
         spec.leader.validate()?;
+        spec.leader_speed.validate(spec.leader.speed_mps())?;
         for f in &spec.followers {
             f.validate()?;
         }
@@ -280,7 +286,7 @@ impl Simulation {
                 inbound.send(LinkKind::Own, state(&robots[k + 1]), now);
             }
         }
-        let leader_cmd = self.spec.leader.command_over(t, dt);
+        let leader_cmd = self.spec.leader_speed.command_over(&self.spec.leader, t, dt);
         self.commands[0] = Some(leader_cmd);
         // A finite script's command is never refused.
         let _ = self.plant.command(0, leader_cmd, now);

@@ -23,6 +23,7 @@ fn spec(law: Law, leader: Trajectory) -> ConvoySpec {
         initial: Pose::new(0.0, 0.0, 0.0),
         leader,
         leader_limits: Limits::UNLIMITED,
+        leader_speed: convoy_core::SpeedProfile::Constant,
         followers: vec![params; 4],
         seed: 3,
     }

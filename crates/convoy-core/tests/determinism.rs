@@ -27,6 +27,7 @@ fn noisy_mixed_convoy(seed: u64) -> ConvoySpec {
         initial: Pose::new(1.0, -2.0, 0.3),
         leader: Trajectory::Sinusoid { v_mps: 1.0, amplitude_rad: 0.7, period_secs: 12.0 },
         leader_limits: Limits::UNLIMITED,
+        leader_speed: convoy_core::SpeedProfile::Constant,
         followers,
         seed,
     }

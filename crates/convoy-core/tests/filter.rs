@@ -27,6 +27,7 @@ fn example7(noise: NoiseParams, filtered: bool, seed: u64) -> Run {
         initial: Pose::new(0.0, 0.0, 0.0),
         leader: Trajectory::Sinusoid { v_mps: 1.0, amplitude_rad: 0.5, period_secs: 20.0 },
         leader_limits: Limits::UNLIMITED,
+        leader_speed: convoy_core::SpeedProfile::Constant,
         followers: vec![follower],
         seed,
     };

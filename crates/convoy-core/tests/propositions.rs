@@ -164,6 +164,7 @@ fn props_2_3_5_6_8_9_heading_and_speed_track_the_leader() {
                 initial: Pose::new(0.0, 0.0, delta0),
                 leader: Trajectory::Segments { v_mps: v_l, segments: vec![arc, line] },
                 leader_limits: Limits::UNLIMITED,
+                leader_speed: convoy_core::SpeedProfile::Constant,
                 followers: vec![FollowerParams::new(LawParams::new(law, d, gains).expect("valid"))],
                 seed: 0,
             };

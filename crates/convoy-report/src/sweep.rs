@@ -30,7 +30,7 @@ pub struct SweepPoint {
 }
 
 /// The convoy-wide columns of sweep.csv, in the order [`summary`] gives.
-pub const SUMMARY_COLUMNS: [&str; 9] = [
+pub const SUMMARY_COLUMNS: [&str; 12] = [
     "spacing_error_rms_m_max",
     "spacing_error_rms_m_last",
     "spacing_error_max_m",
@@ -40,13 +40,18 @@ pub const SUMMARY_COLUMNS: [&str; 9] = [
     "head_to_tail_l2",
     "strictly_stable",
     "saturated_commands",
+    "tail_peak_speed_mps",
+    "peak_speed_mps_max",
+    "min_gap_m",
 ];
 
 /// The convoy-wide metrics of a run: the largest spacing RMS over the
 /// followers, the last follower's, the largest spacing error, the largest path
 /// RMS, the worst string-stability ratios, head to tail, strict stability
-/// (1 or 0) and the saturated commands of all followers.
-pub fn summary(m: &MetricsFile) -> [Option<f64>; 9] {
+/// (1 or 0), the saturated commands of all followers, the last follower's
+/// peak speed, the largest peak speed of any follower, and the closest any
+/// follower came to its predecessor.
+pub fn summary(m: &MetricsFile) -> [Option<f64>; 12] {
     let f = &m.followers;
     let max = |g: fn(&convoy_core::FollowerMetrics) -> f64| f.iter().map(g).reduce(f64::max);
     let ss = &m.string_stability;
@@ -60,6 +65,9 @@ pub fn summary(m: &MetricsFile) -> [Option<f64>; 9] {
         ss.head_to_tail_l2,
         Some(if ss.strictly_stable { 1.0 } else { 0.0 }),
         Some(f.iter().map(|x| x.saturated_commands as f64).sum()),
+        f.last().map(|x| x.peak_speed_mps),
+        max(|x| x.peak_speed_mps),
+        f.iter().map(|x| x.min_gap_m).reduce(f64::min),
     ]
 }
 

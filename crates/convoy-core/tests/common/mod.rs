@@ -23,6 +23,7 @@ pub fn convoy(robots: usize, spacing_m: f64, leader: Trajectory, law: Law, gains
         initial: Pose::new(0.0, 0.0, 0.0),
         leader,
         leader_limits: Limits::UNLIMITED,
+        leader_speed: convoy_core::SpeedProfile::Constant,
         followers: vec![FollowerParams::new(params); robots - 1],
         seed: 0,
     }
