@@ -20,7 +20,7 @@ use crate::bag_topics::{Recordable, CONFIG_RECORD, WRITERS_RECORD};
 use anyhow::{bail, Context as _, Result};
 use convoy_bag::Bag;
 use convoy_config::LaunchConfig;
-use convoy_core::{metrics_config, noise::robot_seed, Command, NoiseSource, Pipeline, Pose, Relative, RobotSample};
+use convoy_core::{noise::robot_seed, Command, NoiseSource, Pipeline, Pose, Relative, RobotSample};
 use convoy_report::Run;
 use convoy_ros::cdr;
 use convoy_ros::msg::{Odometry, Twist};
@@ -112,7 +112,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         bail!("{}: neither a bag directory nor a .csv file", input.display());
     };
     let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let mc = metrics_config(cfg.steady_leader(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+    let mc = cfg.metrics_config();
     let mut pipeline = Pipeline::new(mc, limits, cfg.rate_hz, SET_WINDOW);
     let mut collected = Collected::new(&cfg);
     let (source, rejected) = match &bag {

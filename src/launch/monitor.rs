@@ -8,7 +8,7 @@
 use crate::nodes::{start_node, subscription, subscription_with, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
-use convoy_core::{metrics_config, spacing_error_m, Pipeline, PipelineResult, RobotSample};
+use convoy_core::{spacing_error_m, Pipeline, PipelineResult, RobotSample};
 use convoy_ros::msg::{DiagnosticArray, Odometry, Twist};
 use convoy_ros::names;
 use ros2_client::{MessageInfo, NodeOptions, Subscription};
@@ -79,7 +79,7 @@ impl Monitor {
                 Some(w)
             }
         };
-        let mc = metrics_config(cfg.steady_leader(), &cfg.followers, &cfg.initial, cfg.spacing_m, cfg.transient_secs);
+        let mc = cfg.metrics_config();
         let limits = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
         Ok(Self {
             ros,

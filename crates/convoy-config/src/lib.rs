@@ -24,7 +24,9 @@
 pub mod raw;
 pub mod validate;
 
-use convoy_core::{ConvoySpec, FollowerParams, Limits, NetworkParams, Pose, SimOptions, SpeedProfile, Trajectory};
+use convoy_core::{
+    ConvoySpec, FollowerParams, Limits, MetricsConfig, NetworkParams, Pose, SimOptions, SpeedProfile, Trajectory,
+};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -140,6 +142,21 @@ impl LaunchConfig {
     /// with exists): `None` for an external leader or a speed profile.
     pub fn steady_leader(&self) -> Option<&Trajectory> {
         self.leader.as_ref().filter(|_| self.leader_speed == SpeedProfile::Constant)
+    }
+
+    /// What the metrics need of this convoy, live or recorded: its steady
+    /// state where the leader keeps one speed, the frequency a sine of speed
+    /// drives it at.
+    pub fn metrics_config(&self) -> MetricsConfig {
+        let mut mc = convoy_core::metrics_config(
+            self.steady_leader(),
+            &self.followers,
+            &self.initial,
+            self.spacing_m,
+            self.transient_secs,
+        );
+        mc.excitation_hz = self.leader_speed.excitation_hz();
+        mc
     }
 
     /// Robots in the convoy, leader included.

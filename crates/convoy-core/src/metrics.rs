@@ -34,6 +34,9 @@ pub struct MetricsConfig {
     /// Each follower's time headway h, seconds (0 at constant distance): its
     /// spacing error is r − (d + h·v), v its own speed.
     pub headways_secs: Vec<f64>,
+    /// The frequency at which the leader's speed is driven (a sine speed
+    /// profile), Hz: each follower's gain at it is measured. `None`: none.
+    pub excitation_hz: Option<f64>,
     /// Each follower's deviation from the line of sight if it is a pursuit
     /// (0 or α), `None` for proportional navigation: the closed-form radius
     /// exists only for pursuits.
@@ -64,6 +67,14 @@ pub struct FollowerMetrics {
     pub peak_speed_mps: f64,
     /// Its closest approach to its predecessor over the whole run, metres.
     pub min_gap_m: f64,
+    /// Under a sine speed profile, |Γ(jω)| of speed: the amplitude of this
+    /// follower's speed at the profile's frequency over its predecessor's,
+    /// after the transient. `null` without a sine.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_gain: Option<f64>,
+    /// Likewise for the spacing error, over its predecessor's (from R₂ on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spacing_gain: Option<f64>,
     /// RMS of wrap(θ_i − θ_{i−1}) after the transient, radians.
     pub heading_error_rms_rad: f64,
     /// Largest |wrap(θ_i − θ_{i−1})| after the transient, radians.
@@ -219,6 +230,27 @@ pub fn pursuit_circle_radius_m(leader_radius_m: f64, turn_sign: f64, alpha_rad: 
     let b = turn_sign * d * alpha_rad.sin();
     let disc = b * b + leader_radius_m * leader_radius_m - d * d;
     (disc >= 0.0).then(|| -b + disc.sqrt())
+}
+
+/// A least-squares fit of x(t) ≈ a + b cos ωt + c sin ωt, for the amplitude
+/// √(b² + c²) at ω whatever the window's length (no leakage from the mean).
+#[derive(Debug, Clone, Default)]
+struct SineFit {
+    ata: Matrix3<f64>,
+    atb: Vector3<f64>,
+}
+
+impl SineFit {
+    fn push(&mut self, (cos, sin): (f64, f64), x: f64) {
+        let row = Vector3::new(1.0, cos, sin);
+        self.ata += row * row.transpose();
+        self.atb += row * x;
+    }
+    fn amplitude(&self) -> Option<f64> {
+        let sol = self.ata.lu().solve(&self.atb)?;
+        let a = sol[1].hypot(sol[2]);
+        a.is_finite().then_some(a)
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -399,6 +431,8 @@ struct FollowerAccum {
     saturated: u64,
     peak_speed_mps: f64,
     min_gap_m: f64,
+    speed_fit: SineFit,
+    spacing_fit: SineFit,
 }
 
 impl Default for FollowerAccum {
@@ -411,6 +445,8 @@ impl Default for FollowerAccum {
             saturated: 0,
             peak_speed_mps: 0.0,
             min_gap_m: f64::INFINITY,
+            speed_fit: SineFit::default(),
+            spacing_fit: SineFit::default(),
         }
     }
 }
@@ -421,6 +457,8 @@ pub struct MetricsAccumulator {
     config: MetricsConfig,
     paths: Vec<PathHistory>,
     followers: Vec<FollowerAccum>,
+    /// The leader's speed at the excitation frequency.
+    leader_fit: SineFit,
 }
 
 impl MetricsAccumulator {
@@ -440,13 +478,23 @@ impl MetricsAccumulator {
                 PathHistory::new((p.x_m - behind * c, p.y_m - behind * s), min_step_m)
             })
             .collect();
-        Self { paths, followers: vec![FollowerAccum::default(); n.saturating_sub(1)], config }
+        Self {
+            paths,
+            followers: vec![FollowerAccum::default(); n.saturating_sub(1)],
+            leader_fit: SineFit::default(),
+            config,
+        }
     }
 
     /// Takes every robot's sample at `t_secs`, leader first.
     pub fn push(&mut self, t_secs: f64, samples: &[RobotSample]) {
         let counted = t_secs >= self.config.transient_secs;
         let window_m = Self::WINDOW_SPACINGS * self.config.spacing_m;
+        let phase =
+            self.config.excitation_hz.filter(|_| counted).map(|f| (std::f64::consts::TAU * f * t_secs).sin_cos());
+        if let (Some((sin, cos)), Some(leader)) = (phase, samples.first()) {
+            self.leader_fit.push((cos, sin), leader.command.v_mps);
+        }
         for (i, acc) in self.followers.iter_mut().enumerate() {
             let (leader, me) = (&samples[i], &samples[i + 1]);
             if me.saturated {
@@ -460,7 +508,12 @@ impl MetricsAccumulator {
                 continue;
             }
             let h = self.config.headways_secs.get(i).copied().unwrap_or(0.0);
-            acc.spacing.push(spacing_error_m(range_m, self.config.spacing_m, h, me.command.v_mps));
+            let error = spacing_error_m(range_m, self.config.spacing_m, h, me.command.v_mps);
+            acc.spacing.push(error);
+            if let Some((sin, cos)) = phase {
+                acc.speed_fit.push((cos, sin), me.command.v_mps);
+                acc.spacing_fit.push((cos, sin), error);
+            }
             acc.heading.push(wrap_to_pi(f.theta_rad - l.theta_rad));
             acc.path.push(self.paths[i].distance(f.x_m, f.y_m, window_m, (l.x_m, l.y_m)));
             if self.config.leader_circle.is_some() {
@@ -476,6 +529,15 @@ impl MetricsAccumulator {
     pub fn finish(&self) -> Vec<FollowerMetrics> {
         let cfg = &self.config;
         let mut closed = cfg.leader_circle.map(|(r, _)| r);
+        let excited = cfg.excitation_hz.is_some();
+        let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) if excited && b > 0.0 => Some(a / b),
+            _ => None,
+        };
+        let speed_amplitudes: Vec<Option<f64>> = std::iter::once(self.leader_fit.amplitude())
+            .chain(self.followers.iter().map(|f| f.speed_fit.amplitude()))
+            .collect();
+        let spacing_amplitudes: Vec<Option<f64>> = self.followers.iter().map(|f| f.spacing_fit.amplitude()).collect();
         self.followers
             .iter()
             .enumerate()
@@ -495,6 +557,8 @@ impl MetricsAccumulator {
                     spacing_error_l2_m: acc.spacing.l2(),
                     peak_speed_mps: acc.peak_speed_mps,
                     min_gap_m: if acc.min_gap_m.is_finite() { acc.min_gap_m } else { 0.0 },
+                    speed_gain: ratio(speed_amplitudes[i + 1], speed_amplitudes[i]),
+                    spacing_gain: if i == 0 { None } else { ratio(spacing_amplitudes[i], spacing_amplitudes[i - 1]) },
                     heading_error_rms_rad: acc.heading.rms(),
                     heading_error_max_rad: acc.heading.max,
                     path_error_rms_m: acc.path.rms(),

@@ -63,7 +63,9 @@ impl ConvoySpec {
     /// What the metrics need of this convoy.
     pub fn metrics_config(&self, transient_secs: f64) -> MetricsConfig {
         let steady = (self.leader_speed == SpeedProfile::Constant).then_some(&self.leader);
-        metrics_config(steady, &self.followers, &self.initial, self.spacing_m, transient_secs)
+        let mut config = metrics_config(steady, &self.followers, &self.initial, self.spacing_m, transient_secs);
+        config.excitation_hz = self.leader_speed.excitation_hz();
+        config
     }
 }
 
@@ -85,6 +87,7 @@ pub fn metrics_config(
             _ => None,
         },
         headways_secs: followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
+        excitation_hz: None,
         pursuit_deviations_rad: followers
             .iter()
             .map(|f| match f.law.law {

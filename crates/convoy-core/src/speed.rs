@@ -99,6 +99,14 @@ impl SpeedProfile {
         }
     }
 
+    /// The frequency a sine drives the speed at, Hz.
+    pub fn excitation_hz(&self) -> Option<f64> {
+        match self {
+            SpeedProfile::Sine { amplitude_mps, period_secs } if *amplitude_mps > 0.0 => Some(1.0 / period_secs),
+            _ => None,
+        }
+    }
+
     /// Checks the profile against the trajectory's speed `v0_mps`.
     pub fn validate(&self, v0_mps: f64) -> Result<()> {
         match self {

@@ -7,7 +7,8 @@ mod common;
 use common::{convoy, run_metrics};
 use convoy_core::{
     pursuit_headway_circle_radius_m, ClockParams, ConvoySpec, FollowerMetrics, Gains, Law, LinkParams,
-    MetricsAccumulator, NetworkParams, SimOptions, Simulation, SpacingPolicy, StringStability, Trajectory,
+    MetricsAccumulator, NetworkParams, SimOptions, Simulation, SpacingPolicy, SpeedProfile, StringStability,
+    Trajectory,
 };
 
 fn with_headway(mut spec: ConvoySpec, headway_secs: f64) -> ConvoySpec {
@@ -21,11 +22,16 @@ fn with_headway(mut spec: ConvoySpec, headway_secs: f64) -> ConvoySpec {
 /// `latency_secs` late, and counts the whole run (the start is the
 /// disturbance).
 fn run_delayed(spec: ConvoySpec, secs: f64, latency_secs: f64) -> Vec<FollowerMetrics> {
+    run_delayed_from(spec, secs, latency_secs, 0.0)
+}
+
+/// [`run_delayed`], counting from `transient_secs` on.
+fn run_delayed_from(spec: ConvoySpec, secs: f64, latency_secs: f64, transient_secs: f64) -> Vec<FollowerMetrics> {
     let link = LinkParams { latency_secs, ..LinkParams::PERFECT };
     let network = NetworkParams { followers: vec![(link, ClockParams::default()); spec.followers.len()] };
     let options = SimOptions { network: Some(network), ..SimOptions::default() };
     let mut sim = Simulation::with_options(spec, 100.0, options).expect("valid spec");
-    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(0.0));
+    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(transient_secs));
     for _ in 0..=(secs * 100.0).round() as u64 {
         let t = sim.time_secs();
         sim.advance().expect("law runs");
@@ -121,5 +127,24 @@ fn a_time_headway_is_string_stable_where_constant_distance_amplifies() {
                 assert!(tail > 1.2, "{law:?}: the tail peaks at {tail} m/s");
             }
         }
+    }
+}
+
+#[test]
+fn under_a_sine_of_speed_a_headway_attenuates_at_every_frequency_and_constant_distance_does_not() {
+    // Eight robots on a line, the leader's speed 1 ± 0.2 m/s, 30 ms of delay:
+    // |Γ| is each follower's speed amplitude at the sine's frequency over its
+    // predecessor's, after 20 s of settling.
+    for period_secs in [20.0, 5.0, 1.0] {
+        let mut spec =
+            convoy(8, 0.5, Trajectory::Circle { v_mps: 1.0, omega_radps: 0.0 }, Law::VelocityPursuit, Gains::DEFAULT);
+        spec.leader_speed = SpeedProfile::Sine { amplitude_mps: 0.2, period_secs };
+        let secs = 20.0 + 3.0 * period_secs;
+        let gains = |m: &[FollowerMetrics]| -> Vec<f64> { m.iter().map(|f| f.speed_gain.expect("a sine")).collect() };
+        let headway = gains(&run_delayed_from(with_headway(spec.clone(), 0.5), secs, 0.03, 20.0));
+        assert!(headway.iter().all(|g| *g <= 1.0), "T = {period_secs} s, time headway: {headway:?}");
+        let constant = gains(&run_delayed_from(spec, secs, 0.03, 20.0));
+        let sup = constant.iter().copied().fold(0.0, f64::max);
+        assert!(sup > 1.0, "T = {period_secs} s, constant distance: {constant:?}");
     }
 }

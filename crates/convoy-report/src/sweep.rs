@@ -30,7 +30,7 @@ pub struct SweepPoint {
 }
 
 /// The convoy-wide columns of sweep.csv, in the order [`summary`] gives.
-pub const SUMMARY_COLUMNS: [&str; 12] = [
+pub const SUMMARY_COLUMNS: [&str; 14] = [
     "spacing_error_rms_m_max",
     "spacing_error_rms_m_last",
     "spacing_error_max_m",
@@ -43,6 +43,8 @@ pub const SUMMARY_COLUMNS: [&str; 12] = [
     "tail_peak_speed_mps",
     "peak_speed_mps_max",
     "min_gap_m",
+    "speed_gain_max",
+    "spacing_gain_max",
 ];
 
 /// The convoy-wide metrics of a run: the largest spacing RMS over the
@@ -50,8 +52,9 @@ pub const SUMMARY_COLUMNS: [&str; 12] = [
 /// RMS, the worst string-stability ratios, head to tail, strict stability
 /// (1 or 0), the saturated commands of all followers, the last follower's
 /// peak speed, the largest peak speed of any follower, and the closest any
-/// follower came to its predecessor.
-pub fn summary(m: &MetricsFile) -> [Option<f64>; 12] {
+/// follower came to its predecessor, and under a sine of speed the largest
+/// gain |Γ| of speed and of spacing error from one follower to the next.
+pub fn summary(m: &MetricsFile) -> [Option<f64>; 14] {
     let f = &m.followers;
     let max = |g: fn(&convoy_core::FollowerMetrics) -> f64| f.iter().map(g).reduce(f64::max);
     let ss = &m.string_stability;
@@ -68,11 +71,22 @@ pub fn summary(m: &MetricsFile) -> [Option<f64>; 12] {
         f.last().map(|x| x.peak_speed_mps),
         max(|x| x.peak_speed_mps),
         f.iter().map(|x| x.min_gap_m).reduce(f64::min),
+        f.iter().filter_map(|x| x.speed_gain).reduce(f64::max),
+        f.iter().filter_map(|x| x.spacing_gain).reduce(f64::max),
     ]
 }
 
 /// The metrics the figures plot: (column in [`summary`], axis label).
 const PLOTTED: [(usize, &str); 2] = [(0, "largest spacing-error RMS (m)"), (4, "worst L2 string-stability ratio")];
+
+/// Under a sine of speed the right-hand chart is the frequency response:
+/// the largest gain of speed from one follower to the next.
+const GAIN: (usize, &str) = (12, "largest speed gain |Γ(jω)|, follower over predecessor");
+
+/// Whether the points were driven by a sine of speed (they carry gains).
+fn excited(points: &[SweepPoint]) -> bool {
+    points.iter().any(|p| summary(&p.metrics)[GAIN.0].is_some())
+}
 
 /// Writes one figure per swept key with several values, and index.html;
 /// returns the files written.
@@ -115,7 +129,36 @@ fn figure<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, axes: &[Axis], poin
     let (w, _) = root.dim_in_pixel();
     let (left, right) = root.split_horizontally(w / 2);
     chart(&left, axes, points, a, PLOTTED[0])?;
-    chart(&right, axes, points, a, PLOTTED[1])
+    chart(&right, axes, points, a, if excited(points) { GAIN } else { PLOTTED[1] })
+}
+
+/// For each setting of the axes other than `a`, the largest speed gain over
+/// `a`'s values: sup_ω |Γ| where `a` sweeps the sine's period.
+fn sup_gains(axes: &[Axis], points: &[SweepPoint], a: usize) -> Vec<(String, Option<f64>)> {
+    let mut out: Vec<(Vec<usize>, String, Option<f64>)> = Vec::new();
+    for p in points {
+        let others: Vec<usize> = p.indices.iter().enumerate().filter(|(k, _)| *k != a).map(|(_, v)| *v).collect();
+        let gain = summary(&p.metrics)[GAIN.0];
+        match out.iter_mut().find(|(o, _, _)| *o == others) {
+            Some((_, _, g)) => {
+                *g = match (*g, gain) {
+                    (Some(x), Some(y)) => Some(x.max(y)),
+                    (x, y) => x.or(y),
+                }
+            }
+            None => {
+                let name: Vec<String> = axes
+                    .iter()
+                    .zip(&p.indices)
+                    .enumerate()
+                    .filter(|(k, (axis, _))| *k != a && axis.values.len() > 1)
+                    .map(|(_, (axis, v))| format!("{} = {}", axis.key, axis.values[*v]))
+                    .collect();
+                out.push((others, if name.is_empty() { "every point".into() } else { name.join(", ") }, gain));
+            }
+        }
+    }
+    out.into_iter().map(|(_, n, g)| (n, g)).collect()
 }
 
 /// x positions of an axis's values: the numbers themselves, or 0, 1, 2, …
@@ -220,6 +263,23 @@ fn html(title: &str, axes: &[Axis], points: &[SweepPoint], stems: &[(String, Str
             "<figure id=\"{stem}\">\n<h2>{k}</h2>\n<a href=\"{stem}.svg\"><img src=\"{stem}.png\" alt=\"{k}\"></a>\n</figure>",
             k = escape(key)
         );
+    }
+    if let Some(a) = axes.iter().position(|x| x.key.ends_with("speed_profile.period_secs") && x.values.len() > 1) {
+        if excited(points) {
+            h.push_str(
+                "<h2>Frequency response</h2>\n<p>sup over the swept periods of the largest speed gain \
+                 |Γ(jω)| from one follower to the next; at most 1 is string stable at every frequency swept.</p>\n\
+                 <table id=\"sup-gain\">\n<tr><th>setting</th><th>sup |Γ|</th><th>string stable</th></tr>\n",
+            );
+            for (name, g) in sup_gains(axes, points, a) {
+                let (gain, stable) = match g {
+                    Some(g) => (format!("{g:.4}"), if g <= 1.0 { "yes" } else { "no" }),
+                    None => ("-".into(), "-"),
+                };
+                let _ = writeln!(h, "<tr><td>{}</td><td>{gain}</td><td>{stable}</td></tr>", escape(&name));
+            }
+            h.push_str("</table>\n");
+        }
     }
     h.push_str("<h2>Every point</h2>\n<table id=\"points\">\n<tr>");
     for a in axes {
