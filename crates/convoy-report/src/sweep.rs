@@ -166,9 +166,16 @@ fn sup_gains(axes: &[Axis], points: &[SweepPoint], a: usize) -> Vec<(String, Opt
 fn positions(axis: &Axis) -> (Vec<f64>, bool) {
     let nums: Option<Vec<f64>> = axis.values.iter().map(|v| v.parse::<f64>().ok()).collect();
     match nums {
+        // A sine's periods are drawn as a Bode plot is: frequency, on a log scale.
+        Some(n) if is_period(axis) && n.iter().all(|t| *t > 0.0) => (n.iter().map(|t| -t.log10()).collect(), true),
         Some(n) => (n, true),
         None => ((0..axis.values.len()).map(|k| k as f64).collect(), false),
     }
+}
+
+/// Whether `axis` sweeps a sine speed profile's period.
+fn is_period(axis: &Axis) -> bool {
+    axis.key.ends_with("speed_profile.period_secs")
 }
 
 /// One line of a sweep chart: the other axes' value indices and its points.
@@ -202,8 +209,13 @@ fn chart<DB: DrawingBackend>(
     let tick = (y_range.1 - y_range.0) / 10.0;
     let y_fmt = move |v: &f64| tick_label(*v, tick);
     let values = axes[a].values.clone();
+    let period = is_period(&axes[a]);
     let x_fmt = move |v: &f64| {
-        if numeric {
+        if numeric && period {
+            // log10 of the frequency, labelled in Hz.
+            let t = format!("{:.3}", 10f64.powf(*v));
+            t.trim_end_matches('0').trim_end_matches('.').to_owned()
+        } else if numeric {
             // Shortest of up to four decimals: 0.15, not 0.15000000000000002.
             let t = format!("{v:.4}");
             t.trim_end_matches('0').trim_end_matches('.').to_owned()
@@ -211,8 +223,13 @@ fn chart<DB: DrawingBackend>(
             values.get(v.round() as usize).filter(|_| (v - v.round()).abs() < 1e-6).cloned().unwrap_or_default()
         }
     };
+    let x_desc = if period {
+        format!("frequency of the leader's speed sine, Hz (log scale; {})", axes[a].key)
+    } else {
+        axes[a].key.clone()
+    };
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc(axes[a].key.as_str()).y_label_formatter(&y_fmt).x_label_formatter(&x_fmt).label_style((FONT, 14));
+    mesh.x_desc(x_desc.as_str()).y_label_formatter(&y_fmt).x_label_formatter(&x_fmt).label_style((FONT, 14));
     if !numeric {
         mesh.x_labels(axes[a].values.len());
     }
@@ -235,8 +252,10 @@ fn chart<DB: DrawingBackend>(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color(n).stroke_width(3)));
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, color(n).filled()))).s()?;
     }
-    // The metrics mostly grow with the swept value: the upper left is emptiest.
-    crate::figures::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)
+    // The metrics mostly grow with the swept value: the upper left is emptiest;
+    // gains fall from 1 with frequency, leaving the lower left.
+    let corner = if column == GAIN.0 { SeriesLabelPosition::LowerLeft } else { SeriesLabelPosition::UpperLeft };
+    crate::figures::legend_at(&mut chart, corner)
 }
 
 fn escape(s: &str) -> String {
