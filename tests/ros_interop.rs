@@ -87,9 +87,11 @@ fn rclpy_reads_and_sets_a_follower_parameter_and_the_behaviour_changes() {
     );
     let mut launch = ros.convoy("launch", &["launch", cfg.to_str().expect("utf8")]);
     // Kilted turns follower_2's deviation to 0.15 rad, then Jazzy to −0.1 rad;
-    // each checks θ₂ − σ settles at the new α and that 0.5 rad is refused.
-    for (distro, alpha) in [("kilted", "0.15"), ("jazzy", "-0.1")] {
-        let out = ros.peer(distro, &["params", "--node", "follower_2", "--robot", "2", "--alpha", alpha], 90.0);
+    // each checks θ₂ − σ settles at the new α and that 0.5 rad is refused, then
+    // switches it to a time headway and checks its range settles at d + h·v.
+    for (distro, alpha, headway) in [("kilted", "0.15", "0.4"), ("jazzy", "-0.1", "0.2")] {
+        let args = ["params", "--node", "follower_2", "--robot", "2", "--alpha", alpha, "--headway", headway];
+        let out = ros.peer(distro, &args, 90.0);
         assert_eq!(out["ok"], true, "{distro}: {out}");
     }
     assert!(launch.log_text().contains("parameter alpha_rad = Double(-0.1)"), "{}", launch.log_text());

@@ -217,7 +217,41 @@ def params(node, a):
     check("alpha_rad" in bad.reason and "0.17453" in bad.reason, f"the refusal does not say why: {bad.reason!r}")
     now = call(node, get, GetParameters.Request(names=["alpha_rad"]), "get_parameters").values[0].double_value
     check(abs(now - a.alpha) < 1e-12, f"a refused value changed alpha_rad to {now}")
-    print(json.dumps({"ok": True, "offset_before_rad": offset_before, "offset_after_rad": offset_after, "refusal": bad.reason}))
+    out = {"ok": True, "offset_before_rad": offset_before, "offset_after_rad": offset_after, "refusal": bad.reason}
+    if a.headway is not None:
+        # Switch the follower to a time headway live: its range to its leader
+        # settles at d + h v, v its own speed; then back to constant distance.
+        def set_param(name, value):
+            if isinstance(value, str):
+                pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+            else:
+                pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+            req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+            return call(node, put, req, "set_parameters").results[0]
+
+        refused = set_param("headway_secs", -0.5)
+        check(not refused.successful and "headway_secs" in refused.reason,
+              f"headway_secs = -0.5 was not refused with a reason: {refused.reason!r}")
+        for name, value in (("headway_secs", a.headway), ("spacing_policy", "time_headway")):
+            res = set_param(name, value)
+            check(res.successful, f"setting {name} = {value} refused: {res.reason}")
+        spacing = call(node, get, GetParameters.Request(names=["spacing_m"]), "get_parameters").values[0].double_value
+        spin_for(node, a.settle)
+        ranges, speeds = [], []
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+            lead, me = odoms.latest(a.robot - 1), odoms.latest(a.robot)
+            ranges.append(math.hypot(lead.pose.pose.position.x - me.pose.pose.position.x,
+                                     lead.pose.pose.position.y - me.pose.pose.position.y))
+            speeds.append(me.twist.twist.linear.x)
+        r, v = sum(ranges) / len(ranges), sum(speeds) / len(speeds)
+        want = spacing + a.headway * v
+        check(abs(r - want) < 0.02, f"under a headway of {a.headway} s the range is {r:.4f} m, not d + h v = {want:.4f} m")
+        res = set_param("spacing_policy", "constant_distance")
+        check(res.successful, f"back to constant_distance refused: {res.reason}")
+        out.update(headway_range_m=r, headway_want_m=want, headway_refusal=refused.reason)
+    print(json.dumps(out))
 
 
 # --- fake-plant: make a follower's leader go stale ------------------------------
@@ -485,6 +519,7 @@ def main():
     p.add_argument("--robot", type=int, required=True)
     p.add_argument("--alpha", type=float, required=True)
     p.add_argument("--settle", type=float, default=6.0)
+    p.add_argument("--headway", type=float, default=None, help="params: also switch to this time headway, s")
     p = sub.add_parser("fake-plant")
     p.add_argument("--spacing", type=float, required=True)
     p.add_argument("--withhold-at", type=float, default=4.0)
