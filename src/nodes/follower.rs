@@ -346,6 +346,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         // Set once the wall clock's offset from the loop's is read (below).
         known_offset_nanos: None,
         nominal_period_secs: 1.0 / cfg.as_ref().map_or(100.0, |c| c.rate_hz),
+        own_from_commands: cfg.as_ref().is_some_and(|c| c.own_from_commands),
     };
     let mut control = FollowerLoop::new(params, loop_settings(&settings), robot_seed(seed, i));
     if !control.settings().predict {

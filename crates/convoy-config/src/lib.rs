@@ -105,6 +105,9 @@ pub struct LaunchConfig {
     pub clocks_synchronized: bool,
     /// The followers' staleness timeout, seconds (`followers.stale_timeout_secs`).
     pub stale_timeout_secs: f64,
+    /// The followers predict their own pose from the commands they sent
+    /// (`followers.own_prediction: commands`).
+    pub own_from_commands: bool,
     /// The network model (`network:`); `None`: a perfect network.
     pub network: Option<NetworkParams>,
 }
@@ -175,6 +178,7 @@ impl LaunchConfig {
             clocks_synchronized: self.clocks_synchronized,
             stale_timeout_secs: self.stale_timeout_secs,
             cmd_timeout_secs: self.stale_timeout_secs,
+            own_from_commands: self.own_from_commands,
         }
     }
 

@@ -393,6 +393,10 @@ pub struct RawFollowers {
     /// A leader whose odometry has not arrived for this long is stale, seconds.
     #[serde(default)]
     pub stale_timeout_secs: Option<f64>,
+    /// `odometry` (default: predict the own pose with its odometry's
+    /// velocity) or `commands` (with the commands sent since: a Smith predictor).
+    #[serde(default)]
+    pub own_prediction: Option<String>,
     /// Per-follower changes.
     #[serde(default)]
     pub overrides: Vec<RawOverride>,

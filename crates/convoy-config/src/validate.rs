@@ -230,6 +230,16 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
             }
         },
         stale_timeout_secs,
+        own_from_commands: match f.own_prediction.as_deref() {
+            None | Some("odometry") => false,
+            Some("commands") => true,
+            Some(other) => {
+                return Err(c.err(
+                    "followers.own_prediction",
+                    format!("{other:?} is not allowed; allowed odometry or commands"),
+                ))
+            }
+        },
         network,
     })
 }

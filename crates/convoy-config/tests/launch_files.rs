@@ -97,6 +97,7 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
         (with("k: 1.05", "k: 1.05\n  noise: {los: random}"), &["followers.noise.los_std_rad", "missing"]),
         (with("k: 1.05", "k: 1.05\n  min_delay_secs: 2"), &["followers.min_delay_secs", "[0, 1] s"]),
         (with("k: 1.05", "k: 1.05\n  clocks: ntp"), &["followers.clocks", "independent or synchronized"]),
+        (with("k: 1.05", "k: 1.05\n  own_prediction: smith"), &["followers.own_prediction", "odometry or commands"]),
         (
             with("k: 1.05", "k: 1.05\n  clocks: synchronized")
                 + "network:\n  overrides:\n    - {robot: 2, clock_offset_secs: 0.5}\n",

@@ -61,6 +61,11 @@ pub struct LoopSettings {
     /// The time step given to the first cycle (the filter's prediction),
     /// seconds: the plant's period.
     pub nominal_period_secs: f64,
+    /// Predict the follower's own pose from the commands it sent since its
+    /// odometry was taken (a Smith predictor) instead of from that
+    /// odometry's velocity: the robot's own speed changes within the delay
+    /// then count. Off: constant velocity, as for the leader.
+    pub own_from_commands: bool,
 }
 
 impl LoopSettings {
@@ -72,9 +77,13 @@ impl LoopSettings {
             min_delay_secs: 0.0,
             known_offset_nanos: None,
             nominal_period_secs: 1.0 / rate_hz,
+            own_from_commands: false,
         }
     }
 }
+
+/// How long the commands a follower sent are kept for its own prediction.
+const SENT_KEPT_NANOS: i64 = 2_000_000_000;
 
 /// Whose odometry a sample is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -204,6 +213,9 @@ pub struct FollowerLoop {
     min_delay_nanos: i64,
     state: LoopState,
     rejections: Rejections,
+    /// The commands sent, with when (own clock), oldest first: kept while
+    /// `own_from_commands` is on.
+    sent: std::collections::VecDeque<(i64, Command)>,
 }
 
 /// One cycle's result: the command to publish, and what the controller
@@ -242,6 +254,7 @@ impl FollowerLoop {
             min_delay_nanos: (settings.min_delay_secs * 1e9).round() as i64,
             state: LoopState::Waiting,
             rejections: Rejections::default(),
+            sent: std::collections::VecDeque::new(),
         }
     }
 
@@ -341,7 +354,30 @@ impl FollowerLoop {
         if !self.accept(Source::Own, sample, received_nanos, events) {
             return None;
         }
-        Some(self.cycle(received_nanos, events))
+        let cycle = self.cycle(received_nanos, events);
+        if self.settings.own_from_commands {
+            while self.sent.front().is_some_and(|(t, _)| *t < received_nanos - SENT_KEPT_NANOS) {
+                self.sent.pop_front();
+            }
+            self.sent.push_back((received_nanos, cycle.command));
+        } else {
+            self.sent.clear();
+        }
+        Some(cycle)
+    }
+
+    /// The own robot's pose at `now_nanos`, from its odometry `t` taken
+    /// `age_nanos` ago: moved on with the command that was in force then,
+    /// and then with each command sent since, each from when it was sent.
+    fn own_from_commands(&self, t: &Track, now_nanos: i64, age_nanos: i64) -> Pose {
+        let start = now_nanos - age_nanos;
+        let mut command = self.sent.iter().rev().find(|(at, _)| *at <= start).map_or(t.sample.twist, |(_, c)| *c);
+        let (mut pose, mut from) = (t.sample.pose, start);
+        for &(at, next) in self.sent.iter().filter(|(at, _)| *at > start && *at < now_nanos) {
+            pose = exact_step(&pose, command, secs(at - from));
+            (command, from) = (next, at);
+        }
+        exact_step(&pose, command, secs(now_nanos - from))
     }
 
     fn cycle(&mut self, now_nanos: i64, events: &mut Vec<Event>) -> Cycle {
@@ -382,10 +418,21 @@ impl FollowerLoop {
         let l = leader.sample;
         let observed =
             LeaderObservation { pose: ahead(&leader), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
+        let own_pose = if self.settings.own_from_commands && predict {
+            let excess = own.excess_nanos.map_or(0, |e| e + min_delay);
+            let age = now_nanos - own.received_nanos + excess;
+            if age > 0 {
+                self.own_from_commands(&own, now_nanos, age)
+            } else {
+                own.sample.pose
+            }
+        } else {
+            ahead(&own)
+        };
         let dt_secs =
             self.last_cycle_nanos.map_or(self.settings.nominal_period_secs, |t| secs((now_nanos - t).max(0))).min(1.0);
         self.last_cycle_nanos = Some(now_nanos);
-        match self.follower.command(&ahead(&own), &observed, dt_secs) {
+        match self.follower.command(&own_pose, &observed, dt_secs) {
             Ok(out) => {
                 if refused_before {
                     events.push(Event::LawResumed);

@@ -128,6 +128,9 @@ pub struct SimOptions {
     pub clocks_synchronized: bool,
     /// The followers' staleness timeout, seconds.
     pub stale_timeout_secs: f64,
+    /// The followers predict their own pose from the commands they sent
+    /// (`followers.own_prediction: commands`).
+    pub own_from_commands: bool,
     /// The plant stops a robot whose last command is older than this, seconds.
     pub cmd_timeout_secs: f64,
 }
@@ -141,6 +144,7 @@ impl Default for SimOptions {
             clocks_synchronized: false,
             stale_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
             cmd_timeout_secs: DEFAULT_STALE_TIMEOUT_SECS,
+            own_from_commands: false,
         }
     }
 }
@@ -186,6 +190,7 @@ impl Simulation {
             min_delay_secs: options.min_delay_secs,
             known_offset_nanos: options.clocks_synchronized.then_some(0),
             nominal_period_secs: 1.0 / rate_hz,
+            own_from_commands: options.own_from_commands,
         };
         let loops = spec
             .followers

@@ -148,3 +148,37 @@ fn under_a_sine_of_speed_a_headway_attenuates_at_every_frequency_and_constant_di
         assert!(sup > 1.0, "T = {period_secs} s, constant distance: {constant:?}");
     }
 }
+
+#[test]
+fn predicting_the_own_pose_from_the_commands_sent_holds_a_shorter_headway() {
+    // Clocks known to agree, so prediction covers the whole 30 ms: predicting
+    // the follower's own pose with its odometry's (old) speed leaves its own
+    // speed changes out, and h = 0.05 s amplifies; with the commands it sent
+    // since (a Smith predictor) the same headway holds.
+    let run = |own_from_commands: bool| {
+        let link = LinkParams { latency_secs: 0.03, ..LinkParams::PERFECT };
+        let spec = with_headway(wide_circle(Law::VelocityPursuit), 0.05);
+        let network = NetworkParams { followers: vec![(link, ClockParams::default()); spec.followers.len()] };
+        let options = SimOptions {
+            network: Some(network),
+            clocks_synchronized: true,
+            own_from_commands,
+            ..SimOptions::default()
+        };
+        let mut sim = Simulation::with_options(spec, 100.0, options).expect("valid spec");
+        let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(0.0));
+        for _ in 0..=8000 {
+            let t = sim.time_secs();
+            sim.advance().expect("law runs");
+            metrics.push(t, sim.samples());
+        }
+        metrics.finish()
+    };
+    let odometry = run(false);
+    let tail = odometry.last().expect("followers").peak_speed_mps;
+    assert!(tail > 1.1, "from odometry the tail peaks at only {tail} m/s");
+    let commands = run(true);
+    let ss = StringStability::of(&commands);
+    assert!(ss.strictly_stable, "from commands: {:?}", ss.l2_ratios);
+    assert!(commands.iter().all(|m| m.peak_speed_mps <= 1.0 + 1e-9));
+}
