@@ -56,6 +56,17 @@ impl Checker<'_> {
         }
     }
 
+    /// Refuses a key given (`given`: each key and whether it is there) that
+    /// the chosen `kind` (`trajectory `circle``, `profile `sine``) does not
+    /// take; `prefix` is the section's path.
+    fn only_keys(&self, prefix: &str, kind: &str, allowed: &[&str], given: &[(&str, bool)]) -> Result<()> {
+        match given.iter().find(|(key, present)| *present && !allowed.contains(key)) {
+            None => Ok(()),
+            Some((key, _)) => Err(self
+                .err(format!("{prefix}{key}"), format!("does not apply to {kind} (its keys: {})", allowed.join(", ")))),
+        }
+    }
+
     fn required<T: Copy>(&self, key: &str, v: Option<T>, why: &str) -> Result<T> {
         v.ok_or_else(|| self.err(key, format!("missing: required {why}")))
     }
@@ -376,14 +387,7 @@ fn leader(c: &Checker, l: &RawLeader) -> Result<Option<Trajectory>> {
         ("curvature_rate_per_s", l.curvature_rate_per_s.is_some()),
         ("segments", l.segments.is_some()),
     ];
-    for (key, present) in given {
-        if present && !allowed.contains(&key) {
-            return Err(c.err(
-                format!("leader.{key}"),
-                format!("does not apply to trajectory `{name}` (its keys: {})", allowed.join(", ")),
-            ));
-        }
-    }
+    c.only_keys("leader.", &format!("trajectory `{name}`"), allowed, &given)?;
     let need = |key: &str, v: Option<f64>| c.required(&format!("leader.{key}"), v, &format!("for trajectory `{name}`"));
     let tr = match l.trajectory {
         RawTrajectory::External => return Ok(None),
@@ -436,14 +440,7 @@ fn speed_profile(c: &Checker, p: &RawSpeedProfile, path: Option<&Trajectory>) ->
         ("accel_mps2", p.accel_mps2.is_some()),
         ("steps", p.steps.is_some()),
     ];
-    for (key, present) in given {
-        if present && !allowed.contains(&key) {
-            return Err(c.err(
-                format!("leader.speed_profile.{key}"),
-                format!("does not apply to profile `{name}` (its keys: {})", allowed.join(", ")),
-            ));
-        }
-    }
+    c.only_keys("leader.speed_profile.", &format!("profile `{name}`"), allowed, &given)?;
     let need = |key: &str, v: Option<f64>| {
         c.required(&format!("leader.speed_profile.{key}"), v, &format!("for profile `{name}`"))
     };

@@ -27,9 +27,20 @@ fn run_delayed(spec: ConvoySpec, secs: f64, latency_secs: f64) -> Vec<FollowerMe
 
 /// [`run_delayed`], counting from `transient_secs` on.
 fn run_delayed_from(spec: ConvoySpec, secs: f64, latency_secs: f64, transient_secs: f64) -> Vec<FollowerMetrics> {
+    run_with(spec, secs, latency_secs, transient_secs, SimOptions::default())
+}
+
+/// [`run_delayed_from`] with `options` (its network replaced by the delay).
+fn run_with(
+    spec: ConvoySpec,
+    secs: f64,
+    latency_secs: f64,
+    transient_secs: f64,
+    options: SimOptions,
+) -> Vec<FollowerMetrics> {
     let link = LinkParams { latency_secs, ..LinkParams::PERFECT };
     let network = NetworkParams { followers: vec![(link, ClockParams::default()); spec.followers.len()] };
-    let options = SimOptions { network: Some(network), ..SimOptions::default() };
+    let options = SimOptions { network: Some(network), ..options };
     let mut sim = Simulation::with_options(spec, 100.0, options).expect("valid spec");
     let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(transient_secs));
     for _ in 0..=(secs * 100.0).round() as u64 {
@@ -156,23 +167,9 @@ fn predicting_the_own_pose_from_the_commands_sent_holds_a_shorter_headway() {
     // speed changes out, and h = 0.05 s amplifies; with the commands it sent
     // since (a Smith predictor) the same headway holds.
     let run = |own_from_commands: bool| {
-        let link = LinkParams { latency_secs: 0.03, ..LinkParams::PERFECT };
         let spec = with_headway(wide_circle(Law::VelocityPursuit), 0.05);
-        let network = NetworkParams { followers: vec![(link, ClockParams::default()); spec.followers.len()] };
-        let options = SimOptions {
-            network: Some(network),
-            clocks_synchronized: true,
-            own_from_commands,
-            ..SimOptions::default()
-        };
-        let mut sim = Simulation::with_options(spec, 100.0, options).expect("valid spec");
-        let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(0.0));
-        for _ in 0..=8000 {
-            let t = sim.time_secs();
-            sim.advance().expect("law runs");
-            metrics.push(t, sim.samples());
-        }
-        metrics.finish()
+        let options = SimOptions { clocks_synchronized: true, own_from_commands, ..SimOptions::default() };
+        run_with(spec, 80.0, 0.03, 0.0, options)
     };
     let odometry = run(false);
     let tail = odometry.last().expect("followers").peak_speed_mps;
