@@ -23,8 +23,13 @@ host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). A run holds when:
   (metrics.json) is under 1 cm;
 - the shutdown was clean: `convoy launch` exited 0 and needed no SIGTERM.
 
-    python3 benches/launch_repeat.py --robots 100 --runs 10 --policy time_headway \
+    python3 benches/launch_repeat.py --robots 100 --runs 10 --policy time_headway \\
         --headway 0.5 --omega 0.02 --duration 120 --out out/launch100-headway
+
+`--sigstop ROBOT` freezes that follower's process (SIGSTOP) `--sigstop-at`
+seconds after the leader starts, for `--sigstop-for` seconds, then lets it go
+on (SIGCONT): a disturbance in mid-convoy, whose wave the tail's peak speed
+shows (held then means a tail peak of at most 1.2 times the leader's).
 
 It also gives the peak speed the plant applied to the first and the last
 follower (a wave of speed down the chain shows there first), and counts the
@@ -41,8 +46,10 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -90,16 +97,49 @@ def one_run(args, k: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_base + k), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     started = time.monotonic()
     with (out / "launch.log").open("w") as log:
+        proc = subprocess.Popen(
+            [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet", "--sched", args.sched],
+            env=env, stdout=log, stderr=subprocess.STDOUT,
+        )
+        stopper = None
+        if args.sigstop is not None:
+            stopper = threading.Thread(target=freeze_follower, args=(args, out, proc), daemon=True)
+            stopper.start()
         try:
-            rc = subprocess.run(
-                [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet", "--sched", args.sched],
-                env=env, stdout=log, stderr=subprocess.STDOUT, timeout=args.duration + 300,
-            ).returncode
+            rc = proc.wait(timeout=args.duration + 300)
         except subprocess.TimeoutExpired:
+            proc.kill()
             rc = None
+        if stopper is not None:
+            stopper.join(timeout=5.0)
     wall = time.monotonic() - started
     (out / "exit.json").write_text(json.dumps({"exit": rc, "wall_s": wall}) + "\n")
     return judge(k, out)
+
+
+def freeze_follower(args, out: Path, launch: subprocess.Popen):
+    """Waits for the leader to start, then SIGSTOPs follower `args.sigstop`
+    for `args.sigstop_for` seconds; writes what it did to sigstop.json."""
+    log = out / "launch.log"
+    deadline = time.monotonic() + args.duration + 240
+    while time.monotonic() < deadline and launch.poll() is None:
+        if "plant is up; driving" in log.read_text(errors="replace"):
+            break
+        time.sleep(0.2)
+    else:
+        return
+    time.sleep(args.sigstop_at)
+    found = subprocess.run(["pgrep", "-P", str(launch.pid), "-f", f"follower --robot {args.sigstop}( |$)"],
+                           capture_output=True, text=True).stdout.split()
+    if not found:
+        (out / "sigstop.json").write_text(json.dumps({"error": f"no follower {args.sigstop} process"}) + "\n")
+        return
+    pid = int(found[0])
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(args.sigstop_for)
+    os.kill(pid, signal.SIGCONT)
+    (out / "sigstop.json").write_text(json.dumps({"robot": args.sigstop, "pid": pid, "at_s": args.sigstop_at,
+                                                  "for_s": args.sigstop_for}) + "\n")
 
 
 def t_last_of(out: Path) -> float:
@@ -142,12 +182,13 @@ def judge(k: int, out: Path) -> dict:
         row["covered_s"] = t_last
     except (OSError, KeyError, IndexError, ValueError, TypeError) as e:
         row["error"] = f"{out}: {type(e).__name__}: {e}"
+    stopped = (out / "sigstop.json").exists()
     row["held"] = (
         "error" not in row
         and row["exit"] == 0
         and not row["sigterm"]
         and row["min_fraction"] >= 0.9
-        and row["peak_last_mps"] <= 1.1 * row["peak_leader_mps"]
+        and row["peak_last_mps"] <= (1.2 if stopped else 1.1) * row["peak_leader_mps"]
         and row["covered_s"] >= duration - 2.0
         and (row["headway"] or row["last_rms_m"] < 0.01)
     )
@@ -169,6 +210,9 @@ def main() -> int:
                     help="followers.spacing_policy")
     ap.add_argument("--headway", type=float, default=0.5, help="followers.headway_secs under time_headway")
     ap.add_argument("--omega", type=float, default=0.1, help="the leader's turn rate, rad/s (radius 1/omega m)")
+    ap.add_argument("--sigstop", type=int, default=None, help="freeze this follower's process mid-run")
+    ap.add_argument("--sigstop-at", type=float, default=30.0, help="seconds after the leader starts")
+    ap.add_argument("--sigstop-for", type=float, default=1.0, help="seconds frozen")
     ap.add_argument("--window", type=float, default=20.0,
                     help="under time_headway, the last seconds over which every follower must drive")
     ap.add_argument("--reread", action="store_true", help="judge the runs already in --out again, running nothing")

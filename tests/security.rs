@@ -145,7 +145,18 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
     assert!(status.success(), "{}", launch.log_text());
     assert!(launch.log_text().contains("DDS Security on: enclave /convoy/plant"), "{}", launch.log_text());
-    settles_on_the_closed_form("secured launch", &metrics(&live));
+    let live_metrics = metrics(&live);
+    // Once, in a whole tests/run.sh on 2026-12-17 (not in the 4 soak runs
+    // after it), no robot moved at all (R1's peak speed 0 over 1500 sets): the
+    // cause is open. Say so with the launcher's log, which shows which node
+    // did not start, before the figures fail on it.
+    let moved = live_metrics["followers"].as_array().is_some_and(|fs| fs.iter().all(|l| f(l, "peak_speed_mps") > 0.0));
+    assert!(
+        moved,
+        "a robot never moved in the secured launch: {live_metrics}\nthe launcher's log:\n{}",
+        launch.log_text()
+    );
+    settles_on_the_closed_form("secured launch", &live_metrics);
     let report = ros.path("report");
     let out = common::convoy(
         ros.dir.path(),
