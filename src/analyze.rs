@@ -113,6 +113,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     };
     let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
     let mc = cfg.metrics_config();
+    let headways_secs = mc.headways_secs.clone();
     let mut pipeline = Pipeline::new(mc, limits, cfg.rate_hz, SET_WINDOW);
     let mut collected = Collected::new(&cfg);
     let (source, rejected) = match &bag {
@@ -142,7 +143,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         t_secs: collected.t_secs,
         poses: collected.poses,
         speeds_mps: collected.speeds_mps,
-        headways_secs: cfg.followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
+        headways_secs,
         noise: collected.noise,
         gaps: file.gaps.clone(),
     };

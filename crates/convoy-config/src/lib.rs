@@ -141,25 +141,17 @@ impl LaunchConfig {
         Ok(())
     }
 
-    /// R₀'s script where it keeps one speed (a steady state to compare
-    /// with exists): `None` for an external leader or a speed profile.
-    pub fn steady_leader(&self) -> Option<&Trajectory> {
-        self.leader.as_ref().filter(|_| self.leader_speed == SpeedProfile::Constant)
-    }
-
-    /// What the metrics need of this convoy, live or recorded: its steady
-    /// state where the leader keeps one speed, the frequency a sine of speed
-    /// drives it at.
+    /// What the metrics need of this convoy, live or recorded (see
+    /// [`convoy_core::metrics_config`]).
     pub fn metrics_config(&self) -> MetricsConfig {
-        let mut mc = convoy_core::metrics_config(
-            self.steady_leader(),
+        convoy_core::metrics_config(
+            self.leader.as_ref(),
+            &self.leader_speed,
             &self.followers,
             &self.initial,
             self.spacing_m,
             self.transient_secs,
-        );
-        mc.excitation_hz = self.leader_speed.excitation_hz();
-        mc
+        )
     }
 
     /// Robots in the convoy, leader included.

@@ -187,8 +187,8 @@ fn a_speed_profile_keeps_the_path_and_drops_the_steady_state() {
     );
     let cfg = parse(&text).expect("valid");
     assert_eq!(cfg.leader_speed.name(), "steps");
-    assert!(cfg.steady_leader().is_none(), "no steady circle to compare with under a varying speed");
-    assert!(parse(GOOD).expect("valid").steady_leader().is_some());
+    assert!(cfg.metrics_config().leader_circle.is_none(), "no steady circle to compare with under a varying speed");
+    assert!(parse(GOOD).expect("valid").metrics_config().leader_circle.is_some());
 }
 
 #[test]

@@ -62,18 +62,24 @@ impl ConvoySpec {
 
     /// What the metrics need of this convoy.
     pub fn metrics_config(&self, transient_secs: f64) -> MetricsConfig {
-        let steady = (self.leader_speed == SpeedProfile::Constant).then_some(&self.leader);
-        let mut config = metrics_config(steady, &self.followers, &self.initial, self.spacing_m, transient_secs);
-        config.excitation_hz = self.leader_speed.excitation_hz();
-        config
+        metrics_config(
+            Some(&self.leader),
+            &self.leader_speed,
+            &self.followers,
+            &self.initial,
+            self.spacing_m,
+            transient_secs,
+        )
     }
 }
 
-/// What the metrics need of a convoy whose leader follows `leader` at its
-/// constant speed (`None` when it is driven from outside, or its speed
-/// varies: then no steady circle exists), with R₀ starting at `initial`.
+/// What the metrics need of a convoy whose leader follows `leader` (`None`
+/// when it is driven from outside) at the pace `speed`, with R₀ starting at
+/// `initial`: the steady circle to compare with where the pace is constant,
+/// the frequency a sine of speed drives the convoy at where it is a sine.
 pub fn metrics_config(
     leader: Option<&Trajectory>,
+    speed: &SpeedProfile,
     followers: &[FollowerParams],
     initial: &Pose,
     spacing_m: f64,
@@ -82,12 +88,12 @@ pub fn metrics_config(
     MetricsConfig {
         spacing_m,
         transient_secs,
-        leader_circle: match leader {
+        leader_circle: match leader.filter(|_| *speed == SpeedProfile::Constant) {
             Some(t @ Trajectory::Circle { omega_radps, .. }) => t.circle_radius_m().map(|r| (r, *omega_radps)),
             _ => None,
         },
         headways_secs: followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
-        excitation_hz: None,
+        excitation_hz: speed.excitation_hz(),
         pursuit_deviations_rad: followers
             .iter()
             .map(|f| match f.law.law {
