@@ -232,22 +232,35 @@ pub fn pursuit_circle_radius_m(leader_radius_m: f64, turn_sign: f64, alpha_rad: 
     (disc >= 0.0).then(|| -b + disc.sqrt())
 }
 
-/// A least-squares fit of x(t) ≈ a + b cos ωt + c sin ωt, for the amplitude
-/// √(b² + c²) at ω whatever the window's length (no leakage from the mean).
+/// Linear least squares in three unknowns, one row at a time: the normal
+/// equations AᵀA x = Aᵀb, accumulated.
 #[derive(Debug, Clone, Default)]
-struct SineFit {
+struct LeastSquares3 {
     ata: Matrix3<f64>,
     atb: Vector3<f64>,
 }
 
+impl LeastSquares3 {
+    fn push(&mut self, row: Vector3<f64>, b: f64) {
+        self.ata += row * row.transpose();
+        self.atb += row * b;
+    }
+    fn solve(&self) -> Option<Vector3<f64>> {
+        self.ata.lu().solve(&self.atb)
+    }
+}
+
+/// A least-squares fit of x(t) ≈ a + b cos ωt + c sin ωt, for the amplitude
+/// √(b² + c²) at ω whatever the window's length (no leakage from the mean).
+#[derive(Debug, Clone, Default)]
+struct SineFit(LeastSquares3);
+
 impl SineFit {
     fn push(&mut self, (cos, sin): (f64, f64), x: f64) {
-        let row = Vector3::new(1.0, cos, sin);
-        self.ata += row * row.transpose();
-        self.atb += row * x;
+        self.0.push(Vector3::new(1.0, cos, sin), x);
     }
     fn amplitude(&self) -> Option<f64> {
-        let sol = self.ata.lu().solve(&self.atb)?;
+        let sol = self.0.solve()?;
         let a = sol[1].hypot(sol[2]);
         a.is_finite().then_some(a)
     }
@@ -282,20 +295,17 @@ impl Sums {
 #[derive(Debug, Clone, Default)]
 struct CircleFit {
     origin: Option<(f64, f64)>,
-    ata: Matrix3<f64>,
-    atb: Vector3<f64>,
+    fit: LeastSquares3,
 }
 
 impl CircleFit {
     fn push(&mut self, x: f64, y: f64) {
         let (ox, oy) = *self.origin.get_or_insert((x, y));
         let (x, y) = (x - ox, y - oy);
-        let row = Vector3::new(x, y, 1.0);
-        self.ata += row * row.transpose();
-        self.atb += row * -(x * x + y * y);
+        self.fit.push(Vector3::new(x, y, 1.0), -(x * x + y * y));
     }
     fn radius(&self) -> Option<f64> {
-        let sol = self.ata.lu().solve(&self.atb)?;
+        let sol = self.fit.solve()?;
         let (dc, ec, fc) = (sol[0], sol[1], sol[2]);
         let r2 = 0.25 * (dc * dc + ec * ec) - fc;
         (r2 > 0.0 && r2.is_finite()).then(|| r2.sqrt())
