@@ -406,9 +406,9 @@ impl FollowerLoop {
         // recent sample when its source's offset estimate is usable, plus the
         // minimum delay the settings give; never backwards.
         let min_delay = if self.settings.known_offset_nanos.is_some() { 0 } else { self.min_delay_nanos };
+        let age = |t: &Track| now_nanos - t.received_nanos + t.excess_nanos.map_or(0, |e| e + min_delay);
         let ahead = |t: &Track| {
-            let excess = t.excess_nanos.map_or(0, |e| e + min_delay);
-            let age = now_nanos - t.received_nanos + excess;
+            let age = age(t);
             if predict && age > 0 {
                 exact_step(&t.sample.pose, t.sample.twist, secs(age))
             } else {
@@ -419,8 +419,7 @@ impl FollowerLoop {
         let observed =
             LeaderObservation { pose: ahead(&leader), v_mps: l.twist.v_mps, omega_radps: l.twist.omega_radps };
         let own_pose = if self.settings.own_from_commands && predict {
-            let excess = own.excess_nanos.map_or(0, |e| e + min_delay);
-            let age = now_nanos - own.received_nanos + excess;
+            let age = age(&own);
             if age > 0 {
                 self.own_from_commands(&own, now_nanos, age)
             } else {
