@@ -137,7 +137,7 @@ fn figure<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, axes: &[Axis], poin
 fn sup_gains(axes: &[Axis], points: &[SweepPoint], a: usize) -> Vec<(String, Option<f64>)> {
     let mut out: Vec<(Vec<usize>, String, Option<f64>)> = Vec::new();
     for p in points {
-        let others: Vec<usize> = p.indices.iter().enumerate().filter(|(k, _)| *k != a).map(|(_, v)| *v).collect();
+        let others = other_indices(p, a);
         let gain = summary(&p.metrics)[GAIN.0];
         match out.iter_mut().find(|(o, _, _)| *o == others) {
             Some((_, _, g)) => {
@@ -173,6 +173,12 @@ fn positions(axis: &Axis) -> (Vec<f64>, bool) {
     }
 }
 
+/// A point's value indices on every axis but `a`: the setting it shares
+/// with the other points on its line.
+fn other_indices(p: &SweepPoint, a: usize) -> Vec<usize> {
+    p.indices.iter().enumerate().filter(|(k, _)| *k != a).map(|(_, v)| *v).collect()
+}
+
 /// Whether `axis` sweeps a sine speed profile's period.
 fn is_period(axis: &Axis) -> bool {
     axis.key.ends_with("speed_profile.period_secs")
@@ -192,7 +198,7 @@ fn chart<DB: DrawingBackend>(
     // One line per setting of the other axes.
     let mut lines: Vec<Line> = Vec::new();
     for p in points {
-        let others: Vec<usize> = p.indices.iter().enumerate().filter(|(k, _)| *k != a).map(|(_, v)| *v).collect();
+        let others = other_indices(p, a);
         let Some(y) = summary(&p.metrics)[column].filter(|y| y.is_finite()) else { continue };
         let x = xs[p.indices[a]];
         match lines.iter_mut().find(|(o, _)| *o == others) {
@@ -283,7 +289,7 @@ fn html(title: &str, axes: &[Axis], points: &[SweepPoint], stems: &[(String, Str
             k = escape(key)
         );
     }
-    if let Some(a) = axes.iter().position(|x| x.key.ends_with("speed_profile.period_secs") && x.values.len() > 1) {
+    if let Some(a) = axes.iter().position(|x| is_period(x) && x.values.len() > 1) {
         if excited(points) {
             h.push_str(
                 "<h2>Frequency response</h2>\n<p>sup over the swept periods of the largest speed gain \
