@@ -457,18 +457,16 @@ fn speed_profile(c: &Checker, p: &RawSpeedProfile, path: Option<&Trajectory>) ->
                 .as_ref()
                 .ok_or_else(|| c.err("leader.speed_profile.steps", "missing: required for profile `steps`"))?;
             let steps: Vec<SpeedStep> = raw.iter().map(|s| SpeedStep { t_secs: s.t_secs, v_mps: s.v_mps }).collect();
-            // Name the step a bad value sits in.
+            // The acceleration first, then step by step, to name the step a
+            // bad value sits in.
             let v0 = path.map_or(1.0, Trajectory::speed_mps);
+            let mut built =
+                SpeedProfile::steps(v0, accel, Vec::new()).map_err(|e| c.core("leader.speed_profile.", e))?;
             for n in 0..steps.len() {
-                if let Err(e) = SpeedProfile::steps(v0, accel, steps[..=n].to_vec()) {
-                    let prefix = match e {
-                        CoreError::OutOfRange { name: "accel_mps2", .. } => "leader.speed_profile.".to_string(),
-                        _ => format!("leader.speed_profile.steps[{n}]."),
-                    };
-                    return Err(c.core(&prefix, e));
-                }
+                built = SpeedProfile::steps(v0, accel, steps[..=n].to_vec())
+                    .map_err(|e| c.core(&format!("leader.speed_profile.steps[{n}]."), e))?;
             }
-            SpeedProfile::steps(v0, accel, steps).map_err(|e| c.core("leader.speed_profile.", e))?
+            built
         }
     };
     let Some(path) = path else {
