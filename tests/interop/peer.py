@@ -97,9 +97,19 @@ def observe(node, a):
         check(all(m.header.frame_id == "odom" for m in msgs), f"robot {i}: frame_id is not odom")
         check(all(m.child_frame_id == f"robot{i}/base_link" for m in msgs), f"robot {i}: wrong child_frame_id")
         worst, worst_pair = 0.0, None
+        # A sample's twist is the velocity over the one step that ends at its stamp, so
+        # only two samples one step apart can be checked against it: where this
+        # observer missed a sample (best effort, a busy host), the speed may have
+        # changed over the step it did not see.
+        steps = sorted(stamp_s(cur) - stamp_s(prev) for prev, cur in zip(msgs, msgs[1:]))
+        period = steps[len(steps) // 2] if steps else 0.0
+        one_step = 0
         for prev, cur in zip(msgs, msgs[1:]):
             dt = stamp_s(cur) - stamp_s(prev)
             check(dt > 0, f"robot {i}: stamps do not increase")
+            if dt > 1.5 * period:
+                continue
+            one_step += 1
             v = cur.twist.twist.linear.x
             # The chord of the step's arc points along the mean heading.
             turn = wrap(yaw(cur.pose.pose.orientation) - yaw(prev.pose.pose.orientation))
@@ -112,7 +122,8 @@ def observe(node, a):
             if rel > worst:
                 worst, worst_pair = rel, [(stamp_s(m), m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x) for m in (prev, cur)]
         check(worst < 0.05, f"robot {i}: displacement disagrees with twist by {worst:.3f} of v dt", pair=worst_pair)
-        summary[i] = {"messages": len(msgs), "worst_relative_motion_error": worst}
+        check(one_step >= 0.8 * (len(msgs) - 1), f"robot {i}: only {one_step} of {len(msgs) - 1} samples one step apart")
+        summary[i] = {"messages": len(msgs), "one_step_pairs": one_step, "worst_relative_motion_error": worst}
     if a.circle_radius:
         c = (a.center_x, a.center_y)
         radii = [math.hypot(m.pose.pose.position.x - c[0], m.pose.pose.position.y - c[1]) for m in odoms.msgs[0]]
