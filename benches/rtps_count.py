@@ -1,4 +1,4 @@
-"""Counts the RTPS traffic in a loopback capture, as README's "Heartbeats on
+"""Counts the RTPS traffic in a loopback capture, as docs/across-machines.md's "Heartbeats on
 loopback" measured it:
 
     timeout 2 tcpdump -i lo -w lo.pcap udp

@@ -24,7 +24,7 @@ x-convoy: &convoy
     ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
     # DDS on the convoy network only, whatever else the container has.
     CONVOY_NETWORK_INTERFACE: eth0
-    # How the nodes subscribe to odometry and commands (see README, QoS under loss).
+    # How the nodes subscribe to odometry and commands (see docs/across-machines.md, QoS under loss).
     CONVOY_CONTROL_QOS: ${CONVOY_CONTROL_QOS:-best_effort:10}
   volumes:
     - ../launch_configs:/etc/convoy/launch_configs:ro

@@ -201,7 +201,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     let metrics_written = dep.out.path().join("metrics.json").exists();
     let leftovers = dep.leftovers();
 
-    // What the observer saw (kept for the README's figures when asked, before any check).
+    // What the observer saw (kept for docs/across-machines.md's figures when asked, before any check).
     let rows = read_rows(&recording);
     let steps = steps(&rows);
     if let Ok(dir) = std::env::var("CONVOY_FAULT_REPORT") {
@@ -330,13 +330,13 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     }
 }
 
-/// The measurement behind the README's choice of control QoS (run by hand:
+/// The measurement behind the choice of control QoS (docs/across-machines.md) (run by hand:
 /// `cargo test --test docker -- --ignored --nocapture`): Example 2's sinusoid
 /// (the spacing error never settles to zero there) with 30 % UDP loss on every
 /// follower, once per subscription QoS. It checks that every choice keeps the
 /// convoy stable and prints the spacing error each reached.
 #[test]
-#[ignore = "a measurement of several minutes; the README quotes its table"]
+#[ignore = "a measurement of several minutes; docs/across-machines.md quotes its table"]
 fn control_qos_under_loss() {
     let _serial = serial();
     let mut table = String::from("| control subscription | spacing RMS, no loss (mm) | spacing RMS, 30 % loss (mm) | max, 30 % loss (mm) |\n| --- | --- | --- | --- |\n");
@@ -381,7 +381,7 @@ fn control_qos_under_loss() {
         );
     }
     println!("{table}");
-    // What the README concludes from it: reliable costs more under loss, at either depth.
+    // What docs/across-machines.md concludes from it: reliable costs more under loss, at either depth.
     let ratio = lossy_rms["reliable:10"] / lossy_rms["best_effort:10"];
     println!("reliable:10 / best_effort:10 under 30 % loss: {ratio:.2}×");
     assert!(

@@ -26,7 +26,7 @@ pub fn wrap_to_pi(angle_rad: f64) -> f64 {
 ///
 /// Each new sample is taken to differ from the previous one by less than π,
 /// which holds when the angle is sampled faster than it can turn half a
-/// revolution. Proportional navigation needs this (notes, item 4).
+/// revolution. Proportional navigation needs this (docs/laws.md).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Unwrapper {
     last_rad: Option<f64>,

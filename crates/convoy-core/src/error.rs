@@ -24,7 +24,7 @@ pub enum CoreError {
         min_m: f64,
     },
     /// Proportional navigation's deviation M(σ − σ₀) grew past its limit, so
-    /// cos(M(σ − σ₀)) in (61) is about to get small (notes, item 4).
+    /// cos(M(σ − σ₀)) in (61) is about to get small (docs/laws.md).
     #[error(
         "proportional navigation: deviation M·(σ − σ₀) = {deviation_rad:.4} rad exceeds the limit \
          {limit_rad:.4} rad (the line of sight has turned {turned_rad:.3} rad since the start); \

@@ -52,7 +52,7 @@ impl Relative {
 
     /// σ' from (16): (v_i sin δ_i − v_{i+1} sin δ_{i+1}) / r, rad/s.
     ///
-    /// This is how every law gets σ' (notes, item 5): computed from the
+    /// This is how every law gets σ' (docs/laws.md): computed from the
     /// speeds and angles, never by differencing a noisy σ.
     #[inline]
     pub fn los_rate_radps(&self, v_leader_mps: f64, v_follower_mps: f64) -> f64 {

@@ -1,5 +1,5 @@
 //! The three guidance laws for ω, each with its constant-distance law for v,
-//! plus the feedback terms that the paper leaves out (notes, item 3).
+//! plus the feedback terms that the paper leaves out (docs/laws.md).
 //!
 //! | law | ω (paper) | v (paper) | heading reference θ_ref |
 //! | --- | --- | --- | --- |
@@ -129,7 +129,7 @@ impl Law {
     }
 }
 
-/// Feedback gains on heading and spacing (notes, item 3). Zero gains give
+/// Feedback gains on heading and spacing (docs/laws.md). Zero gains give
 /// the paper's pure feed-forward law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Gains {

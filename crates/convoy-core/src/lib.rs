@@ -26,7 +26,7 @@
 //! for _ in 0..3000 {
 //!     sim.advance()?;
 //! }
-//! // R1 settles on the circle of radius sqrt(1 − 0.1²) = 0.995 (notes, item 1),
+//! // R1 settles on the circle of radius sqrt(1 − 0.1²) = 0.995 (docs/laws.md),
 //! // and the spacing stays d.
 //! let poses = sim.poses();
 //! assert!((poses[1].distance_to(&poses[0]) - 0.1).abs() < 1e-3);

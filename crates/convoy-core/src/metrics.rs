@@ -86,8 +86,8 @@ pub struct FollowerMetrics {
     /// On circles, the radius of the circle fitted to the follower's path
     /// after the transient, metres.
     pub steady_state_radius_m: Option<f64>,
-    /// On circles under pursuit, the closed-form steady radius (README,
-    /// "String stability"), metres.
+    /// On circles under pursuit, the closed-form steady radius (docs/string-stability.md),
+    /// metres.
     pub closed_form_radius_m: Option<f64>,
     /// Commands the limits clamped, over the whole run.
     pub saturated_commands: u64,
@@ -223,8 +223,8 @@ pub fn pursuit_headway_circle_radius_m(
 
 /// The closed-form steady radius of a pursuer whose leader circles at
 /// `leader_radius_m`: c₁ = −s d sin α + √(d² sin²α + c₀² − d²), with s the
-/// turn direction. α = 0 gives √(c₀² − d²) (notes, item 1); α = −s·asin(d/2c₀)
-/// gives c₀ (notes, item 2). `None` when the circle is too small for d.
+/// turn direction. α = 0 gives √(c₀² − d²) (docs/laws.md); α = −s·asin(d/2c₀)
+/// gives c₀ (docs/laws.md). `None` when the circle is too small for d.
 pub fn pursuit_circle_radius_m(leader_radius_m: f64, turn_sign: f64, alpha_rad: f64, spacing_m: f64) -> Option<f64> {
     let d = spacing_m;
     let b = turn_sign * d * alpha_rad.sin();

@@ -1,4 +1,4 @@
-//! The feedback terms (notes, item 3): they remove errors the pure law
+//! The feedback terms (docs/laws.md): they remove errors the pure law
 //! keeps, and a convoy whose leader stops comes to rest at distance d.
 
 mod common;

@@ -194,7 +194,7 @@ fn props_2_3_5_6_8_9_heading_and_speed_track_the_leader() {
             let speed_err = me.command.v_mps - leader.command.v_mps;
             prop_assert!(speed_err.abs() < 1e-3 * v_l, "v_f − v_l = {speed_err} for {law:?}, {gains:?}");
             // The pure law holds r only up to the drift that discretisation
-            // leaves (notes, item 3: nothing corrects it); a spacing gain
+            // leaves (docs/laws.md: nothing corrects it); a spacing gain
             // removes the drift.
             if gains.k_r_per_s >= 0.5 {
                 let spacing_err = me.pose.distance_to(&leader.pose) - d;

@@ -1,6 +1,6 @@
 //! Time headway: the steady states it has in closed form, and the string
-//! stability it buys over the paper's constant distance (README, "String
-//! stability"; docs/string-stability.md derives both).
+//! stability it buys over the paper's constant distance (docs/string-stability.md
+//! measures and derives both).
 
 mod common;
 
