@@ -111,13 +111,17 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
         ],
         &enforce,
     );
-    std::thread::sleep(std::time::Duration::from_secs(8));
-    let rclpy = ros.peer_start("kilted", &["intrude", "--robot", "2", "--secs", "30"]);
-    let player = ros.convoy("intruder-play", &["play", ccw_bag, "--topics", "/robot2/cmd_vel", "--loop"]);
-    let recorder_bag = ros.path("stranger-bag");
-    let recorder = ros.convoy(
-        "stranger-record",
-        &["record", "/robot1/odom", "/robot2/odom", "-o", recorder_bag.to_str().expect("utf8")],
+    // The secured convoy takes its participant ids first. On loopback a
+    // secured participant authenticates only at ids 0-11 (docs/security.md),
+    // and the unsecured intruders below take ids too: started before the
+    // leader on a busy machine, they pushed it to id 12, where it never
+    // authenticated with the plant (no robot moved) or the recorder (no
+    // /robot0/cmd_vel in the bag). So they start once the leader is up, and
+    // the node holding the wrong enclave first, while an id is free for it.
+    assert!(
+        common::log_contains(&launch, "node leader on ROS_DOMAIN_ID", 60.0),
+        "the secured leader did not start:\n{}",
+        launch.log_text()
     );
     let mut wrong = vec![("ROS_SECURITY_ENCLAVE_OVERRIDE".to_string(), "/convoy/follower_3".to_string())];
     wrong.extend(enforce.iter().cloned());
@@ -128,6 +132,13 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     let said = refused.log_text();
     assert!(said.contains("rt/robot2/cmd_vel") && said.contains("not allowed by security"), "{said}");
 
+    let rclpy = ros.peer_start("kilted", &["intrude", "--robot", "2", "--secs", "30"]);
+    let player = ros.convoy("intruder-play", &["play", ccw_bag, "--topics", "/robot2/cmd_vel", "--loop"]);
+    let recorder_bag = ros.path("stranger-bag");
+    let recorder = ros.convoy(
+        "stranger-record",
+        &["record", "/robot1/odom", "/robot2/odom", "-o", recorder_bag.to_str().expect("utf8")],
+    );
     let intruded = ros.peer_finish(rclpy, 60.0);
     assert!(intruded["published"].as_u64().expect("published") > 3000, "{intruded}");
     assert_eq!(intruded["odom_received"], 0, "{intruded}");
@@ -213,7 +224,8 @@ fn without_security_the_plant_names_a_second_writer_on_a_robots_cmd_vel() {
 /// (d) Under Enforce a plant refuses to start, naming the file and what is
 /// wrong with it, when its permissions were altered after signing, its
 /// certificate expired, or its certificate comes from another CA; (e)
-/// Permissive with no keystore runs unsecured and says so.
+/// Permissive with no keystore runs unsecured and says so; (f) a secured
+/// node that finds ids 0-11 held refuses to start, naming its id.
 #[test]
 fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_warns() {
     let _serial = serial();
@@ -249,6 +261,24 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
     assert!(common::log_contains(&p, "runs UNSECURED", 20.0), "{}", p.log_text());
     std::thread::sleep(std::time::Duration::from_secs(1));
     assert!(p.interrupt(20.0).expect("stops").success(), "{}", p.log_text());
+
+    // (f) Every announced id held by other participants of the domain (here
+    // their discovery ports, as a participant binds them): a secured node at
+    // id 12 would never authenticate on loopback, so it refuses, saying why.
+    let held: Vec<std::net::UdpSocket> = (0..convoy_ros::LOOPBACK_ANNOUNCED_IDS)
+        .map(|id| {
+            std::net::UdpSocket::bind((
+                std::net::Ipv4Addr::UNSPECIFIED,
+                convoy_ros::env::spdp_unicast_port(ros.domain, id),
+            ))
+            .expect("a free discovery port")
+        })
+        .collect();
+    let out = ros.run(&["plant", "--config", cfg], &secured(&ks, "Enforce"));
+    let err = common::stderr(&out);
+    assert!(!out.status.success(), "a secured plant above the announced ids started: {err}");
+    assert!(err.contains("DDS participant id 12") && err.contains("would never authenticate"), "{err}");
+    drop(held);
     assert!(p.log_text().contains("ROS_SECURITY_KEYSTORE is not set"), "{}", p.log_text());
 }
 

@@ -284,6 +284,24 @@ impl RosEnv {
         } else {
             self.participant(secured)
         }?;
+        // A secured participant above the announced ids never authenticates
+        // with anyone on loopback (its peers answer its handshake at ids
+        // 0-11 only): every robot stood still when a secured leader got id 12
+        // behind four other participants of the domain. Say so and stop,
+        // rather than run a node that can never talk.
+        let id = participant.participant_id();
+        if secured_node && on_loopback && id >= LOOPBACK_ANNOUNCED_IDS {
+            return Err(RosError::Security(format!(
+                "DDS participant id {id} on ROS_DOMAIN_ID {}: on loopback RustDDS completes a DDS Security \
+                 handshake only with participants at ids 0-{}, which other participants of this domain hold, so \
+                 this node would never authenticate with the nodes it needs. A secured convoy on one host, with \
+                 every other participant on its domain (tools, recorders, rclpy nodes), must fit in {} \
+                 participants: stop some of them, or use another ROS_DOMAIN_ID",
+                self.domain_id,
+                LOOPBACK_ANNOUNCED_IDS - 1,
+                LOOPBACK_ANNOUNCED_IDS
+            )));
+        }
         Context::from_domain_participant(participant)
             .map_err(|e| RosError::Create { what: "ROS 2 context".into(), reason: format!("{e:?}") })
     }
