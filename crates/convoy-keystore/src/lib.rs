@@ -24,7 +24,7 @@ pub mod pki;
 pub mod policy;
 pub mod xml;
 
-use convoy_ros::security::{enclave_dir, ENCLAVE_FILES};
+use convoy_names::{enclave_dir, ENCLAVE_FILES};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 

@@ -20,8 +20,8 @@
 //! followers) answer their own parameter services, `rq/<node>/…` and
 //! `rr/<node>/…`, and nothing else's.
 
-use convoy_ros::names;
-use convoy_ros::names::dds_topic;
+use convoy_names as names;
+use convoy_names::dds_topic;
 
 /// What one enclave may do.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -39,7 +39,7 @@ pub const GRAPH_TOPIC: &str = "ros_discovery_info";
 
 fn node(name: &str, serves_parameters: bool, publish: Vec<String>, subscribe: Vec<String>) -> Grant {
     let mut grant = Grant {
-        enclave: convoy_ros::security::enclave_of(name),
+        enclave: names::enclave_of(name),
         publish: [GRAPH_TOPIC.to_string(), dds_topic("/rosout"), dds_topic("/parameter_events")]
             .into_iter()
             .chain(publish)

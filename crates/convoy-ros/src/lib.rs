@@ -25,7 +25,7 @@ pub mod args;
 pub mod cdr;
 pub mod env;
 pub mod msg;
-pub mod names;
+pub use convoy_names as names;
 pub mod params;
 pub mod qos;
 pub mod security;

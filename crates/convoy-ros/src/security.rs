@@ -16,11 +16,9 @@
 //! never silently runs a robot unsecured.
 
 use crate::{Result, RosError};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// The files an enclave holds, as rcl names them.
-pub const ENCLAVE_FILES: [&str; 6] =
-    ["identity_ca.cert.pem", "cert.pem", "key.pem", "permissions_ca.cert.pem", "governance.p7s", "permissions.p7s"];
+pub use convoy_names::{enclave_dir, enclave_of, ENCLAVE_FILES};
 
 /// What a node does when its credentials are missing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,16 +56,6 @@ pub enum Secured {
         /// Its directory in the keystore.
         dir: PathBuf,
     },
-}
-
-/// The enclave of the node `node_name`.
-pub fn enclave_of(node_name: &str) -> String {
-    format!("/convoy/{node_name}")
-}
-
-/// The directory of `enclave` in `keystore`.
-pub fn enclave_dir(keystore: &Path, enclave: &str) -> PathBuf {
-    keystore.join("enclaves").join(enclave.trim_start_matches('/'))
 }
 
 impl SecurityEnv {

@@ -1,4 +1,9 @@
-//! Node, topic, frame and service names, following ROS conventions.
+//! Node, topic, frame and service names of convoy, following ROS
+//! conventions, and the SROS2 enclave each node runs in. Plain strings and
+//! paths, no DDS: the ROS glue (convoy-ros, as `convoy_ros::names`) and the
+//! keystore (convoy-keystore) share them.
+
+use std::path::{Path, PathBuf};
 
 /// The plant's node name.
 pub const PLANT_NODE: &str = "plant";
@@ -57,6 +62,20 @@ pub fn base_frame(i: usize) -> String {
 /// `rt/robot1/odom`), as DDS Security permissions and discovery name it.
 pub fn dds_topic(ros_topic: &str) -> String {
     format!("rt/{}", ros_topic.trim_start_matches('/'))
+}
+
+/// The files an SROS2 enclave holds, as rcl names them.
+pub const ENCLAVE_FILES: [&str; 6] =
+    ["identity_ca.cert.pem", "cert.pem", "key.pem", "permissions_ca.cert.pem", "governance.p7s", "permissions.p7s"];
+
+/// The SROS2 enclave of the node `node_name`.
+pub fn enclave_of(node_name: &str) -> String {
+    format!("/convoy/{node_name}")
+}
+
+/// The directory of `enclave` in `keystore`.
+pub fn enclave_dir(keystore: &Path, enclave: &str) -> PathBuf {
+    keystore.join("enclaves").join(enclave.trim_start_matches('/'))
 }
 
 /// Splits an absolute topic name into ros2-client's (namespace, base name).
