@@ -9,7 +9,6 @@ mod bag_topics;
 mod bench;
 mod keystore_cmd;
 mod launch;
-mod nodes;
 mod play;
 mod progress;
 mod record;
@@ -17,6 +16,7 @@ mod sim_cmd;
 mod sweep;
 
 use clap::{Parser, Subcommand};
+use convoy::nodes;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -64,7 +64,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let Ok((argv, ros_args)) = nodes::split_args() else { return ExitCode::from(2) };
+    let Some((argv, ros_args)) = nodes::split_args() else { return ExitCode::from(2) };
     let cli = Cli::parse_from(argv);
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),

@@ -1,17 +1,13 @@
 //! `convoy-node`: the plant, leader and follower nodes alone, for
 //! `convoy launch` and `convoy bench` to start. It takes the same arguments
 //! as `convoy plant`, `convoy leader` and `convoy follower` and runs the
-//! same code (`src/nodes/`, compiled into both binaries). Without the
+//! same code (`src/nodes/`, the library both binaries link). Without the
 //! simulator, the analysis, the reports and the bag code, its code is two
 //! thirds of `convoy`'s, and a follower keeps less of it resident (see
 //! BENCHMARKS.md).
 
-// The launcher's, recorder's and bench's helpers in src/nodes are not used here.
-#[allow(dead_code)]
-#[path = "../nodes/mod.rs"]
-mod nodes;
-
 use clap::{Parser, Subcommand};
+use convoy::nodes;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
@@ -32,7 +28,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let Ok((argv, ros_args)) = nodes::split_args() else { return ExitCode::from(2) };
+    let Some((argv, ros_args)) = nodes::split_args() else { return ExitCode::from(2) };
     let cli = Cli::parse_from(argv);
     let result = match cli.command {
         Command::Plant(args) => nodes::run_node(&ros_args, nodes::plant::run(args)),

@@ -25,7 +25,7 @@ pub const PARENT_PID_ENV: &str = "CONVOY_LAUNCH_PID";
 /// harmless shutdown steps as errors; ros2-client's node reports a spinner
 /// already stopped, which [`RosNode::stop`] does on purpose). `RUST_LOG`
 /// overrides it.
-const DEFAULT_LOG_FILTER: &str = "warn,rustdds=off,ros2_client=error,ros2_client::node=off,convoy=info,convoy_ros=info";
+pub const DEFAULT_LOG_FILTER: &str = "warn,rustdds=off,ros2_client=error,ros2_client::node=off,convoy=info,convoy_ros=info";
 
 /// Installs the log subscriber of a node process: to stderr, level from
 /// `--ros-args --log-level` or `RUST_LOG` (default [`DEFAULT_LOG_FILTER`]).
@@ -52,9 +52,10 @@ pub fn wall_nanos() -> i64 {
 }
 
 /// This process's arguments with `--ros-args …` split off (see
-/// [`convoy_ros::args::split_ros_args`]); a bad one is printed as an error.
-pub fn split_args() -> Result<(Vec<String>, convoy_ros::args::RosArgs), ()> {
-    convoy_ros::args::split_ros_args(std::env::args().collect()).map_err(|e| eprintln!("error: {e}"))
+/// [`convoy_ros::args::split_ros_args`]); a bad one is printed as an error,
+/// and `None` returned.
+pub fn split_args() -> Option<(Vec<String>, convoy_ros::args::RosArgs)> {
+    convoy_ros::args::split_ros_args(std::env::args().collect()).map_err(|e| eprintln!("error: {e}")).ok()
 }
 
 /// Runs one ROS node process on a single-threaded tokio runtime (RustDDS has
@@ -91,6 +92,15 @@ pub struct RosNode {
     /// Whether its DDS is confined to loopback ([`RosEnv::loopback_only`]).
     loopback_only: bool,
     _context: Context,
+}
+
+impl std::fmt::Debug for RosNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RosNode")
+            .field("participant_id", &self.participant_id())
+            .field("loopback_only", &self.loopback_only)
+            .finish_non_exhaustive()
+    }
 }
 
 /// On loopback, participants announce themselves only to the first
@@ -328,6 +338,7 @@ pub const REBUILD_AFTER_QUIET: Duration = Duration::from_secs(2);
 /// rebuilds once the new network has held still for one check, if an
 /// interface it was built on is gone, or if it heard nothing for
 /// [`REBUILD_AFTER_QUIET`] after any other change.
+#[derive(Debug)]
 pub struct NetWatch {
     built_on: convoy_ros::NetworkSnapshot,
     /// A changed network seen at the last check: it must hold still for one
@@ -423,6 +434,7 @@ impl NetWatch {
 /// after that the periodic announcements do, and a plant that is gone for
 /// good costs no more rebuilds. It starts over once every topic has its
 /// remote endpoint again.
+#[derive(Debug)]
 pub struct Reannounce {
     /// Since when discovery has learnt nothing new (or since the last rebuild).
     since: std::time::Instant,
