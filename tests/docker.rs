@@ -265,7 +265,27 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     for i in 2..5 {
         let during: Vec<&Row> =
             rows.iter().filter(|r| r.robot == i && r.stamp >= stop_by && r.stamp < restore_from).collect();
-        assert!(during.len() > 100, "R{i}: {} samples during the cut", during.len());
+        // What shows a robot at rest through the cut is its samples from the
+        // window's start to its end: none faster than 5 cm/s, and the first
+        // and last less than 2 cm apart. The observer's view of them may have
+        // a hole: once (1 soak run in 5) every robot's odometry, robot 0's
+        // too, was missing at the observer for 0.67 s from the instant the
+        // link went down, while the plant publishes every step (its ticker
+        // catches up, and stamps lie on the grid); the convoy is not what
+        // such a hole measures. So the samples must span the window, each end
+        // within 0.25 s, and number at least a third of its steps.
+        let window_secs = restore_from - stop_by;
+        let (first_at, last_at) =
+            during.first().zip(during.last()).map_or((f64::NAN, f64::NAN), |(f, l)| (f.stamp, l.stamp));
+        assert!(
+            during.len() as f64 >= window_secs * 100.0 / 3.0
+                && first_at - stop_by < 0.25
+                && restore_from - last_at < 0.25,
+            "R{i}: {} samples during the cut's {window_secs:.2} s, from {:+.3} s to {:+.3} s of it",
+            during.len(),
+            first_at - stop_by,
+            last_at - stop_by
+        );
         let moving: Vec<String> = during
             .iter()
             .filter(|r| r.v.abs() > 0.05)
