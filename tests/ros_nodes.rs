@@ -132,6 +132,7 @@ fn a_mixed_law_convoy_runs() {
     }
 }
 
+/// Freezes follower_3 for a second (SIGSTOP, SIGCONT): robot 3 drives again.
 /// Kills follower_2 with SIGKILL, then restarts it by hand. Robot 2 stops
 /// within the plant's 0.5 s cmd_vel timeout, robots 3 and 4 stop behind it
 /// (their leader is still), nobody drifts or collides, and after the restart
@@ -149,13 +150,21 @@ fn killing_a_follower_stops_the_robots_behind_it_and_a_restarted_follower_rejoin
     let cfg = cfg.to_str().expect("utf8");
     let csv = ros.path("odom.csv");
     let recorder =
-        ros.peer_start("kilted", &["record", "--robots", "5", "--secs", "24", "--out", csv.to_str().expect("utf8")]);
+        ros.peer_start("kilted", &["record", "--robots", "5", "--secs", "26", "--out", csv.to_str().expect("utf8")]);
     let _plant = ros.convoy("plant", &["plant", "--config", cfg]);
     let _leader = ros.convoy("leader", &["leader", "--config", cfg]);
     let followers: Vec<_> = (1..5)
         .map(|i| ros.convoy(&format!("follower_{i}"), &["follower", "--robot", &i.to_string(), "--config", cfg]))
         .collect();
-    std::thread::sleep(std::time::Duration::from_secs(7));
+    // Follower 3 frozen for a second first (SIGSTOP, then SIGCONT): RustDDS's
+    // threads end when their poll is interrupted by the stop, and the
+    // follower must notice and build its participant again.
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    followers[2].signal("STOP");
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    followers[2].signal("CONT");
+    let resumed_at = epoch_secs();
+    std::thread::sleep(std::time::Duration::from_secs(5));
     followers[1].signal("KILL");
     let killed_at = epoch_secs();
     std::thread::sleep(std::time::Duration::from_secs(5));
@@ -167,6 +176,18 @@ fn killing_a_follower_stops_the_robots_behind_it_and_a_restarted_follower_rejoin
     let rows = read_odom_csv(&csv);
     let at =
         |robot: usize, lo: f64, hi: f64| rows.iter().filter(move |r| r.robot == robot && r.stamp >= lo && r.stamp < hi);
+    // Robot 3 drives again after its follower's freeze, whether or not the
+    // stop ended its DDS threads (the follower says so when it did).
+    let rebuilt = followers[2].log_text().contains("DDS participant's threads have ended");
+    eprintln!("follower 3 after SIGSTOP/SIGCONT: {}", if rebuilt { "rebuilt its participant" } else { "kept it" });
+    let driving: Vec<_> = at(3, resumed_at + 3.0, killed_at).collect();
+    assert!(
+        driving.len() > 100 && driving.iter().all(|r| r.v > 0.3),
+        "robot 3 does not drive again 3 s after its follower's freeze ({} samples, speeds {:?}):\n{}",
+        driving.len(),
+        driving.iter().map(|r| r.v).take(5).collect::<Vec<_>>(),
+        followers[2].log_text()
+    );
     // Robot 2 stops within the 0.5 s timeout (plus DDS and tick slack).
     for r in at(2, killed_at + 0.7, restarted_at) {
         assert_eq!(r.v, 0.0, "robot 2 still moves {:.2} s after its follower died", r.stamp - killed_at);

@@ -518,6 +518,10 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     if let Some(next) = watch.check(&env) {
                         break Ok((next, true));
                     }
+                    if !super::dds_threads_alive() {
+                        warn!("{}", super::DDS_THREADS_GONE);
+                        break Ok((env.clone(), false));
+                    }
                 }
                 _ = reannounce_ticker.tick() => if reannounce.due(&ros, &sources) {
                     break Ok((env.clone(), false));

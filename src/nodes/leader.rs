@@ -14,7 +14,7 @@ use futures::{FutureExt, StreamExt};
 use ros2_client::NodeOptions;
 use std::path::PathBuf;
 use std::time::Duration;
-use tracing::info;
+use tracing::{info, warn};
 
 /// Arguments of `convoy leader`.
 #[derive(Debug, clap::Args)]
@@ -104,6 +104,10 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
                         reannounce.heard(0);
                     }
                     if reannounce.due(&ros, &[(cmd_topic.as_str(), Endpoint::Reader)]) {
+                        break true;
+                    }
+                    if !super::dds_threads_alive() {
+                        warn!("{}", super::DDS_THREADS_GONE);
                         break true;
                     }
                 }

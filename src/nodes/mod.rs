@@ -25,7 +25,8 @@ pub const PARENT_PID_ENV: &str = "CONVOY_LAUNCH_PID";
 /// harmless shutdown steps as errors; ros2-client's node reports a spinner
 /// already stopped, which [`RosNode::stop`] does on purpose). `RUST_LOG`
 /// overrides it.
-pub const DEFAULT_LOG_FILTER: &str = "warn,rustdds=off,ros2_client=error,ros2_client::node=off,convoy=info,convoy_ros=info";
+pub const DEFAULT_LOG_FILTER: &str =
+    "warn,rustdds=off,ros2_client=error,ros2_client::node=off,convoy=info,convoy_ros=info";
 
 /// Installs the log subscriber of a node process: to stderr, level from
 /// `--ros-args --log-level` or `RUST_LOG` (default [`DEFAULT_LOG_FILTER`]).
@@ -169,6 +170,35 @@ impl RosNode {
         }
     }
 }
+
+/// Whether this process's DDS participant still has its threads.
+///
+/// RustDDS 0.15 ends its event loop and its discovery thread when their poll
+/// fails, and on Linux `epoll_wait` fails with EINTR after the process was
+/// stopped and continued (SIGSTOP then SIGCONT, a debugger, a frozen cgroup),
+/// with or without a signal handler. The participant is then dead while the
+/// node runs on: a follower frozen for a second never heard odometry or sent
+/// a command again. A node that finds them gone builds its participant again
+/// ([`DDS_THREADS_GONE`] says so). Linux only (the threads' names in
+/// `/proc/self/task`); elsewhere, and where `/proc` cannot be read, `true`.
+pub fn dds_threads_alive() -> bool {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return true };
+    let names: Vec<String> = tasks
+        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
+        .map(|n| n.trim().to_string())
+        .collect();
+    if names.is_empty() {
+        return true;
+    }
+    // The kernel keeps 15 bytes of a thread's name: "RustDDS Participant N
+    // event loop" and "RustDDS discovery thread".
+    let has = |prefix: &str| names.iter().any(|n| n.starts_with(prefix));
+    has("RustDDS Partici") && has("RustDDS discove")
+}
+
+/// What a node logs when [`dds_threads_alive`] finds its participant dead.
+pub const DDS_THREADS_GONE: &str = "its DDS participant's threads have ended (RustDDS ends them when a poll is \
+     interrupted, as after SIGSTOP and SIGCONT); building the participant again, its state kept";
 
 /// A node on the domain and network the environment names, with its
 /// spinner (parameter services, graph information) running.

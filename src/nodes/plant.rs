@@ -284,6 +284,10 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     if let Some(next) = watch.check(&env) {
                         break Ok(next);
                     }
+                    if !super::dds_threads_alive() {
+                        warn!("{}", super::DDS_THREADS_GONE);
+                        break Ok(env.clone());
+                    }
                 }
                 Some(req) = resets.next() => match req {
                     Ok((id, _)) => {
