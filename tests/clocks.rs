@@ -109,13 +109,15 @@ fn faked(spec: Option<&str>, step_file: Option<&std::path::Path>) -> Vec<(String
 struct Running {
     clocks: Clocks,
     ros: Ros,
+    /// The launch file the convoy runs.
+    cfg: String,
     recorder: common::Proc,
     procs: Vec<common::Proc>,
     step_file: std::path::PathBuf,
 }
 
-/// Starts a convoy with `clocks` in `domain`: its recorder, its plants,
-/// its followers and its leader.
+/// Starts a convoy with `clocks` in `domain`: its recorder, its plants and
+/// its followers (the leader comes once they follow: [`start_leader`]).
 fn start(domain: u16, clocks: Clocks) -> Running {
     let ros = Ros::new(domain);
     let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
@@ -150,8 +152,22 @@ fn start(domain: u16, clocks: Clocks) -> Running {
             &faked(*clock, file),
         ));
     }
-    procs.push(ros.convoy("leader", &["leader", "--config", cfg]));
-    Running { clocks, ros, recorder, procs, step_file }
+    Running { clocks, ros, cfg: cfg.to_string(), recorder, procs, step_file }
+}
+
+/// Whether every follower of a convoy follows its leader (both odometry
+/// streams heard), as `convoy launch` waits before it starts the leader.
+fn all_follow(c: &Running) -> bool {
+    c.procs
+        .iter()
+        .filter(|p| p.name.starts_with("follower_"))
+        .all(|p| p.log_text().contains("leader odometry received; following"))
+}
+
+/// Starts the leader, on a convoy at rest in line (see [`all_follow`]).
+fn start_leader(c: &mut Running) {
+    let leader = c.ros.convoy("leader", &["leader", "--config", &c.cfg]);
+    c.procs.push(leader);
 }
 
 /// What one convoy measured.
@@ -174,7 +190,7 @@ impl Outcome {
 }
 
 /// Stops a convoy that ran (robot 3's plant killed at `killed_ns`) and measures it.
-fn finish(mut c: Running, killed_ns: u64) -> Outcome {
+fn finish(mut c: Running, killed_ns: u64, waited_secs: f64) -> Outcome {
     let name = c.clocks.name;
     assert!(c.recorder.interrupt(10.0).is_some_and(|s| s.success()), "{name}: recorder: {}", c.recorder.log_text());
     let mut logs = String::new();
@@ -188,7 +204,17 @@ fn finish(mut c: Running, killed_ns: u64) -> Outcome {
         }
         logs.push_str(&format!("--- {}\n{}", p.name, p.log_text()));
     }
-    let o = common::convoy(c.ros.dir.path(), &["analyze", "bag", "--out", "analysis", "-q"]);
+    // The file's 10 s of transient, counted from the leader's start.
+    let text = std::fs::read_to_string(&c.cfg).expect("cfg");
+    assert!(text.contains("transient_secs: 10\n"), "the launch file's transient changed");
+    let analysis_cfg = c.ros.write(
+        "analysis.yaml",
+        &text.replace("transient_secs: 10\n", &format!("transient_secs: {:.2}\n", 10.0 + waited_secs)),
+    );
+    let o = common::convoy(
+        c.ros.dir.path(),
+        &["analyze", "bag", "--out", "analysis", "-q", "--config", analysis_cfg.to_str().expect("utf8")],
+    );
     assert!(o.status.success(), "{name}: analyze: {}\n{logs}", stderr(&o));
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(c.ros.path("analysis/metrics.json")).expect("metrics"))
@@ -269,7 +295,27 @@ fn check_clock_handling(o: &Outcome) {
 fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_one_clock() {
     let _serial = serial();
     let convoys = [(70, ONE_CLOCK), (71, SKEWED)];
-    let running: Vec<Running> = convoys.iter().map(|&(domain, clocks)| start(domain, clocks)).collect();
+    let spawned = Instant::now();
+    let mut running: Vec<Running> = convoys.iter().map(|&(domain, clocks)| start(domain, clocks)).collect();
+    // The leaders drive once every follower of both convoys follows, as
+    // `convoy launch` starts its leader: a leader that drove off while a
+    // follower was still building its participant (1.5 s once, on a busy
+    // start of 24 processes) opened a gap whose catch-up, at constant
+    // distance, was still 37 mm of R1's spacing RMS after the transient.
+    assert!(
+        common::eventually(60.0, || running.iter().all(all_follow)),
+        "not every follower follows within 60 s:\n{}",
+        running
+            .iter()
+            .flat_map(|c| c.procs.iter().map(|p| format!("--- {}\n{}", p.name, p.log_text())))
+            .collect::<String>()
+    );
+    for c in &mut running {
+        start_leader(c);
+    }
+    // The analysis counts its transient from the first samples, which the
+    // plants sent before the leader started: it skips the wait too.
+    let waited_secs = spawned.elapsed().as_secs_f64();
     let start = Instant::now();
     let until = |secs: f64| {
         if let Some(d) = Duration::from_secs_f64(secs).checked_sub(start.elapsed()) {
@@ -289,7 +335,7 @@ fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_o
         killed.push(epoch_nanos());
     }
     until(KILL_SECS + 2.0);
-    let outcomes: Vec<Outcome> = running.into_iter().zip(killed).map(|(c, k)| finish(c, k)).collect();
+    let outcomes: Vec<Outcome> = running.into_iter().zip(killed).map(|(c, k)| finish(c, k, waited_secs)).collect();
 
     let table: Vec<String> = outcomes
         .iter()
