@@ -16,13 +16,7 @@ use std::process::{Command, Stdio};
 fn documents() -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> =
         ["README.md", "ARCHITECTURE.md", "CHANGELOG.md", "BENCHMARKS.md"].iter().map(|f| root().join(f)).collect();
-    let mut docs: Vec<PathBuf> = std::fs::read_dir(root().join("docs"))
-        .expect("docs/")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("md"))
-        .collect();
-    docs.sort();
-    v.extend(docs);
+    v.extend(common::files_with_extension("docs", "md"));
     v
 }
 
@@ -210,13 +204,10 @@ struct Terminal<'a> {
 impl Terminal<'_> {
     fn command(&self, program: &Path, args: &[&str]) -> Command {
         let mut cmd = Command::new(program);
-        cmd.args(args)
-            .current_dir(self.ros.dir.path())
-            .stdin(Stdio::null())
-            .env("PATH", &self.path)
-            .env("ROS_DOMAIN_ID", self.ros.domain.to_string())
-            .env_remove("ROS_LOCALHOST_ONLY")
-            .env_remove("ROS_SECURITY_ENABLE");
+        cmd.args(args).current_dir(self.ros.dir.path()).stdin(Stdio::null()).env("PATH", &self.path);
+        // The test's own domain and loopback confinement, whatever the
+        // README's blocks export.
+        self.ros.env(&mut cmd);
         cmd
     }
 
@@ -233,7 +224,7 @@ fn the_readme_tour_runs_and_prints_what_it_says() {
     let blocks = section_blocks(&readme, "A five-minute tour");
     assert!(blocks.len() >= 6, "the tour has {} blocks: {blocks:?}", blocks.len());
 
-    let ros = Ros::new(71);
+    let ros = Ros::new(72);
     std::os::unix::fs::symlink(root().join("launch_configs"), ros.path("launch_configs")).expect("symlink");
     let bin_dir = Path::new(env!("CARGO_BIN_EXE_convoy")).parent().expect("bin dir").to_path_buf();
     let mut term = Terminal {
@@ -291,11 +282,7 @@ fn the_readme_tour_runs_and_prints_what_it_says() {
             "python" => {
                 let script = ros.write("convoy_inspect.py", &block.body);
                 let python = venv_python("kilted");
-                let out = term
-                    .command(&python, &[script.to_str().expect("utf8")])
-                    .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-                    .output()
-                    .expect("python runs");
+                let out = term.command(&python, &[script.to_str().expect("utf8")]).output().expect("python runs");
                 let stdout = String::from_utf8_lossy(&out.stdout);
                 assert!(
                     out.status.success(),

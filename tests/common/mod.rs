@@ -18,10 +18,15 @@ pub fn launch_config(name: &str) -> PathBuf {
 
 /// Every shipped launch file, sorted.
 pub fn launch_configs() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join("launch_configs"))
-        .expect("launch_configs")
+    files_with_extension("launch_configs", "yaml")
+}
+
+/// The files of the repository's directory `dir` whose names end in `.ext`, sorted.
+pub fn files_with_extension(dir: &str, ext: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join(dir))
+        .unwrap_or_else(|e| panic!("{dir}/: {e}"))
         .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("yaml"))
+        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some(ext))
         .collect();
     v.sort();
     v
@@ -156,7 +161,8 @@ impl Ros {
         Self { domain, dir: workdir() }
     }
 
-    fn env(&self, cmd: &mut Command) {
+    /// Puts `cmd` in this test's domain, confined to loopback, unsecured.
+    pub fn env(&self, cmd: &mut Command) {
         cmd.env("ROS_DOMAIN_ID", self.domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("ROS_LOCALHOST_ONLY")
