@@ -518,8 +518,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                     if let Some(next) = watch.check(&env) {
                         break Ok((next, true));
                     }
-                    if !super::dds_threads_alive() {
-                        warn!("{}", super::DDS_THREADS_GONE);
+                    if super::dds_participant_dead() {
                         break Ok((env.clone(), false));
                     }
                 }

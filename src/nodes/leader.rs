@@ -14,7 +14,7 @@ use futures::{FutureExt, StreamExt};
 use ros2_client::NodeOptions;
 use std::path::PathBuf;
 use std::time::Duration;
-use tracing::{info, warn};
+use tracing::info;
 
 /// Arguments of `convoy leader`.
 #[derive(Debug, clap::Args)]
@@ -106,8 +106,7 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
                     if reannounce.due(&ros, &[(cmd_topic.as_str(), Endpoint::Reader)]) {
                         break true;
                     }
-                    if !super::dds_threads_alive() {
-                        warn!("{}", super::DDS_THREADS_GONE);
+                    if super::dds_participant_dead() {
                         break true;
                     }
                 }

@@ -179,7 +179,7 @@ impl RosNode {
 /// with or without a signal handler. The participant is then dead while the
 /// node runs on: a follower frozen for a second never heard odometry or sent
 /// a command again. A node that finds them gone builds its participant again
-/// ([`DDS_THREADS_GONE`] says so). Linux only (the threads' names in
+/// ([`dds_participant_dead`] says so). Linux only (the threads' names in
 /// `/proc/self/task`); elsewhere, and where `/proc` cannot be read, `true`.
 pub fn dds_threads_alive() -> bool {
     let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return true };
@@ -196,9 +196,19 @@ pub fn dds_threads_alive() -> bool {
     has("RustDDS Partici") && has("RustDDS discove")
 }
 
-/// What a node logs when [`dds_threads_alive`] finds its participant dead.
-pub const DDS_THREADS_GONE: &str = "its DDS participant's threads have ended (RustDDS ends them when a poll is \
-     interrupted, as after SIGSTOP and SIGCONT); building the participant again, its state kept";
+/// For a node's periodic check: whether its participant must be built
+/// again because [`dds_threads_alive`] found its threads gone, said in the
+/// log when so.
+pub fn dds_participant_dead() -> bool {
+    let dead = !dds_threads_alive();
+    if dead {
+        tracing::warn!(
+            "its DDS participant's threads have ended (RustDDS ends them when a poll is interrupted, as after \
+             SIGSTOP and SIGCONT); building the participant again, its state kept"
+        );
+    }
+    dead
+}
 
 /// A node on the domain and network the environment names, with its
 /// spinner (parameter services, graph information) running.

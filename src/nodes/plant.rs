@@ -284,8 +284,7 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                     if let Some(next) = watch.check(&env) {
                         break Ok(next);
                     }
-                    if !super::dds_threads_alive() {
-                        warn!("{}", super::DDS_THREADS_GONE);
+                    if super::dds_participant_dead() {
                         break Ok(env.clone());
                     }
                 }
