@@ -320,6 +320,12 @@ fn the_readme_tour_runs_and_prints_what_it_says() {
     let live: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(ros.path("out/live/metrics.json")).expect("metrics"))
             .expect("json");
+    // The window after the file's 30 s of transient is not empty: R1's
+    // steady circle was fitted in it.
+    assert!(
+        live["followers"][0]["steady_state_radius_m"].is_f64(),
+        "the tour's live run has no metrics window: {live}"
+    );
     let r1 = live["followers"][0]["spacing_error_rms_m"].as_f64().expect("R1's spacing RMS");
     figure("tour: live R1 spacing RMS (m)", r1, 0.005);
     assert!(r1 < 0.005, "the tour's live R1 spacing RMS {r1} m");
