@@ -1,16 +1,12 @@
-//! Clocks that disagree: two 5-robot convoys on Example 2's sinusoid, each
-//! with a plant per robot and each plant and follower in its own process,
-//! run at the same time (each in its own domain), so that they share the
-//! machine's conditions:
-//!
-//! - **one clock**, the reference;
-//! - **skewed**: every follower and all but one plant on a clock shifted by
-//!   libfaketime (±0.5 s, ±5 s; LD_PRELOAD, installed by tests/run.sh), so
-//!   that each follower's leader and own odometry come from clocks 0.5 to
-//!   10 s apart; the followers' clocks also run 500 ppm fast or slow; one
-//!   follower's wall clock steps 2 s ahead mid-run, as an NTP step or
-//!   `date -s` would (its monotonic clock, which Linux never steps, is left
-//!   alone); and the last robot's plant runs 500 ppm slow.
+//! Clocks that disagree: a 5-robot convoy on Example 2's sinusoid with a
+//! plant per robot, each plant and follower in its own process, where every
+//! follower and all but one plant run on a clock shifted by libfaketime
+//! (±0.5 s, ±5 s; LD_PRELOAD, installed by tests/run.sh), so that each
+//! follower's leader and own odometry come from clocks 0.5 to 10 s apart;
+//! the followers' clocks also run 500 ppm fast or slow; one follower's wall
+//! clock steps 2 s ahead mid-run, as an NTP step or `date -s` would (its
+//! monotonic clock, which Linux never steps, is left alone); and the last
+//! robot's plant runs 500 ppm slow.
 //!
 //! What clock handling guarantees, and what is asserted: each follower
 //! estimates each source's offset from its samples alone, and logs it: every
@@ -19,20 +15,21 @@
 //! estimate includes the minimum one-way delay, and 500 ppm adds half a
 //! millisecond a second); the stepped follower, whose control runs on the
 //! monotonic clock, notices nothing (no jump, never stale); no follower
-//! raises a drift alarm; every follower's spacing RMS stays under 2 mm,
-//! in both convoys; and when robot 3's plant is killed, follower 4 commands
-//! zero within its staleness timeout + 0.1 s, whatever its clock.
+//! raises a drift alarm; every follower's spacing RMS stays under 2 mm; and
+//! when robot 3's plant is killed, follower 4 commands zero within its
+//! staleness timeout + 0.1 s, whatever its clock.
 //!
-//! The convoys' spacing is compared, and printed, not asserted: it cannot be
-//! measured alike. The reference's bag is grouped by stamp, exactly; the
-//! skewed one's must be put on the recorder's clock from receive times, where
-//! each robot's minimum one-way delay is indistinguishable from its clock's
-//! offset (0.1-0.2 mm of error at 1 m/s on one host), and pairing by the
-//! offsets asked of libfaketime is only as exact as libfaketime (a plant at
-//! "+0" once stamped 1.7 ms off the real clock, 1.7 mm at 1 m/s). An earlier
-//! version asserted 1.5× of one clock's RMS on such figures and re-ran a case
-//! that came out over it: the ratio measured the two methods' difference.
-//! DDS stays on loopback, in this test's own domains.
+//! One convoy runs at a time. An earlier version ran a one-clock convoy
+//! beside this one, as a reference on the same machine: 24 nodes and two
+//! recorders at 100 Hz kept both cores 99.6 % busy (`top`, 2026-12-21), and
+//! then commands came late at random and both convoys failed their bounds
+//! together (20 mm of spacing RMS in one clock as in skewed, a stop 0.67 s
+//! after the kill). The reference is now the offline model of the same
+//! launch file (`convoy sim`: one clock, no delay, the same cores), printed
+//! beside the live figures, not asserted: the live bag must be put on the
+//! recorder's clock from receive times, where each robot's minimum one-way
+//! delay is indistinguishable from its clock's offset (0.1-0.2 mm of error
+//! at 1 m/s on one host). DDS stays on loopback, in this test's own domain.
 
 mod common;
 
@@ -64,9 +61,6 @@ struct Clocks {
 fn offset_secs(spec: Option<&str>) -> f64 {
     spec.map_or(0.0, |s| s.split(' ').next().and_then(|o| o.parse().ok()).expect("an offset in seconds"))
 }
-
-const ONE_CLOCK: Clocks =
-    Clocks { name: "one clock", plants: [None; ROBOTS], followers: [None; ROBOTS - 1], step: None };
 
 /// Follower i's leader and own plants disagree by 0.5, 5.5, 10 and 5.5 s,
 /// and its own clock differs from both and drifts 500 ppm against them;
@@ -291,28 +285,39 @@ fn check_clock_handling(o: &Outcome) {
     }
 }
 
+/// Each follower's spacing RMS in the offline model of `cfg` (one clock, no
+/// delay), over the live analysis's window (the 10 s transient to the kill), metres.
+fn offline_rms_m(ros: &Ros, cfg: &str) -> Vec<f64> {
+    let out =
+        common::convoy(ros.dir.path(), &["sim", cfg, "--duration", &KILL_SECS.to_string(), "--out", "offline", "-q"]);
+    assert!(out.status.success(), "convoy sim: {}", stderr(&out));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ros.path("offline/metrics.json")).expect("metrics"))
+            .expect("json");
+    m["followers"]
+        .as_array()
+        .expect("followers")
+        .iter()
+        .map(|f| f["spacing_error_rms_m"].as_f64().expect("rms"))
+        .collect()
+}
+
 #[test]
 fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_one_clock() {
     let _serial = serial();
-    let convoys = [(70, ONE_CLOCK), (71, SKEWED)];
     let spawned = Instant::now();
-    let mut running: Vec<Running> = convoys.iter().map(|&(domain, clocks)| start(domain, clocks)).collect();
-    // The leaders drive once every follower of both convoys follows, as
-    // `convoy launch` starts its leader: a leader that drove off while a
-    // follower was still building its participant (1.5 s once, on a busy
-    // start of 24 processes) opened a gap whose catch-up, at constant
-    // distance, was still 37 mm of R1's spacing RMS after the transient.
+    let mut c = start(71, SKEWED);
+    // The leader drives once every follower follows, as `convoy launch`
+    // starts its leader: a leader that drove off while a follower was still
+    // building its participant (1.5 s once, on a busy start) opened a gap
+    // whose catch-up, at constant distance, was still 37 mm of R1's spacing
+    // RMS after the transient.
     assert!(
-        common::eventually(60.0, || running.iter().all(all_follow)),
+        common::eventually(60.0, || all_follow(&c)),
         "not every follower follows within 60 s:\n{}",
-        running
-            .iter()
-            .flat_map(|c| c.procs.iter().map(|p| format!("--- {}\n{}", p.name, p.log_text())))
-            .collect::<String>()
+        c.procs.iter().map(|p| format!("--- {}\n{}", p.name, p.log_text())).collect::<String>()
     );
-    for c in &mut running {
-        start_leader(c);
-    }
+    start_leader(&mut c);
     // The analysis counts its transient from the first samples, which the
     // plants sent before the leader started: it skips the wait too.
     let waited_secs = spawned.elapsed().as_secs_f64();
@@ -322,57 +327,38 @@ fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_o
             std::thread::sleep(d);
         }
     };
-    for c in &running {
-        if let Some((_, at, after)) = c.clocks.step {
-            until(at);
-            std::fs::write(&c.step_file, format!("{after}\n")).expect("step");
-        }
+    if let Some((_, at, after)) = c.clocks.step {
+        until(at);
+        std::fs::write(&c.step_file, format!("{after}\n")).expect("step");
     }
     until(KILL_SECS);
-    let mut killed = Vec::new();
-    for c in &running {
-        c.procs.iter().find(|p| p.name == "plant_3").expect("plant 3").signal("KILL");
-        killed.push(epoch_nanos());
-    }
+    c.procs.iter().find(|p| p.name == "plant_3").expect("plant 3").signal("KILL");
+    let killed = epoch_nanos();
     until(KILL_SECS + 2.0);
-    let outcomes: Vec<Outcome> = running.into_iter().zip(killed).map(|(c, k)| finish(c, k, waited_secs)).collect();
+    let offline = offline_rms_m(&c.ros, &c.cfg);
+    let o = finish(c, killed, waited_secs);
 
-    let table: Vec<String> = outcomes
-        .iter()
-        .map(|o| {
-            let rms: Vec<String> = o.rms_m.iter().map(|r| format!("{:.3}", r * 1e3)).collect();
-            format!(
-                "{}: spacing RMS R1-R4 {} mm (convoy {:.3} mm), stopped {:.3} s after the kill",
-                o.clocks.name,
-                rms.join(" "),
-                o.convoy_rms_m() * 1e3,
-                o.stopped_after_secs
-            )
-        })
-        .collect();
-    eprintln!("{}", table.join("\n"));
-    eprintln!(
-        "skewed against one clock: {:.2}× (compared, not asserted: see the module's notes)",
-        outcomes[1].convoy_rms_m() / outcomes[0].convoy_rms_m()
+    let mm = |v: &[f64]| v.iter().map(|r| format!("{:.3}", r * 1e3)).collect::<Vec<_>>().join(" ");
+    let table = format!(
+        "skewed: spacing RMS R1-R4 {} mm (convoy {:.3} mm), stopped {:.3} s after the kill\n\
+         the offline model of the same file: R1-R4 {} mm",
+        mm(&o.rms_m),
+        o.convoy_rms_m() * 1e3,
+        o.stopped_after_secs,
+        mm(&offline)
     );
-    for o in &outcomes {
-        let name = o.clocks.name;
-        figure(
-            &format!("{name}: follower 4 stopped after the kill (s)"),
-            o.stopped_after_secs,
-            STALE_TIMEOUT_SECS + 0.1,
-        );
-        assert!(
-            o.stopped_after_secs <= STALE_TIMEOUT_SECS + 0.1,
-            "{name}: stopped {} s after the kill\n{}",
-            o.stopped_after_secs,
-            table.join("\n")
-        );
-        // Every follower within 2 mm, the plant's drift included (its 0.5 mm of actuator error).
-        for (k, &r) in o.rms_m.iter().enumerate() {
-            figure(&format!("{name}: R{} spacing RMS (m)", k + 1), r, 2e-3);
-            assert!(r <= 2e-3, "{name}: R{}: {r} m\n{}\n{}", k + 1, table.join("\n"), o.logs);
-        }
-        check_clock_handling(o);
+    eprintln!("{table}");
+    let name = o.clocks.name;
+    figure(&format!("{name}: follower 4 stopped after the kill (s)"), o.stopped_after_secs, STALE_TIMEOUT_SECS + 0.1);
+    assert!(
+        o.stopped_after_secs <= STALE_TIMEOUT_SECS + 0.1,
+        "{name}: stopped {} s after the kill\n{table}",
+        o.stopped_after_secs
+    );
+    // Every follower within 2 mm, the plant's drift included (its 0.5 mm of actuator error).
+    for (k, &r) in o.rms_m.iter().enumerate() {
+        figure(&format!("{name}: R{} spacing RMS (m)", k + 1), r, 2e-3);
+        assert!(r <= 2e-3, "{name}: R{}: {r} m\n{table}\n{}", k + 1, o.logs);
     }
+    check_clock_handling(&o);
 }
