@@ -11,6 +11,9 @@ use common::{launch_config, serial, Ros};
 use serde_json::Value;
 use std::path::Path;
 
+/// The secured convoy's robots: the leader and 3 followers.
+const ROBOTS: usize = 4;
+
 fn metrics(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json")).expect("json")
 }
@@ -38,7 +41,12 @@ fn keystore(ros: &Ros, cfg: &str) -> std::path::PathBuf {
     assert!(out.status.success(), "{}", common::stderr(&out));
     let out = common::convoy(ros.dir.path(), &["keystore", "check", ks.to_str().expect("utf8")]);
     assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(common::stdout(&out).contains("/convoy/follower_5"), "{}", common::stdout(&out));
+    // An enclave for every follower of the file, the last one included.
+    let text = std::fs::read_to_string(cfg).expect("cfg");
+    let robots: usize =
+        text.lines().find_map(|l| l.strip_prefix("robots: ")?.trim().parse().ok()).expect("robots: N in the file");
+    let last = format!("/convoy/follower_{}", robots - 1);
+    assert!(common::stdout(&out).contains(&last), "{last}: {}", common::stdout(&out));
     ks
 }
 
@@ -46,7 +54,7 @@ fn keystore(ros: &Ros, cfg: &str) -> std::path::PathBuf {
 /// RMS under 5 mm: Example 1 as an unsecured launch gives it (tests/ros_nodes.rs).
 fn settles_on_the_closed_form(what: &str, m: &Value) {
     let fs = m["followers"].as_array().expect("followers");
-    assert_eq!(fs.len(), 5, "{m}");
+    assert_eq!(fs.len(), ROBOTS - 1, "{m}");
     for l in fs {
         let robot = l["robot"].as_u64().expect("robot");
         let closed = f(l, "closed_form_radius_m");
@@ -62,7 +70,7 @@ fn settles_on_the_closed_form(what: &str, m: &Value) {
     }
 }
 
-/// One secured run of Example 1 (45 s) holds (a), (b) and (c):
+/// One secured run of Example 1, with 4 robots (45 s), holds (a), (b) and (c):
 /// - (a) it settles on the closed-form radii, live and from its secured recording;
 /// - (b) an unsecured rclpy node and an unsecured `convoy play` publish
 ///   /robot2/cmd_vel from 8 s to about 40 s, so through most of the 30-45 s
@@ -78,7 +86,17 @@ fn settles_on_the_closed_form(what: &str, m: &Value) {
 fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_drive_a_robot() {
     let _serial = serial();
     let ros = Ros::new(45);
-    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    // Example 1 with 4 robots, not 6. Secured, each node costs about twice
+    // its unsecured CPU (every sample encrypted once and decrypted by each
+    // reader): with 6 robots, the launcher's monitor, the recorder and the
+    // intruders below kept both cores 99.8 % busy (`top`, 2026-12-21); then
+    // a follower's commands stalled 0.3 s at random, the plant stopped its
+    // robot, and that spacing transient failed the bound (7-8 mm in 3 runs
+    // of 3 that day, CI's among them). With 4 robots about a core is left.
+    let text = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
+    let text = text.replace("robots: 6", &format!("robots: {ROBOTS}"));
+    assert!(text.contains(&format!("robots: {ROBOTS}\n")));
+    let cfg = ros.write("example1-4.yaml", &text);
     let cfg = cfg.to_str().expect("utf8");
     let ks = keystore(&ros, cfg);
     let enforce = secured(&ks, "Enforce");
@@ -176,12 +194,13 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     assert!(out.status.success(), "{}", common::stderr(&out));
     settles_on_the_closed_form("secured recording", &metrics(&report));
     // One plant wrote every robot's odometry, and the bag says so (what the analysis groups by).
-    let writers = common::odom_writers(&bag, 6);
+    let writers = common::odom_writers(&bag, ROBOTS);
     assert!(writers.iter().all(|w| w == &writers[0] && !w.contains(',')), "{writers:?}");
 
     // The secured recording, played back secured at 3× into a secured recorder.
     let replayed = ros.path("replayed-bag");
-    let topics: Vec<String> = (0..6).flat_map(|i| [format!("/robot{i}/odom"), format!("/robot{i}/cmd_vel")]).collect();
+    let topics: Vec<String> =
+        (0..ROBOTS).flat_map(|i| [format!("/robot{i}/odom"), format!("/robot{i}/cmd_vel")]).collect();
     let mut args = vec!["record", "-o", replayed.to_str().expect("utf8"), "--config", cfg];
     args.extend(topics.iter().map(String::as_str));
     // Recorder and player measure each other here: both at the nodes' priority (common::instrument).
