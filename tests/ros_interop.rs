@@ -164,7 +164,8 @@ fn on_simulated_time_the_plant_publishes_clock_and_the_convoy_runs_on_it() {
         ],
     );
     for distro in DISTROS {
-        let seen = ros.peer(distro, &["clock", "--secs", "3", "--min-messages", "200"], 60.0);
+        // At least one sample in ten read (best effort, keep-last 1: see the peer's `clock`).
+        let seen = ros.peer(distro, &["clock", "--secs", "3", "--min-messages", "30", "--period", "0.01"], 60.0);
         assert_eq!(seen["ok"], true, "{distro}: {seen}");
     }
     let status = launch.wait_for(60.0).expect("ends after --duration");

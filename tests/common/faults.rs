@@ -305,8 +305,18 @@ impl Deployment {
         left
     }
 
-    /// Removes everything this deployment made.
+    /// Removes everything this deployment made. First, every container's
+    /// log goes to `<project>-containers.log` in the temporary directory
+    /// (the run's own under tests/soak.sh), so that a failure judged after
+    /// the teardown can still be read.
     pub fn teardown(&mut self) {
+        if self.netns.is_some() || !self.compose(&["ps", "-q"]).stdout.is_empty() {
+            let logs = self.compose(&["logs", "--no-color", "--timestamps"]);
+            let file = std::env::temp_dir().join(format!("{}-containers.log", self.project));
+            if std::fs::write(&file, [logs.stdout, logs.stderr].concat()).is_ok() {
+                eprintln!("the containers' logs: {}", file.display());
+            }
+        }
         let _ = self.compose(&["down", "-v", "-t", "10", "--remove-orphans"]);
         let _ = run(Command::new("docker").args(["rmi", "-f", &self.image]));
         if let Some(ns) = self.netns.take() {

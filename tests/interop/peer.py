@@ -383,8 +383,17 @@ def clock(node, a):
     wait_for(node, lambda: clocks and odoms.latest(1) is not None, 20.0, "/clock and odometry")
     clocks.clear()
     spin_for(node, a.secs)
+    # A best-effort, keep-last-1 reader may lose any sample it is slow to take (on
+    # 2026-12-21 this one took 110 of some 300 in 3 s, a busy machine), so its count
+    # says how fast rclpy read, not how often the plant published. What the plant
+    # guarantees is checked instead: /clock increases, in whole steps of the plant's
+    # period, and covers the time that went by (published throughout, at 1x).
     check(len(clocks) >= a.min_messages, f"{len(clocks)} /clock messages in {a.secs} s")
     check(all(b > c for c, b in zip(clocks, clocks[1:])), "/clock does not increase")
+    steps = [(b - c) / a.period for c, b in zip(clocks, clocks[1:])]
+    check(all(abs(s - round(s)) < 1e-3 for s in steps), f"/clock moves off the {a.period} s steps: {steps[:20]}")
+    covered = clocks[-1] - clocks[0]
+    check(covered >= 0.6 * a.secs, f"/clock covered {covered:.3f} s of {a.secs} s")
     check(clocks[-1] < 1000.0, f"/clock = {clocks[-1]} s is not simulated time from 0")
     stamp = stamp_s(odoms.latest(1))
     check(abs(stamp - clocks[-1]) < 0.2, f"odometry stamped {stamp} s while /clock is {clocks[-1]} s")
@@ -541,6 +550,7 @@ def main():
     p = sub.add_parser("clock")
     p.add_argument("--secs", type=float, default=3.0)
     p.add_argument("--min-messages", type=int, default=100)
+    p.add_argument("--period", type=float, default=0.01, help="the plant's step, seconds")
     p = sub.add_parser("record")
     p.add_argument("--robots", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
