@@ -19,6 +19,27 @@ const D: f64 = 0.5;
 const C0: f64 = 1.0 / 0.518534;
 const TOLERANCE_M: f64 = 0.05;
 
+// The fault run's timeline, seconds from the first containers' start. Each
+// phase is as long as what it measures needs, and no longer: the test is
+// one of the suite's longest (165 s until 2026-12-21, now 125 s).
+/// Follower 4 starts this late.
+const LATE_JOINER_SECS: f64 = 10.0;
+/// The settled circle: radii from here to the first loss.
+const SETTLED_SECS: f64 = 30.0;
+/// 10 % loss from here, 30 % from `LOSS_30_SECS`, none from `LOSS_END_SECS`;
+/// each phase is judged from 3 s after its start (900 steps).
+const LOSS_10_SECS: f64 = 45.0;
+const LOSS_30_SECS: f64 = 57.0;
+const LOSS_END_SECS: f64 = 69.0;
+/// Follower 2's link is cut for 2 s from here.
+const CUT_SECS: f64 = 74.0;
+/// The core container is killed here, 12 s after the link returned (the
+/// recovery from the cut is held to 10 s), and started again 2 s later.
+const KILL_SECS: f64 = 88.0;
+/// The observer's recording ends here, 35 s after the restart (the recovery
+/// from it is held to 30 s).
+const TOTAL_SECS: f64 = 125.0;
+
 /// One odometry sample the observer recorded.
 #[derive(Debug, Clone, Copy)]
 struct Row {
@@ -124,7 +145,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     dep.observer_namespace();
 
     // The observer records every robot's odometry from before the convoy starts.
-    let total_secs = 165.0;
+    let total_secs = TOTAL_SECS;
     let recording = work.path().join("observed.csv");
     let recorder = dep.peer_start(
         "kilted",
@@ -133,7 +154,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     );
     let t0 = epoch_secs();
     dep.up(&["core", "follower1", "follower2", "follower3"]);
-    sleep_until(t0 + 10.0);
+    sleep_until(t0 + LATE_JOINER_SECS);
     // The late joiner, 10 s after the others.
     let late_at = epoch_secs();
     dep.up(&["follower4"]);
@@ -159,23 +180,23 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     assert!(graph["ok"].as_bool() == Some(true), "{graph}");
 
     // Packet loss on every follower: 10 %, then 30 %.
-    sleep_until(t0 + 45.0);
+    sleep_until(t0 + LOSS_10_SECS);
     for f in followers {
         dep.loss(f, 10);
     }
-    sleep_until(t0 + 65.0);
+    sleep_until(t0 + LOSS_30_SECS);
     let dropped_10: u64 = followers.iter().map(|f| dep.dropped(f)).sum();
     for f in followers {
         dep.loss(f, 30);
     }
-    sleep_until(t0 + 85.0);
+    sleep_until(t0 + LOSS_END_SECS);
     let dropped_30: u64 = followers.iter().map(|f| dep.dropped(f)).sum();
     for f in followers {
         dep.clear_loss(f);
     }
 
     // A link cut: follower 2's network for 2 s.
-    sleep_until(t0 + 100.0);
+    sleep_until(t0 + CUT_SECS);
     let cut_at = epoch_secs();
     dep.cut("follower2");
     // `docker exec` takes a moment: the link went down between these two instants.
@@ -187,7 +208,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
 
     // A plant restart: the core container killed and started again.
     let started: Vec<String> = followers.iter().map(|f| dep.started_at(f)).collect();
-    sleep_until(t0 + 115.0);
+    sleep_until(t0 + KILL_SECS);
     let killed_at = epoch_secs();
     dep.kill("core");
     std::thread::sleep(Duration::from_secs(2));
@@ -228,14 +249,14 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         let rel = |t: f64| t - t_first;
         let events = format!(
             "{{\"loss_10\": [{:.2}, {:.2}], \"loss_30\": [{:.2}, {:.2}], \"cut\": [{:.2}, {:.2}], \"plant_killed\": {:.2}, \"plant_restarted\": {:.2}, \"late_joiner\": {:.2}}}\n",
-            rel(t0 + 45.0), rel(t0 + 65.0), rel(t0 + 65.0), rel(t0 + 85.0), rel(cut_at), rel(restored_at), rel(killed_at), rel(restarted_at), rel(late_at)
+            rel(t0 + LOSS_10_SECS), rel(t0 + LOSS_30_SECS), rel(t0 + LOSS_30_SECS), rel(t0 + LOSS_END_SECS), rel(cut_at), rel(restored_at), rel(killed_at), rel(restarted_at), rel(late_at)
         );
         std::fs::write(dir.join("events.json"), events).expect("write");
     }
 
     let mut report = String::new();
     let closed = |i: usize| (C0 * C0 - i as f64 * D * D).sqrt();
-    let settled = window(&steps, t0 + 30.0, t0 + 45.0);
+    let settled = window(&steps, t0 + SETTLED_SECS, t0 + LOSS_10_SECS);
     assert!(settled.len() > 1000, "only {} whole steps observed while settled", settled.len());
     let _ = writeln!(report, "| follower | radius (m) | closed form (m) |\n| --- | --- | --- |");
     for i in 1..5 {
@@ -246,7 +267,11 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     }
     let _ = writeln!(report);
     let phase = |from: f64, to: f64| window(&steps, t0 + from, t0 + to);
-    let (clean, l10, l30) = (phase(35.0, 45.0), phase(50.0, 65.0), phase(70.0, 85.0));
+    let (clean, l10, l30) = (
+        phase(SETTLED_SECS + 5.0, LOSS_10_SECS),
+        phase(LOSS_10_SECS + 3.0, LOSS_30_SECS),
+        phase(LOSS_30_SECS + 3.0, LOSS_END_SECS),
+    );
     let _ = writeln!(report, "| UDP loss on every follower | spacing error RMS R1 / R2 / R3 / R4 (µm) | max (µm) | packets the followers dropped |\n| --- | --- | --- | --- |");
     // (Each loss rule is made anew, so its counter counts that phase alone.)
     for (name, w, dropped) in [("none", &clean, 0), ("10 %", &l10, dropped_10), ("30 %", &l30, dropped_30)] {
@@ -333,7 +358,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     assert!(plant_rec - restarted_at < 30.0, "recovery after the plant restart took {} s", plant_rec - restarted_at);
 
     // The late joiner found its leader and joined.
-    let joined = recovered_at(&steps, late_at, t0 + 45.0, &[4]).expect("the late follower joins");
+    let joined = recovered_at(&steps, late_at, t0 + LOSS_10_SECS, &[4]).expect("the late follower joins");
     let _ = writeln!(
         report,
         "| follower 4 started 10 s late | - | joined (spacing error under 5 cm) {:.1} s after its start |",
