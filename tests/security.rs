@@ -150,7 +150,10 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     let said = refused.log_text();
     assert!(said.contains("rt/robot2/cmd_vel") && said.contains("not allowed by security"), "{said}");
 
-    let rclpy = ros.peer_start("kilted", &["intrude", "--robot", "2", "--secs", "30"]);
+    // At the control rate, 100 Hz, as a follower would command: at the
+    // peer's default 300 Hz the intruder alone took a quarter of the
+    // machine (rclpy, `top`), and the secured convoy then ran on a full one.
+    let rclpy = ros.peer_start("kilted", &["intrude", "--robot", "2", "--secs", "30", "--rate", "100"]);
     let player = ros.convoy("intruder-play", &["play", ccw_bag, "--topics", "/robot2/cmd_vel", "--loop"]);
     let recorder_bag = ros.path("stranger-bag");
     let recorder = ros.convoy(
@@ -158,7 +161,7 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
         &["record", "/robot1/odom", "/robot2/odom", "-o", recorder_bag.to_str().expect("utf8")],
     );
     let intruded = ros.peer_finish(rclpy, 60.0);
-    assert!(intruded["published"].as_u64().expect("published") > 3000, "{intruded}");
+    assert!(intruded["published"].as_u64().expect("published") > 2500, "{intruded}");
     assert_eq!(intruded["odom_received"], 0, "{intruded}");
     assert_eq!(intruded["cmd_vel_subscribers"], 0, "{intruded}");
     let mut recorder = recorder;
