@@ -91,8 +91,10 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // reader): with 6 robots, the launcher's monitor, the recorder and the
     // intruders below kept both cores 99.8 % busy (`top`, 2026-12-21); then
     // a follower's commands stalled 0.3 s at random, the plant stopped its
-    // robot, and that spacing transient failed the bound (7-8 mm in 3 runs
-    // of 3 that day, CI's among them). With 4 robots about a core is left.
+    // robot, and that spacing transient failed the bound (7.6 mm in CI on
+    // 2026-12-18; 7.3 and 8.3 mm in a whole run and a soak run on
+    // 2026-12-21). With 4 robots and the intruder at 100 Hz (below) the
+    // machine is about 90 % busy while the intruders run and 65 % after.
     let text = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
     let text = text.replace("robots: 6", &format!("robots: {ROBOTS}"));
     assert!(text.contains(&format!("robots: {ROBOTS}\n")));
