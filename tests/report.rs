@@ -24,78 +24,85 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("file")).expect("json")
 }
 
+/// Simulates one example into a bag, analyses the bag, and checks the
+/// figures and that the bag's metrics are the simulator's.
+fn example_analysed_from_its_bag(tmp: &Path, cfg: &Path) {
+    let name = cfg.file_stem().expect("stem").to_string_lossy().into_owned();
+    let (sim, bag, report) = (tmp.join(format!("{name}-sim")), tmp.join(&name), tmp.join(format!("{name}-report")));
+    let out = convoy(
+        tmp,
+        &[
+            "sim",
+            cfg.to_str().expect("utf8"),
+            "-q",
+            "--out",
+            sim.to_str().expect("utf8"),
+            "--bag",
+            bag.to_str().expect("utf8"),
+        ],
+    );
+    assert!(out.status.success(), "{name}: {}", stderr(&out));
+    let out = convoy(tmp, &["analyze", bag.to_str().expect("utf8"), "--out", report.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{name}: {}", stderr(&out));
+    assert!(stdout(&out).contains("spacing rms"), "{name}: no table");
+
+    let text = std::fs::read_to_string(cfg).expect("cfg");
+    let noisy = text.contains("noise:");
+    let mut figures = vec!["paths", "orientation", "spacing_error"];
+    // String stability compares followers: drawn where there are two or more.
+    if !text.lines().any(|l| l.trim() == "robots: 2") {
+        figures.push("string_stability");
+    }
+    if noisy {
+        figures.push("noise");
+    }
+    for fig in &figures {
+        let (w, h, ink) = png_ink(&report.join(format!("{fig}.png")));
+        assert!(w >= 1000 && h >= 500, "{name}/{fig}.png is {w}x{h}");
+        assert!(ink > 0.01, "{name}/{fig}.png is blank ({:.4} inked)", ink);
+        let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).expect("svg");
+        assert!(svg.starts_with("<svg") && svg.contains("<polyline"), "{name}/{fig}.svg draws no line");
+    }
+    // The bag holds what the simulator computed: the same metrics, to the digit.
+    let (from_bag, from_sim) = (json(&report.join("metrics.json")), json(&sim.join("metrics.json")));
+    let (b, s) =
+        (from_bag["followers"].as_array().expect("followers"), from_sim["followers"].as_array().expect("followers"));
+    assert_eq!(b.len(), s.len(), "{name}");
+    for (b, s) in b.iter().zip(s) {
+        for key in [
+            "spacing_error_rms_m",
+            "spacing_error_max_m",
+            "heading_error_rms_rad",
+            "path_error_rms_m",
+            "saturated_commands",
+        ] {
+            let (x, y) = (b[key].as_f64().expect(key), s[key].as_f64().expect(key));
+            assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "{name} R{}: {key} from the bag {x}, sim {y}", b["robot"]);
+        }
+        assert_eq!(b["steady_state_radius_m"].is_null(), s["steady_state_radius_m"].is_null());
+        assert_eq!(b["gaps"], 0, "{name}: a simulated bag has no gaps");
+    }
+    let page = std::fs::read_to_string(report.join("index.html")).expect("html");
+    for fig in &figures {
+        assert!(page.contains(&format!("src=\"{fig}.png\"")), "{name}: index.html lacks {fig}");
+    }
+}
+
+/// Every shipped example, on two threads: the test holds both of the
+/// suite's slots (.config/nextest.toml), and each example is a process
+/// that keeps one core busy, so one after another left a core idle for
+/// 90 s (2026-12-21).
 #[test]
 fn every_example_analysed_from_its_bag_yields_the_figures_and_the_simulators_metrics() {
     let tmp = common::workdir();
-    for cfg in launch_configs() {
-        let name = cfg.file_stem().expect("stem").to_string_lossy().into_owned();
-        let (sim, bag, report) =
-            (tmp.path().join(format!("{name}-sim")), tmp.path().join(&name), tmp.path().join(format!("{name}-report")));
-        let out = convoy(
-            tmp.path(),
-            &[
-                "sim",
-                cfg.to_str().expect("utf8"),
-                "-q",
-                "--out",
-                sim.to_str().expect("utf8"),
-                "--bag",
-                bag.to_str().expect("utf8"),
-            ],
-        );
-        assert!(out.status.success(), "{name}: {}", stderr(&out));
-        let out =
-            convoy(tmp.path(), &["analyze", bag.to_str().expect("utf8"), "--out", report.to_str().expect("utf8")]);
-        assert!(out.status.success(), "{name}: {}", stderr(&out));
-        assert!(stdout(&out).contains("spacing rms"), "{name}: no table");
-
-        let text = std::fs::read_to_string(&cfg).expect("cfg");
-        let noisy = text.contains("noise:");
-        let mut figures = vec!["paths", "orientation", "spacing_error"];
-        // String stability compares followers: drawn where there are two or more.
-        if !text.lines().any(|l| l.trim() == "robots: 2") {
-            figures.push("string_stability");
+    let configs = launch_configs();
+    let (even, odd): (Vec<_>, Vec<_>) = configs.iter().enumerate().partition(|(k, _)| k % 2 == 0);
+    std::thread::scope(|scope| {
+        for half in [even, odd] {
+            let dir = tmp.path();
+            scope.spawn(move || half.into_iter().for_each(|(_, cfg)| example_analysed_from_its_bag(dir, cfg)));
         }
-        if noisy {
-            figures.push("noise");
-        }
-        for fig in &figures {
-            let (w, h, ink) = png_ink(&report.join(format!("{fig}.png")));
-            assert!(w >= 1000 && h >= 500, "{name}/{fig}.png is {w}x{h}");
-            assert!(ink > 0.01, "{name}/{fig}.png is blank ({:.4} inked)", ink);
-            let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).expect("svg");
-            assert!(svg.starts_with("<svg") && svg.contains("<polyline"), "{name}/{fig}.svg draws no line");
-        }
-        // The bag holds what the simulator computed: the same metrics, to the digit.
-        let (from_bag, from_sim) = (json(&report.join("metrics.json")), json(&sim.join("metrics.json")));
-        let (b, s) = (
-            from_bag["followers"].as_array().expect("followers"),
-            from_sim["followers"].as_array().expect("followers"),
-        );
-        assert_eq!(b.len(), s.len(), "{name}");
-        for (b, s) in b.iter().zip(s) {
-            for key in [
-                "spacing_error_rms_m",
-                "spacing_error_max_m",
-                "heading_error_rms_rad",
-                "path_error_rms_m",
-                "saturated_commands",
-            ] {
-                let (x, y) = (b[key].as_f64().expect(key), s[key].as_f64().expect(key));
-                assert!(
-                    (x - y).abs() <= 1e-6 * (1.0 + y.abs()),
-                    "{name} R{}: {key} from the bag {x}, sim {y}",
-                    b["robot"]
-                );
-            }
-            assert_eq!(b["steady_state_radius_m"].is_null(), s["steady_state_radius_m"].is_null());
-            assert_eq!(b["gaps"], 0, "{name}: a simulated bag has no gaps");
-        }
-        let page = std::fs::read_to_string(report.join("index.html")).expect("html");
-        for fig in &figures {
-            assert!(page.contains(&format!("src=\"{fig}.png\"")), "{name}: index.html lacks {fig}");
-        }
-    }
+    });
 }
 
 #[test]
