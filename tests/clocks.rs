@@ -33,7 +33,7 @@
 
 mod common;
 
-use common::{figure, launch_config, serial, stderr, Ros};
+use common::{figure, serial, stderr, Ros};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const FAKETIME: &str = "/usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1";
@@ -114,10 +114,7 @@ struct Running {
 /// its followers (the leader comes once they follow: [`start_leader`]).
 fn start(domain: u16, clocks: Clocks) -> Running {
     let ros = Ros::new(domain);
-    let text = std::fs::read_to_string(launch_config("example2-sinusoid-velocity-pursuit.yaml")).expect("cfg");
-    let text = text.replace("robots: 6", &format!("robots: {ROBOTS}"));
-    assert!(text.contains(&format!("robots: {ROBOTS}")));
-    let cfg = ros.write("clocks.yaml", &text);
+    let cfg = ros.example_with_robots("example2-sinusoid-velocity-pursuit.yaml", ROBOTS);
     let cfg = cfg.to_str().expect("utf8");
     let mut topics: Vec<String> = (0..ROBOTS).map(|i| format!("/robot{i}/odom")).collect();
     topics.extend((0..ROBOTS).map(|i| format!("/robot{i}/cmd_vel")));
@@ -210,15 +207,7 @@ fn finish(mut c: Running, killed_ns: u64, waited_secs: f64) -> Outcome {
         &["analyze", "bag", "--out", "analysis", "-q", "--config", analysis_cfg.to_str().expect("utf8")],
     );
     assert!(o.status.success(), "{name}: analyze: {}\n{logs}", stderr(&o));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(c.ros.path("analysis/metrics.json")).expect("metrics"))
-            .expect("json");
-    let rms_m = m["followers"]
-        .as_array()
-        .expect("followers")
-        .iter()
-        .map(|f| f["spacing_error_rms_m"].as_f64().expect("rms"))
-        .collect();
+    let rms_m = spacing_rms_m(&c.ros.path("analysis/metrics.json"));
 
     // Follower 4's commands after the kill: the first zero, and nothing but zeros after it.
     let bag = convoy_bag::Bag::open(c.ros.path("bag")).expect("bag");
@@ -291,9 +280,12 @@ fn offline_rms_m(ros: &Ros, cfg: &str) -> Vec<f64> {
     let out =
         common::convoy(ros.dir.path(), &["sim", cfg, "--duration", &KILL_SECS.to_string(), "--out", "offline", "-q"]);
     assert!(out.status.success(), "convoy sim: {}", stderr(&out));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ros.path("offline/metrics.json")).expect("metrics"))
-            .expect("json");
+    spacing_rms_m(&ros.path("offline/metrics.json"))
+}
+
+/// Each follower's spacing RMS in a metrics.json, metres.
+fn spacing_rms_m(metrics: &std::path::Path) -> Vec<f64> {
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(metrics).expect("metrics")).expect("json");
     m["followers"]
         .as_array()
         .expect("followers")

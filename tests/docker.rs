@@ -145,11 +145,10 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     dep.observer_namespace();
 
     // The observer records every robot's odometry from before the convoy starts.
-    let total_secs = TOTAL_SECS;
     let recording = work.path().join("observed.csv");
     let recorder = dep.peer_start(
         "kilted",
-        &["record", "--robots", "5", "--secs", &total_secs.to_string(), "--out", recording.to_str().expect("utf8")],
+        &["record", "--robots", "5", "--secs", &TOTAL_SECS.to_string(), "--out", recording.to_str().expect("utf8")],
         work.path(),
     );
     let t0 = epoch_secs();
@@ -215,7 +214,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     dep.start("core");
     let restarted_at = epoch_secs();
 
-    let _ = common::Ros::new(51).peer_finish(recorder, total_secs + 60.0);
+    let _ = common::Ros::new(51).peer_finish(recorder, TOTAL_SECS + 60.0);
     let restarted: Vec<String> = followers.iter().map(|f| dep.started_at(f)).collect();
     dep.teardown();
     // core's launcher wrote its metrics when compose stopped it (SIGINT).
@@ -340,7 +339,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     // The plant restart: the convoy starts again from its initial line (as /reset does),
     // and no follower was restarted.
     assert_eq!(started, restarted, "a follower container was restarted");
-    let after = window(&steps, restarted_at, t0 + total_secs);
+    let after = window(&steps, restarted_at, t0 + TOTAL_SECS);
     assert!(after.len() > 2000, "only {} steps after the plant restart", after.len());
     // The leader starts again from the origin at 1 m/s: wherever the observer first sees
     // it, it is no farther from the origin than it can have driven since the kill.
@@ -351,7 +350,7 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         from_origin <= since_kill * 1.0 + 0.1,
         "R0 {from_origin} m from the origin {since_kill} s after the kill: not reset"
     );
-    let plant_rec = recovered_at(&steps, restarted_at, t0 + total_secs, &[1, 2, 3, 4])
+    let plant_rec = recovered_at(&steps, restarted_at, t0 + TOTAL_SECS, &[1, 2, 3, 4])
         .expect("the convoy comes back after the plant restart");
     let _ = writeln!(report, "| core (plant, leader) killed, restarted 2 s later | robots reset to the initial line | {:.1} s after the restart |", plant_rec - restarted_at);
     common::figure("plant restart: recovery (s)", plant_rec - restarted_at, 30.0);

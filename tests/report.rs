@@ -96,11 +96,12 @@ fn example_analysed_from_its_bag(tmp: &Path, cfg: &Path) {
 fn every_example_analysed_from_its_bag_yields_the_figures_and_the_simulators_metrics() {
     let tmp = common::workdir();
     let configs = launch_configs();
-    let (even, odd): (Vec<_>, Vec<_>) = configs.iter().enumerate().partition(|(k, _)| k % 2 == 0);
     std::thread::scope(|scope| {
-        for half in [even, odd] {
-            let dir = tmp.path();
-            scope.spawn(move || half.into_iter().for_each(|(_, cfg)| example_analysed_from_its_bag(dir, cfg)));
+        for first in 0..2 {
+            let (configs, dir) = (&configs, tmp.path());
+            scope.spawn(move || {
+                configs.iter().skip(first).step_by(2).for_each(|cfg| example_analysed_from_its_bag(dir, cfg))
+            });
         }
     });
 }

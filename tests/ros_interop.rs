@@ -199,8 +199,7 @@ fn read_bag_with_python(bag: &std::path::Path) -> serde_json::Value {
 fn plants_and_followers_report_on_diagnostics_and_each_plant_broadcasts_its_frame_on_tf() {
     let _serial = serial();
     let ros = Ros::new(28);
-    let text = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
-    let cfg = ros.write("diag.yaml", &text.replace("robots: 6", "robots: 3"));
+    let cfg = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", 3);
     let bag = ros.path("bag");
     let mut launch = ros.convoy(
         "launch",

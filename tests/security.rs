@@ -42,10 +42,8 @@ fn keystore(ros: &Ros, cfg: &str) -> std::path::PathBuf {
     let out = common::convoy(ros.dir.path(), &["keystore", "check", ks.to_str().expect("utf8")]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     // An enclave for every follower of the file, the last one included.
-    let text = std::fs::read_to_string(cfg).expect("cfg");
-    let robots: usize =
-        text.lines().find_map(|l| l.strip_prefix("robots: ")?.trim().parse().ok()).expect("robots: N in the file");
-    let last = format!("/convoy/follower_{}", robots - 1);
+    let followers = convoy_config::LaunchConfig::load(Path::new(cfg)).expect("the launch file").followers.len();
+    let last = format!("/convoy/follower_{followers}");
     assert!(common::stdout(&out).contains(&last), "{last}: {}", common::stdout(&out));
     ks
 }
@@ -95,10 +93,7 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // 2026-12-18; 7.3 and 8.3 mm in a whole run and a soak run on
     // 2026-12-21). With 4 robots and the intruder at 100 Hz (below) the
     // machine is about 90 % busy while the intruders run and 65 % after.
-    let text = std::fs::read_to_string(launch_config("example1-circle-velocity-pursuit.yaml")).expect("cfg");
-    let text = text.replace("robots: 6", &format!("robots: {ROBOTS}"));
-    assert!(text.contains(&format!("robots: {ROBOTS}\n")));
-    let cfg = ros.write("example1-4.yaml", &text);
+    let cfg = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", ROBOTS);
     let cfg = cfg.to_str().expect("utf8");
     let ks = keystore(&ros, cfg);
     let enforce = secured(&ks, "Enforce");

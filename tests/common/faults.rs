@@ -310,7 +310,7 @@ impl Deployment {
     /// (the run's own under tests/soak.sh), so that a failure judged after
     /// the teardown can still be read.
     pub fn teardown(&mut self) {
-        if self.netns.is_some() || !self.compose(&["ps", "-q"]).stdout.is_empty() {
+        if !self.compose(&["ps", "-q"]).stdout.is_empty() {
             let logs = self.compose(&["logs", "--no-color", "--timestamps"]);
             let file = std::env::temp_dir().join(format!("{}-containers.log", self.project));
             if std::fs::write(&file, [logs.stdout, logs.stderr].concat()).is_ok() {

@@ -203,6 +203,18 @@ impl Ros {
         p
     }
 
+    /// A shipped example (`launch_configs/NAME`, 6 robots) with `robots`
+    /// robots instead, written into this test's directory.
+    pub fn example_with_robots(&self, name: &str, robots: usize) -> PathBuf {
+        let text = std::fs::read_to_string(launch_config(name)).expect("the example");
+        assert!(text.contains("robots: 6\n"), "{name} no longer has 6 robots");
+        let stem = name.trim_end_matches(".yaml");
+        self.write(
+            &format!("{stem}-{robots}-robots.yaml"),
+            &text.replace("robots: 6\n", &format!("robots: {robots}\n")),
+        )
+    }
+
     /// Starts `convoy ARGS`, its output in `NAME.log`.
     pub fn convoy(&self, name: &str, args: &[&str]) -> Proc {
         self.convoy_with_env(name, args, &[])
