@@ -306,16 +306,18 @@ impl Deployment {
     }
 
     /// Removes everything this deployment made. First, every container's
-    /// log goes to `<project>-containers.log` in the temporary directory
-    /// (the run's own under tests/soak.sh), so that a failure judged after
-    /// the teardown can still be read.
+    /// log goes to the test's standard error, which nextest shows for a
+    /// failing test only, so that a failure judged after the teardown can
+    /// still be read (and no file is left behind).
     pub fn teardown(&mut self) {
         if !self.compose(&["ps", "-q"]).stdout.is_empty() {
             let logs = self.compose(&["logs", "--no-color", "--timestamps"]);
-            let file = std::env::temp_dir().join(format!("{}-containers.log", self.project));
-            if std::fs::write(&file, [logs.stdout, logs.stderr].concat()).is_ok() {
-                eprintln!("the containers' logs: {}", file.display());
-            }
+            eprintln!(
+                "--- the containers' logs ({})\n{}{}",
+                self.project,
+                String::from_utf8_lossy(&logs.stdout),
+                String::from_utf8_lossy(&logs.stderr)
+            );
         }
         let _ = self.compose(&["down", "-v", "-t", "10", "--remove-orphans"]);
         let _ = run(Command::new("docker").args(["rmi", "-f", &self.image]));
