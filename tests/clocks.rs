@@ -15,9 +15,20 @@
 //! estimate includes the minimum one-way delay, and 500 ppm adds half a
 //! millisecond a second); the stepped follower, whose control runs on the
 //! monotonic clock, notices nothing (no jump, never stale); no follower
-//! raises a drift alarm; every follower's spacing RMS stays under 2 mm; and
-//! when robot 3's plant is killed, follower 4 commands zero within its
-//! staleness timeout + 0.1 s, whatever its clock.
+//! raises a drift alarm; every follower's median spacing error stays under
+//! 2 mm; and when robot 3's plant is killed, follower 4 commands zero within
+//! its staleness timeout + 0.1 s, whatever its clock.
+//!
+//! Why the median and not the RMS: what mishandled clocks do to a convoy is a
+//! steady error, as long as the run (an offset of 0.5 s taken as a delay puts
+//! a follower 0.5 m off at 1 m/s; 500 ppm of drift left in, 15 mm after 30
+//! s), and the median of |e| shows it whole, from 2 ms of misalignment on.
+//! What a busy host does is short: all the processes stall together for 0.1
+//! to 0.3 s (seen in soaks and in CI, `top` showing the hypervisor stealing
+//! 10-37 %), the commands come late, and the spacing swings by centimetres
+//! for a moment. The RMS counts that whole (5.3 mm in one CI run, 0.3-0.4 mm
+//! in a quiet one); the median does not, unless the host stalls for half the
+//! run. The RMS and the maximum are printed beside it.
 //!
 //! One convoy runs at a time. An earlier version ran a one-clock convoy
 //! beside this one, as a reference on the same machine: 24 nodes and two
@@ -166,6 +177,10 @@ struct Outcome {
     clocks: Clocks,
     /// Each follower's spacing RMS from `convoy analyze` of the recording, metres.
     rms_m: Vec<f64>,
+    /// Each follower's median |spacing error| from the same analysis, metres.
+    median_m: Vec<f64>,
+    /// Each follower's largest |spacing error| from the same analysis, metres.
+    max_m: Vec<f64>,
     /// From the kill of robot 3's plant to follower 4's first zero command, seconds.
     stopped_after_secs: f64,
     /// Each follower's log.
@@ -207,7 +222,9 @@ fn finish(mut c: Running, killed_ns: u64, waited_secs: f64) -> Outcome {
         &["analyze", "bag", "--out", "analysis", "-q", "--config", analysis_cfg.to_str().expect("utf8")],
     );
     assert!(o.status.success(), "{name}: analyze: {}\n{logs}", stderr(&o));
-    let rms_m = spacing_rms_m(&c.ros.path("analysis/metrics.json"));
+    let metrics = c.ros.path("analysis/metrics.json");
+    let (rms_m, median_m, max_m) =
+        (spacing_m(&metrics, "rms"), spacing_m(&metrics, "median"), spacing_m(&metrics, "max"));
 
     // Follower 4's commands after the kill: the first zero, and nothing but zeros after it.
     let bag = convoy_bag::Bag::open(c.ros.path("bag")).expect("bag");
@@ -228,7 +245,7 @@ fn finish(mut c: Running, killed_ns: u64, waited_secs: f64) -> Outcome {
         after.iter().position(|a| a.1).unwrap_or_else(|| panic!("{name}: follower 4 never stopped\n{logs}"));
     assert!(after[first_zero..].iter().all(|a| a.1), "{name}: follower 4 moved again after stopping");
     let stopped_after_secs = (after[first_zero].0 - killed_ns) as f64 * 1e-9;
-    Outcome { clocks: c.clocks, rms_m, stopped_after_secs, follower_logs, logs }
+    Outcome { clocks: c.clocks, rms_m, median_m, max_m, stopped_after_secs, follower_logs, logs }
 }
 
 /// Every offset a follower's log gives for `source` ("leader" or "own"):
@@ -280,17 +297,18 @@ fn offline_rms_m(ros: &Ros, cfg: &str) -> Vec<f64> {
     let out =
         common::convoy(ros.dir.path(), &["sim", cfg, "--duration", &KILL_SECS.to_string(), "--out", "offline", "-q"]);
     assert!(out.status.success(), "convoy sim: {}", stderr(&out));
-    spacing_rms_m(&ros.path("offline/metrics.json"))
+    spacing_m(&ros.path("offline/metrics.json"), "rms")
 }
 
-/// Each follower's spacing RMS in a metrics.json, metres.
-fn spacing_rms_m(metrics: &std::path::Path) -> Vec<f64> {
+/// Each follower's `spacing_error_{stat}_m` in a metrics.json, metres.
+fn spacing_m(metrics: &std::path::Path, stat: &str) -> Vec<f64> {
     let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(metrics).expect("metrics")).expect("json");
+    let key = format!("spacing_error_{stat}_m");
     m["followers"]
         .as_array()
         .expect("followers")
         .iter()
-        .map(|f| f["spacing_error_rms_m"].as_f64().expect("rms"))
+        .map(|f| f[&key].as_f64().unwrap_or_else(|| panic!("{key} in {}", metrics.display())))
         .collect()
 }
 
@@ -332,10 +350,13 @@ fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_o
 
     let mm = |v: &[f64]| v.iter().map(|r| format!("{:.3}", r * 1e3)).collect::<Vec<_>>().join(" ");
     let table = format!(
-        "skewed: spacing RMS R1-R4 {} mm (convoy {:.3} mm), stopped {:.3} s after the kill\n\
-         the offline model of the same file: R1-R4 {} mm",
+        "skewed: spacing median |e| R1-R4 {} mm; RMS {} mm (convoy {:.3} mm); max {} mm; \
+         stopped {:.3} s after the kill\n\
+         the offline model of the same file: RMS R1-R4 {} mm",
+        mm(&o.median_m),
         mm(&o.rms_m),
         o.convoy_rms_m() * 1e3,
+        mm(&o.max_m),
         o.stopped_after_secs,
         mm(&offline)
     );
@@ -347,10 +368,12 @@ fn offsets_steps_and_drift_of_plants_and_followers_leave_the_convoy_as_good_as_o
         "{name}: stopped {} s after the kill\n{table}",
         o.stopped_after_secs
     );
-    // Every follower within 2 mm, the plant's drift included (its 0.5 mm of actuator error).
-    for (k, &r) in o.rms_m.iter().enumerate() {
-        figure(&format!("{name}: R{} spacing RMS (m)", k + 1), r, 2e-3);
-        assert!(r <= 2e-3, "{name}: R{}: {r} m\n{table}\n{}", k + 1, o.logs);
+    // Every follower within 2 mm, the plant's drift included (its 0.5 mm of
+    // actuator error): the median, which a clock mishandled moves and a
+    // stalled host does not (the module's notes).
+    for (k, &e) in o.median_m.iter().enumerate() {
+        figure(&format!("{name}: R{} spacing median |e| (m)", k + 1), e, 2e-3);
+        assert!(e <= 2e-3, "{name}: R{}: median |e| {e} m\n{table}\n{}", k + 1, o.logs);
     }
     check_clock_handling(&o);
 }

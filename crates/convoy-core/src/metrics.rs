@@ -63,6 +63,11 @@ pub struct FollowerMetrics {
     /// The L2 norm of e after the transient, √Σe² over every sample, metres
     /// (the string-stability measure).
     pub spacing_error_l2_m: f64,
+    /// The median of |e| after the transient, metres, to within 0.5 % (or
+    /// 0.5 µm below 1 µm): the steady spacing error, which a disturbance
+    /// that lasts less than half the window (a stalled host, a burst of
+    /// loss) barely moves, where the RMS and the maximum count it whole.
+    pub spacing_error_median_m: f64,
     /// The follower's largest |v| over the whole run, m/s.
     pub peak_speed_mps: f64,
     /// Its closest approach to its predecessor over the whole run, metres.
@@ -266,6 +271,58 @@ impl SineFit {
     }
 }
 
+/// The median of |x| over a stream, in memory that does not grow with the
+/// stream (a live monitor runs for hours): a histogram of |x| whose bins
+/// below 1 µm are one, and above it grow by 1 % each, up to 10⁶. The median
+/// is the geometric middle of its bin: within 0.5 % of the exact one (half
+/// a bin), or 0.5 µm below 1 µm.
+#[derive(Debug, Clone, Default)]
+struct AbsMedian {
+    /// Samples per bin, up to the highest bin a sample reached.
+    counts: Vec<u32>,
+    n: u64,
+}
+
+impl AbsMedian {
+    const FLOOR: f64 = 1e-6;
+    const GROWTH: f64 = 1.01;
+    /// Bin 0 below `FLOOR`; bin k ≥ 1 from FLOOR·GROWTH^(k−1) to FLOOR·GROWTH^k; the last one above 10⁶.
+    const BINS: usize = 2779;
+
+    fn push(&mut self, x: f64) {
+        let a = x.abs();
+        let k = if a < Self::FLOOR {
+            0
+        } else {
+            let above = (a / Self::FLOOR).ln() / Self::GROWTH.ln();
+            // Beyond the last bin, and NaN, count in the last one.
+            if above < (Self::BINS - 2) as f64 {
+                above as usize + 1
+            } else {
+                Self::BINS - 1
+            }
+        };
+        if self.counts.len() <= k {
+            self.counts.resize(k + 1, 0);
+        }
+        self.counts[k] = self.counts[k].saturating_add(1);
+        self.n += 1;
+    }
+
+    /// The lower median (the ⌈n/2⌉-th smallest |x|), 0 without samples.
+    fn median(&self) -> f64 {
+        let rank = self.n.div_ceil(2);
+        let mut seen = 0u64;
+        for (k, &c) in self.counts.iter().enumerate() {
+            seen += u64::from(c);
+            if seen >= rank && c > 0 {
+                return if k == 0 { 0.5 * Self::FLOOR } else { Self::FLOOR * Self::GROWTH.powf(k as f64 - 0.5) };
+            }
+        }
+        0.0
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 struct Sums {
     sq: f64,
@@ -435,6 +492,7 @@ fn point_segment_distance(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
 #[derive(Debug, Clone)]
 struct FollowerAccum {
     spacing: Sums,
+    spacing_median: AbsMedian,
     heading: Sums,
     path: Sums,
     circle: CircleFit,
@@ -449,6 +507,7 @@ impl Default for FollowerAccum {
     fn default() -> Self {
         Self {
             spacing: Sums::default(),
+            spacing_median: AbsMedian::default(),
             heading: Sums::default(),
             path: Sums::default(),
             circle: CircleFit::default(),
@@ -520,6 +579,7 @@ impl MetricsAccumulator {
             let h = self.config.headways_secs.get(i).copied().unwrap_or(0.0);
             let error = spacing_error_m(range_m, self.config.spacing_m, h, me.command.v_mps);
             acc.spacing.push(error);
+            acc.spacing_median.push(error);
             if let Some((sin, cos)) = phase {
                 acc.speed_fit.push((cos, sin), me.command.v_mps);
                 acc.spacing_fit.push((cos, sin), error);
@@ -565,6 +625,7 @@ impl MetricsAccumulator {
                     spacing_error_rms_m: acc.spacing.rms(),
                     spacing_error_max_m: acc.spacing.max,
                     spacing_error_l2_m: acc.spacing.l2(),
+                    spacing_error_median_m: acc.spacing_median.median(),
                     peak_speed_mps: acc.peak_speed_mps,
                     min_gap_m: if acc.min_gap_m.is_finite() { acc.min_gap_m } else { 0.0 },
                     speed_gain: ratio(speed_amplitudes[i + 1], speed_amplitudes[i]),
@@ -588,6 +649,41 @@ impl MetricsAccumulator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_of_abs_is_within_half_a_percent_of_the_exact_one() {
+        // A spread of magnitudes, signs and counts, from a fixed generator.
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [1usize, 2, 3, 10, 101, 10_000] {
+            for scale in [3e-6, 1e-3, 0.5, 40.0] {
+                let xs: Vec<f64> = (0..n).map(|_| scale * (2.0 * next() - 1.0) * (1.0 + 10.0 * next())).collect();
+                let mut m = AbsMedian::default();
+                xs.iter().for_each(|&x| m.push(x));
+                let mut abs: Vec<f64> = xs.iter().map(|x| x.abs()).collect();
+                abs.sort_by(f64::total_cmp);
+                let exact = abs[n.div_ceil(2) - 1];
+                let got = m.median();
+                let tolerance = if exact < AbsMedian::FLOOR { 0.5 * AbsMedian::FLOOR } else { 0.005 * exact };
+                assert!((got - exact).abs() <= tolerance, "n {n}, scale {scale}: {got} against {exact}");
+            }
+        }
+        assert_eq!(AbsMedian::default().median(), 0.0);
+        // A short disturbance leaves it alone: 49 % of the samples at 1 m.
+        let mut m = AbsMedian::default();
+        (0..51).for_each(|_| m.push(1e-3));
+        (0..49).for_each(|_| m.push(1.0));
+        assert!((m.median() - 1e-3).abs() <= 5e-6);
+        // Beyond the last bin, and not a number, it still counts them.
+        m.push(f64::INFINITY);
+        m.push(f64::NAN);
+        assert_eq!(m.n, 102);
+    }
 
     #[test]
     fn closed_forms_of_the_notes() {

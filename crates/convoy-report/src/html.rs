@@ -42,17 +42,18 @@ pub(crate) fn page(run: &Run, file: &MetricsFile, figures: &[Figure]) -> String 
     );
     h.push_str(
         "<h2>Metrics</h2>\n<table id=\"metrics\">\n<tr><th>robot</th><th>law</th><th>spacing RMS (m)</th>\
-         <th>spacing max (m)</th><th>heading RMS (rad)</th><th>path RMS (m)</th><th>path max (m)</th>\
+         <th>spacing median |e| (m)</th><th>spacing max (m)</th><th>heading RMS (rad)</th><th>path RMS (m)</th><th>path max (m)</th>\
          <th>radius (m)</th><th>closed form (m)</th><th>saturated</th></tr>\n",
     );
     for m in metrics {
         let _ = writeln!(
             h,
-            "<tr><td>R{}</td><td>{}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td>\
+            "<tr><td>R{}</td><td>{}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td>\
              <td>{}</td><td>{}</td><td>{}</td></tr>",
             m.robot,
             escape(m.law),
             m.spacing_error_rms_m,
+            m.spacing_error_median_m,
             m.spacing_error_max_m,
             m.heading_error_rms_rad,
             m.path_error_rms_m,
