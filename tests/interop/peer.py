@@ -49,8 +49,34 @@ class Odoms:
 
     def __init__(self, node, n):
         self.msgs = {i: [] for i in range(n)}
+        # When each message was taken, on this process's monotonic clock.
+        self.taken = {i: [] for i in range(n)}
         for i in range(n):
-            node.create_subscription(Odometry, f"/robot{i}/odom", lambda m, i=i: self.msgs[i].append(m), QOS)
+            node.create_subscription(Odometry, f"/robot{i}/odom", lambda m, i=i: self.take(i, m), QOS)
+
+    def take(self, i, m):
+        self.msgs[i].append(m)
+        self.taken[i].append(time.monotonic())
+
+    def clear(self):
+        for i in self.msgs:
+            self.msgs[i].clear()
+            self.taken[i].clear()
+
+    def delivery(self, i, since, until):
+        """How robot i's odometry came in over [since, until]: enough to tell
+        a stream that stalled and came back (long gaps between takes, stamps
+        one step apart) from one whose samples were lost (gaps in the stamps)."""
+        msgs, taken = self.msgs[i], self.taken[i]
+        takes = [since] + taken + [until]
+        stamps = [stamp_s(m) for m in msgs]
+        return {
+            "messages": len(msgs),
+            "longest_silence_s": round(max(b - a for a, b in zip(takes, takes[1:])), 3),
+            "first_taken_after_s": round(taken[0] - since, 3) if taken else None,
+            "stamps_span_s": round(stamps[-1] - stamps[0], 3) if stamps else None,
+            "largest_stamp_step_s": round(max((b - a for a, b in zip(stamps, stamps[1:])), default=0.0), 3),
+        }
 
     def latest(self, i):
         return self.msgs[i][-1] if self.msgs[i] else None
@@ -87,13 +113,16 @@ def call(node, client, request, what):
 def observe(node, a):
     odoms = Odoms(node, a.robots)
     wait_for(node, lambda: all(odoms.msgs[i] for i in range(a.robots)), 20.0, "odometry of every robot")
-    for i in range(a.robots):
-        odoms.msgs[i].clear()
+    odoms.clear()
+    since = time.monotonic()
     spin_for(node, a.secs)
+    until = time.monotonic()
+    delivery = {i: odoms.delivery(i, since, until) for i in range(a.robots)}
     summary = {}
     for i in range(a.robots):
         msgs = odoms.msgs[i]
-        check(len(msgs) >= a.min_messages, f"robot {i}: {len(msgs)} odometry messages in {a.secs} s", robot=i)
+        check(len(msgs) >= a.min_messages, f"robot {i}: {len(msgs)} odometry messages in {a.secs} s", robot=i,
+              delivery=delivery)
         check(all(m.header.frame_id == "odom" for m in msgs), f"robot {i}: frame_id is not odom")
         check(all(m.child_frame_id == f"robot{i}/base_link" for m in msgs), f"robot {i}: wrong child_frame_id")
         worst, worst_pair = 0.0, None
