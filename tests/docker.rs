@@ -21,24 +21,27 @@ const TOLERANCE_M: f64 = 0.05;
 
 // The fault run's timeline, seconds from the first containers' start. Each
 // phase is as long as what it measures needs, and no longer: the test is
-// one of the suite's longest (165 s until 2026-12-21, now 125 s).
+// the suite's longest (165 s until 2026-12-21, then 125 s, now 94 s).
 /// Follower 4 starts this late.
 const LATE_JOINER_SECS: f64 = 10.0;
-/// The settled circle: radii from here to the first loss.
-const SETTLED_SECS: f64 = 30.0;
+/// The settled circle: radii from here to the first loss (14 s, 1400
+/// steps). Follower 4 has joined 7.5 s after its start, at 17.5 s.
+const SETTLED_SECS: f64 = 24.0;
 /// 10 % loss from here, 30 % from `LOSS_30_SECS`, none from `LOSS_END_SECS`;
-/// each phase is judged from 3 s after its start (900 steps).
-const LOSS_10_SECS: f64 = 45.0;
-const LOSS_30_SECS: f64 = 57.0;
-const LOSS_END_SECS: f64 = 69.0;
+/// each phase is judged from 3 s after its start (700 steps).
+const LOSS_10_SECS: f64 = 38.0;
+const LOSS_30_SECS: f64 = 48.0;
+const LOSS_END_SECS: f64 = 58.0;
 /// Follower 2's link is cut for 2 s from here.
-const CUT_SECS: f64 = 74.0;
+const CUT_SECS: f64 = 62.0;
 /// The core container is killed here, 12 s after the link returned (the
 /// recovery from the cut is held to 10 s), and started again 2 s later.
-const KILL_SECS: f64 = 88.0;
-/// The observer's recording ends here, 35 s after the restart (the recovery
-/// from it is held to 30 s).
-const TOTAL_SECS: f64 = 125.0;
+const KILL_SECS: f64 = 76.0;
+/// The observer's recording ends here, 16 s after the restart (the recovery
+/// from it is held to 10 s, as the cut's; measured 0.6 s and 1.5 s).
+const TOTAL_SECS: f64 = 94.0;
+/// How long the convoy must be back after a fault, seconds.
+const RECOVERY_SECS: f64 = 10.0;
 
 /// One odometry sample the observer recorded.
 #[derive(Debug, Clone, Copy)]
@@ -333,14 +336,20 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
         TOLERANCE_M * 100.0,
         cut_rec - restored_at
     );
-    common::figure("cut: recovery after the link's return (s)", cut_rec - restored_at, 10.0);
-    assert!(cut_rec - restored_at < 10.0, "recovery after the cut took {} s", cut_rec - restored_at);
+    common::figure("cut: recovery after the link's return (s)", cut_rec - restored_at, RECOVERY_SECS);
+    assert!(cut_rec - restored_at < RECOVERY_SECS, "recovery after the cut took {} s", cut_rec - restored_at);
 
     // The plant restart: the convoy starts again from its initial line (as /reset does),
     // and no follower was restarted.
     assert_eq!(started, restarted, "a follower container was restarted");
     let after = window(&steps, restarted_at, t0 + TOTAL_SECS);
-    assert!(after.len() > 2000, "only {} steps after the plant restart", after.len());
+    // At least two thirds of the steps from the restart to the end.
+    let expected_steps = (t0 + TOTAL_SECS - restarted_at) * 100.0;
+    assert!(
+        after.len() as f64 > expected_steps * 2.0 / 3.0,
+        "only {} steps after the plant restart, of {expected_steps:.0}",
+        after.len()
+    );
     // The leader starts again from the origin at 1 m/s: wherever the observer first sees
     // it, it is no farther from the origin than it can have driven since the kill.
     let first = after[0];
@@ -353,8 +362,12 @@ fn a_convoy_across_containers_settles_and_survives_loss_a_cut_link_a_plant_resta
     let plant_rec = recovered_at(&steps, restarted_at, t0 + TOTAL_SECS, &[1, 2, 3, 4])
         .expect("the convoy comes back after the plant restart");
     let _ = writeln!(report, "| core (plant, leader) killed, restarted 2 s later | robots reset to the initial line | {:.1} s after the restart |", plant_rec - restarted_at);
-    common::figure("plant restart: recovery (s)", plant_rec - restarted_at, 30.0);
-    assert!(plant_rec - restarted_at < 30.0, "recovery after the plant restart took {} s", plant_rec - restarted_at);
+    common::figure("plant restart: recovery (s)", plant_rec - restarted_at, RECOVERY_SECS);
+    assert!(
+        plant_rec - restarted_at < RECOVERY_SECS,
+        "recovery after the plant restart took {} s",
+        plant_rec - restarted_at
+    );
 
     // The late joiner found its leader and joined.
     let joined = recovered_at(&steps, late_at, t0 + LOSS_10_SECS, &[4]).expect("the late follower joins");
