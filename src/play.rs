@@ -26,13 +26,20 @@ pub struct PlayArgs {
     /// Start again from the beginning when the bag ends.
     #[arg(long = "loop", short = 'l')]
     pub repeat: bool,
-    /// Wait this long after creating the publishers before the first message, seconds
-    /// (time for subscribers to be discovered).
+    /// Wait this long after creating the publishers (and after
+    /// `--wait-for-subscribers`, if given) before the first message, seconds.
     #[arg(long, short, default_value_t = 0.0)]
     pub delay: f64,
     /// Play only these topics (as `ros2 bag play --topics`); every topic of the bag if none.
     #[arg(long, num_args = 1..)]
     pub topics: Vec<String>,
+    /// Before the first message, wait until every topic played has a matching
+    /// subscription (as `ros2 topic pub --wait-matching-subscriptions`), at
+    /// most this long, seconds; then play anyway, naming the topics without one.
+    /// A fixed `--delay` is a guess: on a busy host, secured discovery of one
+    /// topic took longer than it, and that topic's first seconds went to nobody.
+    #[arg(long, value_name = "SECS")]
+    pub wait_for_subscribers: Option<f64>,
 }
 
 enum Pub {
@@ -45,6 +52,17 @@ enum Pub {
 }
 
 impl Pub {
+    fn subscription_count(&self, node: &ros2_client::Node) -> usize {
+        match self {
+            Pub::Odometry(p) => p.get_subscription_count(node),
+            Pub::Twist(p) => p.get_subscription_count(node),
+            Pub::TwistStamped(p) => p.get_subscription_count(node),
+            Pub::Clock(p) => p.get_subscription_count(node),
+            Pub::Tf(p) => p.get_subscription_count(node),
+            Pub::Diagnostics(p) => p.get_subscription_count(node),
+        }
+    }
+
     fn publish(&self, data: &[u8]) -> Result<()> {
         let sent = match self {
             Pub::Odometry(p) => p.publish(cdr::decode(data)?).is_ok(),
@@ -72,6 +90,12 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         "--delay = {} is out of range: allowed ≥ 0 s",
         args.delay
     );
+    if let Some(w) = args.wait_for_subscribers {
+        anyhow::ensure!(
+            w.is_finite() && (0.0..=3600.0).contains(&w),
+            "--wait-for-subscribers = {w} is out of range: allowed 0 to 3600 s"
+        );
+    }
     let bag = Bag::open(&args.bag)?;
     let in_bag: Vec<&str> =
         bag.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
@@ -119,6 +143,24 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     let shutdown = shutdown_signal();
     futures::pin_mut!(shutdown);
     let play = async {
+        if let Some(secs) = args.wait_for_subscribers {
+            let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+            let unheard = || -> Vec<&String> {
+                pubs.iter().filter(|(_, p)| p.subscription_count(&ros.node) == 0).map(|(t, _)| t).collect()
+            };
+            while !unheard().is_empty() && tokio::time::Instant::now() < until {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            let unheard = unheard();
+            if unheard.is_empty() {
+                info!("every topic has a subscriber");
+            } else {
+                tracing::warn!(
+                    "no subscriber after {secs} s on {}; playing anyway",
+                    unheard.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
+                );
+            }
+        }
         tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
         loop {
             let start = tokio::time::Instant::now();

@@ -156,7 +156,11 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
     let expect = values.len().to_string();
     let subscriber = ros.peer_start("jazzy", &["count-sub", "--topic", topic, "--expect", &expect, "--secs", "40"]);
     assert!(log_contains(&subscriber, "subscribed", 20.0), "{}", subscriber.log_text());
-    let mut player = ros.convoy_instrument("play", &["play", "killed", "--rate", "2", "--delay", "2"], &[]);
+    let mut player = ros.convoy_instrument(
+        "play",
+        &["play", "killed", "--rate", "2", "--wait-for-subscribers", "30", "--delay", "1"],
+        &[],
+    );
     let got = ros.peer_finish(subscriber, 60.0);
     let status = player.wait_for(30.0).expect("play ends with the bag");
     assert!(status.success(), "{}", player.log_text());

@@ -206,7 +206,13 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // Recorder and player measure each other here: both at the nodes' priority (common::instrument).
     let mut rec = ros.convoy_instrument("record", &args, &enforce);
     std::thread::sleep(std::time::Duration::from_secs(3));
-    let play = ros.run_instrument(&["play", bag.to_str().expect("utf8"), "--rate", "3", "--delay", "2"], &enforce);
+    // Once, on a loaded machine, /robot0/odom alone lost its first 1.9 s of
+    // play (11.9 %) behind a fixed 2 s delay: the player now waits for every
+    // topic's match, then 1 s for the recorder's side of it.
+    let play = ros.run_instrument(
+        &["play", bag.to_str().expect("utf8"), "--rate", "3", "--wait-for-subscribers", "30", "--delay", "1"],
+        &enforce,
+    );
     assert!(play.status.success(), "{}", common::stderr(&play));
     assert!(rec.interrupt(20.0).expect("stops").success(), "{}", rec.log_text());
     let (recorded, replayed) = (counts(&ros, &bag), counts(&ros, &replayed));

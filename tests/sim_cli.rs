@@ -415,3 +415,22 @@ fn sweep_writes_a_row_per_point_and_a_report_and_refuses_bad_keys_first() {
         assert!(!bad.exists(), "{set}: nothing runs before every point is valid");
     }
 }
+
+/// `convoy play`'s numbers are checked before it opens the bag or joins a
+/// domain: each bad one is named with its allowed range.
+#[test]
+fn play_refuses_a_bad_rate_delay_or_wait_naming_the_flag_and_its_range() {
+    let tmp = common::workdir();
+    for (args, said) in [
+        (&["--rate", "0"][..], "--rate = 0 is out of range: allowed (0, 1000]"),
+        (&["--delay=-1"][..], "--delay = -1 is out of range: allowed ≥ 0 s"),
+        (&["--wait-for-subscribers", "NaN"][..], "--wait-for-subscribers = NaN is out of range: allowed 0 to 3600 s"),
+        (&["--wait-for-subscribers", "4000"][..], "--wait-for-subscribers = 4000 is out of range: allowed 0 to 3600 s"),
+    ] {
+        let mut all = vec!["play", "no-such-bag"];
+        all.extend_from_slice(args);
+        let out = convoy(tmp.path(), &all);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(stderr(&out).contains(said), "{args:?}: {}", stderr(&out));
+    }
+}
