@@ -37,7 +37,8 @@ pub struct PlayArgs {
     /// subscription (as `ros2 topic pub --wait-matching-subscriptions`), at
     /// most this long, seconds; then play anyway, naming the topics without one.
     /// A fixed `--delay` is a guess: on a busy host, secured discovery of one
-    /// topic took longer than it, and that topic's first seconds went to nobody.
+    /// topic can take longer than it, and that topic's first seconds then go
+    /// to nobody.
     #[arg(long, value_name = "SECS")]
     pub wait_for_subscribers: Option<f64>,
 }
