@@ -208,10 +208,17 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     std::thread::sleep(std::time::Duration::from_secs(3));
     // Once, on a loaded machine, /robot0/odom alone lost its first 1.9 s of
     // play (11.9 %) behind a fixed 2 s delay: the player now waits for every
-    // topic's match, then 1 s for the recorder's side of it.
-    let play = ros.run_instrument(
-        &["play", bag.to_str().expect("utf8"), "--rate", "3", "--wait-for-subscribers", "30", "--delay", "1"],
-        &enforce,
+    // topic's match, then 1 s for the recorder's side of it. It plays the
+    // topics recorded here only: the bag also holds /tf and /diagnostics,
+    // which nobody here subscribes to, and would wait out the 30 s for them.
+    let bag_dir = bag.to_str().expect("utf8");
+    let mut args = vec!["play", bag_dir, "--rate", "3", "--wait-for-subscribers", "30", "--delay", "1", "--topics"];
+    args.extend(topics.iter().map(String::as_str));
+    let play = ros.run_instrument(&args, &enforce);
+    assert!(
+        common::stderr(&play).contains("every topic has a subscriber"),
+        "the player played before the recorder matched every topic: {}",
+        common::stderr(&play)
     );
     assert!(play.status.success(), "{}", common::stderr(&play));
     assert!(rec.interrupt(20.0).expect("stops").success(), "{}", rec.log_text());
