@@ -222,9 +222,8 @@ fn finish(mut c: Running, killed_ns: u64, waited_secs: f64) -> Outcome {
         &["analyze", "bag", "--out", "analysis", "-q", "--config", analysis_cfg.to_str().expect("utf8")],
     );
     assert!(o.status.success(), "{name}: analyze: {}\n{logs}", stderr(&o));
-    let metrics = c.ros.path("analysis/metrics.json");
-    let (rms_m, median_m, max_m) =
-        (spacing_m(&metrics, "rms"), spacing_m(&metrics, "median"), spacing_m(&metrics, "max"));
+    let m = common::metrics(&c.ros.path("analysis"));
+    let (rms_m, median_m, max_m) = (spacing_m(&m, "rms"), spacing_m(&m, "median"), spacing_m(&m, "max"));
 
     // Follower 4's commands after the kill: the first zero, and nothing but zeros after it.
     let bag = convoy_bag::Bag::open(c.ros.path("bag")).expect("bag");
@@ -297,18 +296,17 @@ fn offline_rms_m(ros: &Ros, cfg: &str) -> Vec<f64> {
     let out =
         common::convoy(ros.dir.path(), &["sim", cfg, "--duration", &KILL_SECS.to_string(), "--out", "offline", "-q"]);
     assert!(out.status.success(), "convoy sim: {}", stderr(&out));
-    spacing_m(&ros.path("offline/metrics.json"), "rms")
+    spacing_m(&common::metrics(&ros.path("offline")), "rms")
 }
 
 /// Each follower's `spacing_error_{stat}_m` in a metrics.json, metres.
-fn spacing_m(metrics: &std::path::Path, stat: &str) -> Vec<f64> {
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(metrics).expect("metrics")).expect("json");
+fn spacing_m(metrics: &serde_json::Value, stat: &str) -> Vec<f64> {
     let key = format!("spacing_error_{stat}_m");
-    m["followers"]
+    metrics["followers"]
         .as_array()
         .expect("followers")
         .iter()
-        .map(|f| f[&key].as_f64().unwrap_or_else(|| panic!("{key} in {}", metrics.display())))
+        .map(|f| f[&key].as_f64().unwrap_or_else(|| panic!("no {key} in {metrics}")))
         .collect()
 }
 

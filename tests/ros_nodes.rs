@@ -5,12 +5,8 @@
 
 mod common;
 
-use common::{epoch_secs, eventually, launch_config, log_contains, pids_matching, read_odom_csv, serial, Ros};
+use common::{epoch_secs, eventually, launch_config, log_contains, metrics, pids_matching, read_odom_csv, serial, Ros};
 use serde_json::Value;
-
-fn metrics(dir: &std::path::Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json")).expect("json")
-}
 
 fn f(v: &Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))

@@ -7,16 +7,12 @@
 
 mod common;
 
-use common::{launch_config, serial, Ros};
+use common::{launch_config, metrics, serial, Ros};
 use serde_json::Value;
 use std::path::Path;
 
 /// The secured convoy's robots: the leader and 3 followers.
 const ROBOTS: usize = 4;
-
-fn metrics(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json")).expect("json")
-}
 
 fn f(v: &Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))
@@ -212,9 +208,10 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // topics recorded here only: the bag also holds /tf and /diagnostics,
     // which nobody here subscribes to, and would wait out the 30 s for them.
     let bag_dir = bag.to_str().expect("utf8");
-    let mut args = vec!["play", bag_dir, "--rate", "3", "--wait-for-subscribers", "30", "--delay", "1", "--topics"];
-    args.extend(topics.iter().map(String::as_str));
-    let play = ros.run_instrument(&args, &enforce);
+    let mut play_args =
+        vec!["play", bag_dir, "--rate", "3", "--wait-for-subscribers", "30", "--delay", "1", "--topics"];
+    play_args.extend(topics.iter().map(String::as_str));
+    let play = ros.run_instrument(&play_args, &enforce);
     assert!(
         common::stderr(&play).contains("every topic has a subscriber"),
         "the player played before the recorder matched every topic: {}",

@@ -16,6 +16,13 @@ pub fn launch_config(name: &str) -> PathBuf {
     root().join("launch_configs").join(name)
 }
 
+/// The `metrics.json` that `convoy sim`, `launch --out` or `analyze --out` wrote into `dir`.
+pub fn metrics(dir: &Path) -> serde_json::Value {
+    let path = dir.join("metrics.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 /// Every shipped launch file, sorted.
 pub fn launch_configs() -> Vec<PathBuf> {
     files_with_extension("launch_configs", "yaml")

@@ -280,7 +280,6 @@ impl SineFit {
 struct AbsMedian {
     /// Samples per bin, up to the highest bin a sample reached.
     counts: Vec<u32>,
-    n: u64,
 }
 
 impl AbsMedian {
@@ -306,12 +305,16 @@ impl AbsMedian {
             self.counts.resize(k + 1, 0);
         }
         self.counts[k] = self.counts[k].saturating_add(1);
-        self.n += 1;
+    }
+
+    /// How many samples it holds.
+    fn len(&self) -> u64 {
+        self.counts.iter().map(|&c| u64::from(c)).sum()
     }
 
     /// The lower median (the ⌈n/2⌉-th smallest |x|), 0 without samples.
     fn median(&self) -> f64 {
-        let rank = self.n.div_ceil(2);
+        let rank = self.len().div_ceil(2);
         let mut seen = 0u64;
         for (k, &c) in self.counts.iter().enumerate() {
             seen += u64::from(c);
@@ -682,7 +685,7 @@ mod tests {
         // Beyond the last bin, and not a number, it still counts them.
         m.push(f64::INFINITY);
         m.push(f64::NAN);
-        assert_eq!(m.n, 102);
+        assert_eq!(m.len(), 102);
     }
 
     #[test]
