@@ -35,6 +35,12 @@ pub enum KeystoreCommand {
     },
 }
 
+/// The followers beyond R₁ that read the convoy leader's odometry: those
+/// under the leader–predecessor topology.
+fn hear_convoy_leader(cfg: &LaunchConfig) -> Vec<usize> {
+    (2..cfg.robots()).filter(|&i| cfg.followers[i - 1].law.topology.hears_leader()).collect()
+}
+
 /// Runs `command`.
 pub fn run(command: &KeystoreCommand) -> Result<()> {
     match command {
@@ -50,8 +56,13 @@ pub fn run(command: &KeystoreCommand) -> Result<()> {
                 convoy_ros::env::MAX_DOMAIN_ID
             );
             anyhow::ensure!(*valid_days >= 1, "--valid-days {valid_days}: allowed 1 or more");
-            let plan =
-                Plan { robots: cfg.robots(), domain_id, valid_days: *valid_days, rtps_sign: rtps_protection == "sign" };
+            let plan = Plan {
+                robots: cfg.robots(),
+                domain_id,
+                valid_days: *valid_days,
+                rtps_sign: rtps_protection == "sign",
+                hear_convoy_leader: hear_convoy_leader(&cfg),
+            };
             let made =
                 convoy_keystore::create(dir, &plan).with_context(|| format!("creating keystore {}", dir.display()))?;
             println!(

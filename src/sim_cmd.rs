@@ -170,7 +170,12 @@ fn report_events(t_secs: f64, events: &[(usize, Event)]) {
             Event::Offset { source, change: change @ (OffsetChange::Jumped { .. } | OffsetChange::Drifting { .. }) } => {
                 eprintln!("warning: R{robot} at t = {t_secs:.3} s: {} odometry: {change}", source.name())
             }
-            Event::Following { first: true } | Event::Rejected { .. } | Event::Offset { .. } => {}
+            Event::ConvoyLeaderStale { timeout_secs } => eprintln!("warning: R{robot} at t = {t_secs:.3} s: convoy leader odometry stale (none for {timeout_secs} s); following the predecessor alone"),
+            Event::ConvoyLeaderHeard { first: false } => eprintln!("R{robot} at t = {t_secs:.3} s: convoy leader odometry back; feeding its speed forward"),
+            Event::Following { first: true }
+            | Event::ConvoyLeaderHeard { first: true }
+            | Event::Rejected { .. }
+            | Event::Offset { .. } => {}
         }
     }
 }

@@ -128,6 +128,56 @@ fn a_mixed_law_convoy_runs() {
     }
 }
 
+/// Under `topology: leader_predecessor` the followers beyond R₁ also
+/// subscribe to /robot0/odom and feed C₁ of its speed forward. On a circle
+/// that shows: each pursuer circles slower than R₀, and the leader's share
+/// pulls it in by (C₁/k_r)(v − v₀), a steady range below d that grows down
+/// the convoy and that the predecessor alone would not have. The launched
+/// convoy keeps the ranges the offline model keeps.
+#[test]
+fn a_leader_predecessor_convoy_hears_the_leader_and_keeps_the_offline_models_ranges() {
+    let _serial = serial();
+    let ros = Ros::new(29);
+    let cfg = ros.write(
+        "leader-predecessor.yaml",
+        "name: leader-predecessor\nduration_secs: 25\nrate_hz: 100\nrobots: 4\nspacing_m: 0.5\ntransient_secs: 15\n\
+         initial: {x_m: 0.0, y_m: 0.0, theta_rad: 0.0}\nleader: {trajectory: circle, v_mps: 0.5, omega_radps: 0.25}\n\
+         followers: {law: velocity_pursuit, topology: leader_predecessor, leader_weight: 1.0}\n",
+    );
+    let cfg = cfg.to_str().expect("utf8");
+    let live = ros.path("live");
+    let mut launch = ros.convoy("launch", &["launch", cfg, "--out", live.to_str().expect("utf8")]);
+    let status = launch.wait_for(60.0).expect("the launcher ends after duration_secs");
+    let log = launch.log_text();
+    assert!(status.success(), "{log}");
+    for i in [2, 3] {
+        assert!(
+            log.contains(&format!("robot {i} feeds forward the convoy leader's speed from /robot0/odom, C1 = 1")),
+            "{log}"
+        );
+    }
+    assert!(log.contains("convoy leader odometry received; feeding its speed forward"), "{log}");
+    assert!(!log.contains("convoy leader odometry stale"), "{log}");
+    let sim = ros.path("sim");
+    let out = common::convoy(ros.dir.path(), &["sim", cfg, "--quiet", "--out", sim.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let (live, sim) = (metrics(&live), metrics(&sim));
+    for (l, s) in
+        live["followers"].as_array().expect("followers").iter().zip(sim["followers"].as_array().expect("followers"))
+    {
+        // The steady range offset |r − d|, in both: about 1.5, 2.9 and 4.3 cm.
+        let (l_med, s_med) = (f(l, "spacing_error_median_m"), f(s, "spacing_error_median_m"));
+        common::figure(
+            &format!("R{} |r − d| median, live against offline (m)", l["robot"]),
+            (l_med - s_med).abs(),
+            0.002,
+        );
+        assert!((l_med - s_med).abs() < 0.002, "R{}: live {l_med} m, offline {s_med} m", l["robot"]);
+    }
+    let offset = |m: &Value, i: usize| f(&m["followers"][i], "spacing_error_median_m");
+    assert!(offset(&sim, 2) > 0.01 && offset(&sim, 2) > offset(&sim, 1), "the leader's share shows: {sim}");
+}
+
 /// Freezes follower_3 for a second (SIGSTOP, SIGCONT): robot 3 drives again.
 /// Kills follower_2 with SIGKILL, then restarts it by hand. Robot 2 stops
 /// within the plant's 0.5 s cmd_vel timeout, robots 3 and 4 stop behind it

@@ -356,7 +356,8 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     leader.restore();
     leader.expired_identity();
     assert!(build(&ks).is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
-    let grant = convoy_keystore::policy::grants(6).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
+    let grant =
+        convoy_keystore::policy::grants(6, &[]).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
     let expired = convoy_keystore::xml::Validity {
         not_before: convoy_keystore::iso(PAST.not_before_unix),
         not_after: convoy_keystore::iso(PAST.not_after_unix),

@@ -428,6 +428,8 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
                 domain_id: domain,
                 valid_days: 1,
                 rtps_sign: args.rtps_protection == "sign",
+                // The benchmark's followers hear their predecessors only.
+                hear_convoy_leader: Vec::new(),
             },
         )?;
         convoy_ros::security::SecurityEnv {

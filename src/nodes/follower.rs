@@ -87,6 +87,12 @@ fn log_event(event: &Event, wall_minus_now: i64) {
         Event::Stale { timeout_secs } => {
             warn!("leader odometry stale (none for {timeout_secs} s); commanding zero")
         }
+        Event::ConvoyLeaderHeard { first } => {
+            info!("convoy leader odometry {}; feeding its speed forward", if *first { "received" } else { "back" })
+        }
+        Event::ConvoyLeaderStale { timeout_secs } => {
+            warn!("convoy leader odometry stale (none for {timeout_secs} s); following the predecessor alone")
+        }
         Event::LawRefused(e) => error!("law refused: {e}; commanding zero while it refuses"),
         Event::LawResumed => info!("law computes again; following"),
         Event::Offset { source, change: OffsetChange::Settled { offset_secs } } => {
@@ -141,6 +147,9 @@ fn status(
         LoopState::Following if silent => {
             (DiagnosticStatus::ERROR, "no odometry for longer than the timeout; not commanding")
         }
+        LoopState::Following if control.params().law.topology.hears_leader() && !control.feeds_convoy_leader() => {
+            (DiagnosticStatus::WARN, "following the predecessor alone: convoy leader odometry stale")
+        }
         LoopState::Following => (DiagnosticStatus::OK, "following"),
         LoopState::Stale => (DiagnosticStatus::ERROR, "leader odometry stale; commanding zero"),
         LoopState::LawRefused => (DiagnosticStatus::ERROR, "law refused; commanding zero"),
@@ -153,6 +162,8 @@ fn status(
         kv("spacing_m", p.law.spacing_m),
         kv("spacing_policy", p.law.policy.name()),
         kv("headway_s", p.law.policy.headway_secs()),
+        kv("topology", p.law.topology.name()),
+        kv("leader_weight", p.law.topology.leader_weight()),
         kv(
             "leader_age_s",
             control.leader_age_nanos(now).map_or("none".to_string(), |a| format!("{:.3}", a as f64 * 1e-9)),
@@ -180,6 +191,10 @@ fn status(
         kv("own_non_finite_rejected", r.own_non_finite),
         kv("own_backwards_rejected", r.own_backwards),
     ]);
+    if p.law.topology.hears_leader() {
+        values.push(kv("convoy_leader_non_finite_rejected", r.convoy_leader_non_finite));
+        values.push(kv("convoy_leader_backwards_rejected", r.convoy_leader_backwards));
+    }
     if let Some((lost, thinned)) = lost {
         values.push(kv("emulated_lost", lost));
         values.push(kv("emulated_thinned", thinned));
@@ -216,7 +231,8 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
 const LEADER_TAKE_MAX: usize = 32;
 
 /// Moves every leader sample waiting in the leader reader's queue into
-/// `pending`, each with its reception time on the loop's clock: `now(stamp)`
+/// `pending` (as `kind`: the predecessor's or the convoy leader's), each
+/// with its reception time on the loop's clock: `now(stamp)`
 /// (the loop's clock now, or on simulated time before the first /clock the
 /// sample's stamp) less how long ago, on the wall clock, RustDDS received
 /// it. That age is bounded by the time since the queue was last drained
@@ -241,6 +257,7 @@ const LEADER_TAKE_MAX: usize = 32;
 /// cycle that nothing here waits on.
 fn take_leader(
     leader: &mut (impl futures::Stream<Item = ros2_client::ReadResult<(Odometry, ros2_client::MessageInfo)>> + Unpin),
+    kind: LinkKind,
     now: impl Fn(i64) -> i64,
     sim_time: bool,
     drained: &mut Option<std::time::Instant>,
@@ -258,11 +275,21 @@ fn take_leader(
                     _ => 0,
                 };
                 let sample = odom.to_sample();
-                pending.push((LinkKind::Leader, sample, now(sample.stamp_nanos) - age));
+                pending.push((kind, sample, now(sample.stamp_nanos) - age));
             }
             std::task::Poll::Ready(Some(Err(_))) => continue,
             std::task::Poll::Ready(None) | std::task::Poll::Pending => break,
         }
+    }
+}
+
+/// Which of the node's odometry topics (in `Reannounce`'s order) a sample
+/// of `kind` came on.
+fn reannounce_index(kind: LinkKind) -> usize {
+    match kind {
+        LinkKind::Leader => 0,
+        LinkKind::Own => 1,
+        LinkKind::ConvoyLeader => 2,
     }
 }
 
@@ -328,6 +355,14 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let shared = Arc::new(Shared { settings: Mutex::new(settings.clone()), version: AtomicU64::new(0) });
 
     let i = args.robot;
+    let hears_convoy_leader = params.law.topology.hears_leader();
+    if hears_convoy_leader {
+        info!(
+            "robot {i} feeds forward the convoy leader's speed from {}, C1 = {}",
+            names::odom_topic(0),
+            params.law.topology.leader_weight()
+        );
+    }
     match params.law.policy {
         SpacingPolicy::ConstantDistance => {
             info!("robot {i} follows robot {} with {}, d = {} m", i - 1, params.law.law.name(), params.law.spacing_m)
@@ -385,9 +420,15 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     let mut rebuilds = 0u32;
     let mut rebuilt_for_network = false;
     let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
-    let mut reannounce = Reannounce::new(2);
-    let sources = [names::odom_topic(i - 1), names::odom_topic(i)];
-    let sources = [(sources[0].as_str(), Endpoint::Writer), (sources[1].as_str(), Endpoint::Writer)];
+    // The predecessor's, the own and (beyond R₁, under leader_predecessor)
+    // the convoy leader's odometry; the order is `reannounce_index`'s.
+    let mut topics = vec![names::odom_topic(i - 1), names::odom_topic(i)];
+    let own_convoy_leader_sub = hears_convoy_leader && i > 1;
+    if own_convoy_leader_sub {
+        topics.push(names::odom_topic(0));
+    }
+    let sources: Vec<(&str, Endpoint)> = topics.iter().map(|t| (t.as_str(), Endpoint::Writer)).collect();
+    let mut reannounce = Reannounce::new(sources.len());
 
     // The node and its DDS participant, built again (with the loop's state
     // kept) when the network changed under it (see NetWatch), or to announce
@@ -420,6 +461,11 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         }
         let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
         let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
+        let convoy_leader_sub = if own_convoy_leader_sub {
+            Some(subscription::<Odometry>(&mut ros.node, &names::odom_topic(0), "nav_msgs", "Odometry")?)
+        } else {
+            None
+        };
         let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
         let stamped_pub = if args.stamped_cmd {
             Some(super::publisher_with::<TwistStamped>(
@@ -442,17 +488,32 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         // is taken, with its reception time, just before it (see take_leader).
         let own_odometry = own_sub.async_stream();
         let leader_odometry = leader_sub.async_stream();
+        // Taken as the leader's is, just before each own sample.
+        let convoy_leader_odometry = futures::stream::iter(convoy_leader_sub.iter()).flat_map(|s| s.async_stream());
         let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
-        futures::pin_mut!(own_odometry, leader_odometry, clock_stream);
+        futures::pin_mut!(own_odometry, leader_odometry, convoy_leader_odometry, clock_stream);
         // When the leader's queue was last drained (see take_leader).
         let mut drained: Option<std::time::Instant> = None;
+        let mut convoy_leader_drained: Option<std::time::Instant> = None;
 
         // Feeds one delivered sample to the loop and publishes the command due.
         let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
-            if kind == LinkKind::Leader {
-                control.on_leader(sample, now, &mut events);
-                events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-                return;
+            match kind {
+                LinkKind::Leader => {
+                    control.on_leader(sample, now, &mut events);
+                    // R₁'s leader is the convoy leader.
+                    if i == 1 && hears_convoy_leader {
+                        control.on_convoy_leader(sample, now, &mut events);
+                    }
+                    events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
+                    return;
+                }
+                LinkKind::ConvoyLeader => {
+                    control.on_convoy_leader(sample, now, &mut events);
+                    events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
+                    return;
+                }
+                LinkKind::Own => {}
             }
             let version = shared.version.load(Ordering::SeqCst);
             if version != seen_version {
@@ -485,7 +546,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             () => {
                 for (kind, sample, at) in pending.drain(..) {
                     watch.heard();
-                    reannounce.heard(usize::from(kind == LinkKind::Own));
+                    reannounce.heard(reannounce_index(kind));
                     match &mut emulation {
                         None => deliver(&mut control, kind, sample, at),
                         Some(em) => {
@@ -505,7 +566,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
+                    take_leader(&mut leader_odometry, LinkKind::Leader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
+                    take_leader(&mut convoy_leader_odometry, LinkKind::ConvoyLeader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut convoy_leader_drained, &mut pending);
                     feed_pending!();
                     let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
@@ -528,7 +590,8 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    take_leader(&mut leader_odometry, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
+                    take_leader(&mut leader_odometry, LinkKind::Leader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
+                    take_leader(&mut convoy_leader_odometry, LinkKind::ConvoyLeader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut convoy_leader_drained, &mut pending);
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
                 },
@@ -560,8 +623,13 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         let (lost, thinned) = em.inbound.counts();
         format!("; emulated network lost {lost} and thinned {thinned} samples")
     });
+    let convoy_leader = if hears_convoy_leader {
+        format!("; convoy leader {} non-finite, {} backwards", r.convoy_leader_non_finite, r.convoy_leader_backwards)
+    } else {
+        String::new()
+    };
     info!(
-        "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{lost}",
+        "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{convoy_leader}{lost}",
         r.leader_non_finite, r.leader_backwards, r.own_non_finite, r.own_backwards
     );
     ros.stop().await;

@@ -268,6 +268,16 @@ pub enum RawSpacingPolicy {
     TimeHeadway,
 }
 
+/// Information topologies by their launch-file names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawTopology {
+    /// Hear the predecessor only (the paper's).
+    Predecessor,
+    /// Hear the convoy leader's speed too.
+    LeaderPredecessor,
+}
+
 /// Feedback gains.
 #[derive(Debug, Clone, Copy, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -367,6 +377,12 @@ pub struct RawFollowers {
     /// h for time_headway, seconds.
     #[serde(default)]
     pub headway_secs: Option<f64>,
+    /// Whose odometry is fed forward (default predecessor).
+    #[serde(default)]
+    pub topology: Option<RawTopology>,
+    /// C₁ for leader_predecessor, [0, 1] (default 0.5).
+    #[serde(default)]
+    pub leader_weight: Option<f64>,
     /// Feedback gains.
     #[serde(default)]
     pub gains: Option<RawGains>,
@@ -426,6 +442,12 @@ pub struct RawOverride {
     /// Its headway, seconds.
     #[serde(default)]
     pub headway_secs: Option<f64>,
+    /// Its topology.
+    #[serde(default)]
+    pub topology: Option<RawTopology>,
+    /// Its C₁.
+    #[serde(default)]
+    pub leader_weight: Option<f64>,
     /// Its gains (key by key over the shared ones).
     #[serde(default)]
     pub gains: Option<RawGains>,

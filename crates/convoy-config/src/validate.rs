@@ -3,12 +3,12 @@
 
 use crate::raw::{
     RawConfig, RawFilter, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork, RawNoise,
-    RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTrajectory,
+    RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTopology, RawTrajectory,
 };
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
     Burst, ClockParams, CoreError, FilterParams, FollowerParams, Gains, Jitter, Law, LawParams, Limits, LinkParams,
-    LosNoise, NetworkParams, NoiseParams, Pose, Segment, SpacingPolicy, SpeedProfile, SpeedStep, Trajectory,
+    LosNoise, NetworkParams, NoiseParams, Pose, Segment, SpacingPolicy, SpeedProfile, SpeedStep, Topology, Trajectory,
     DEFAULT_STALE_TIMEOUT_SECS,
 };
 use std::path::Path;
@@ -119,7 +119,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
     let mut followers = Vec::with_capacity(follower_count);
     for robot in 1..=follower_count {
         let found = f.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
-        let (prefix, law, alpha, k, pn_max, (policy, headway), gains, noise, filter, lim) = match found {
+        let (prefix, law, alpha, k, pn_max, (policy, headway), topology, gains, noise, filter, lim) = match found {
             None => (
                 "followers.".to_string(),
                 f.law,
@@ -127,6 +127,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
                 f.k,
                 f.pn_max_deviation_rad,
                 (f.spacing_policy, f.headway_secs),
+                (f.topology, f.leader_weight),
                 f.gains.unwrap_or_default(),
                 f.noise.unwrap_or_default(),
                 f.filter.unwrap_or_default(),
@@ -139,6 +140,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
                 o.k.or(f.k),
                 o.pn_max_deviation_rad.or(f.pn_max_deviation_rad),
                 (o.spacing_policy.or(f.spacing_policy), o.headway_secs.or(f.headway_secs)),
+                (o.topology.or(f.topology), o.leader_weight.or(f.leader_weight)),
                 f.gains.unwrap_or_default().merged(&o.gains.unwrap_or_default()),
                 f.noise.unwrap_or_default().merged(&o.noise.unwrap_or_default()),
                 f.filter.unwrap_or_default().merged(&o.filter.unwrap_or_default()),
@@ -174,6 +176,7 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
             gains: gains_of(&gains),
             pn_max_deviation_rad: LawParams::DEFAULT_PN_MAX_DEVIATION_RAD,
             policy,
+            topology: topology_of(&c, &prefix, topology)?,
         };
         if let Some(m) = pn_max {
             law_params.pn_max_deviation_rad = m;
@@ -354,6 +357,21 @@ fn gain_prefix(prefix: &str, e: &CoreError) -> String {
         CoreError::OutOfRange { name: "spacing_m", .. } => String::new(),
         _ => prefix.to_string(),
     }
+}
+
+/// The topology a follower's keys give: `leader_weight` is checked
+/// whenever it is given, and used under leader_predecessor.
+fn topology_of(c: &Checker, prefix: &str, (topology, weight): (Option<RawTopology>, Option<f64>)) -> Result<Topology> {
+    let weight = match weight {
+        Some(w) => {
+            c.range(&format!("{prefix}leader_weight"), w, 0.0, 1.0, false, "[0, 1] (C₁, the convoy leader's share)")?
+        }
+        None => Topology::DEFAULT_LEADER_WEIGHT,
+    };
+    Ok(match topology.unwrap_or(RawTopology::Predecessor) {
+        RawTopology::Predecessor => Topology::Predecessor,
+        RawTopology::LeaderPredecessor => Topology::LeaderPredecessor { leader_weight: weight },
+    })
 }
 
 fn gains_of(g: &RawGains) -> Gains {

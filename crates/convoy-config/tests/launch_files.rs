@@ -2,7 +2,7 @@
 //! with an error that names the file, the key and the allowed range.
 
 use convoy_config::{ConfigError, LaunchConfig};
-use convoy_core::{Law, SpacingPolicy};
+use convoy_core::{Law, SpacingPolicy, Topology};
 use std::path::{Path, PathBuf};
 
 fn launch_dir() -> PathBuf {
@@ -120,6 +120,19 @@ fn bad_inputs_name_the_file_the_key_and_the_range() {
             with("alpha_rad: -0.1}", "alpha_rad: -0.1, spacing_policy: time_headway, headway_secs: 61}"),
             &["followers.overrides[0].headway_secs", "[0, 60] s"],
         ),
+        (with("k: 1.05", "k: 1.05\n  topology: everyone"), &["unknown variant `everyone`", "leader_predecessor"]),
+        (
+            with("k: 1.05", "k: 1.05\n  topology: leader_predecessor\n  leader_weight: 1.5"),
+            &["bad.yaml", "followers.leader_weight", "[0, 1]"],
+        ),
+        (
+            with("k: 1.05", "k: 1.05\n  topology: leader_predecessor\n  gains: {k_r_per_s: 0}"),
+            &["followers.gains.k_r_per_s", "under leader_predecessor"],
+        ),
+        (
+            with("alpha_rad: -0.1}", "alpha_rad: -0.1, leader_weight: -0.2}"),
+            &["followers.overrides[0].leader_weight", "[0, 1]"],
+        ),
         (
             with("omega_radps: 0.5}", "omega_radps: 0.5, speed_profile: {profile: sine, amplitude_mps: 1.5, period_secs: 10}}"),
             &["leader.speed_profile.amplitude_mps", "[0, v_mps]"],
@@ -177,6 +190,17 @@ fn a_time_headway_is_shared_or_per_follower() {
     // over spacing_policy keeps one headway_secs for every point).
     let cfg = parse(&with("k: 1.05", "k: 1.05\n  headway_secs: 0.5")).expect("valid");
     assert!(cfg.followers.iter().all(|f| f.law.policy == SpacingPolicy::ConstantDistance));
+}
+
+#[test]
+fn leader_information_is_shared_or_per_follower_with_its_weight() {
+    let text = with("k: 1.05", "k: 1.05\n  topology: leader_predecessor")
+        .replace("alpha_rad: -0.1}", "alpha_rad: -0.1, leader_weight: 0.8}");
+    let cfg = parse(&text).expect("valid");
+    let w: Vec<f64> = cfg.followers.iter().map(|f| f.law.topology.leader_weight()).collect();
+    assert_eq!(w, [0.5, 0.5, 0.8, 0.5, 0.5], "PATH's C1 = 0.5 unless given");
+    let cfg = parse(GOOD).expect("valid");
+    assert!(cfg.followers.iter().all(|f| f.law.topology == Topology::Predecessor), "the default");
 }
 
 #[test]

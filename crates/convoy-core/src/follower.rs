@@ -101,11 +101,19 @@ impl Follower {
 
     /// Computes the command for a follower at `own` whose leader truly is
     /// `leader`; `dt_secs` is the time since the previous cycle (for the
-    /// filter's prediction).
-    pub fn command(&mut self, own: &Pose, leader: &LeaderObservation, dt_secs: f64) -> Result<FollowerOutput> {
+    /// filter's prediction). `convoy_leader_v_mps`: the convoy leader's speed,
+    /// when the follower hears it and it is fresh (its odometry carries its
+    /// own speed, so no noise is drawn on it).
+    pub fn command(
+        &mut self,
+        own: &Pose,
+        leader: &LeaderObservation,
+        convoy_leader_v_mps: Option<f64>,
+        dt_secs: f64,
+    ) -> Result<FollowerOutput> {
         let true_relative = Relative::between(own, &leader.pose);
         if self.params.noise.is_none() && self.filter.is_none() {
-            let law = self.guidance.command_from(leader, true_relative)?;
+            let law = self.guidance.command_from(leader, true_relative, convoy_leader_v_mps)?;
             return Ok(FollowerOutput { law, true_relative, los_noise_rad: 0.0 });
         }
         let reading = self.noise.read(true_relative.los_rad, leader.v_mps, leader.pose.theta_rad);
@@ -119,7 +127,7 @@ impl Follower {
                     omega_radps: leader.omega_radps,
                 };
                 let estimate = filter.update(own, &m, dt_secs);
-                self.guidance.command(own, &estimate, None)?
+                self.guidance.command(own, &estimate, None, convoy_leader_v_mps)?
             }
             None => {
                 let seen = LeaderObservation {
@@ -127,7 +135,12 @@ impl Follower {
                     v_mps: reading.v_mps,
                     omega_radps: leader.omega_radps,
                 };
-                self.guidance.command(own, &seen, Some(crate::angle::wrap_to_pi(reading.los_rad)))?
+                self.guidance.command(
+                    own,
+                    &seen,
+                    Some(crate::angle::wrap_to_pi(reading.los_rad)),
+                    convoy_leader_v_mps,
+                )?
             }
         };
         Ok(FollowerOutput { law, true_relative, los_noise_rad: reading.los_noise_rad })

@@ -92,14 +92,17 @@ pub enum Source {
     Leader,
     /// The follower's own robot's, R_i.
     Own,
+    /// The convoy leader's, R₀ (heard under the leader–predecessor topology).
+    ConvoyLeader,
 }
 
 impl Source {
-    /// "leader" or "own".
+    /// "leader", "own" or "convoy leader".
     pub fn name(self) -> &'static str {
         match self {
             Source::Leader => "leader",
             Source::Own => "own",
+            Source::ConvoyLeader => "convoy leader",
         }
     }
 }
@@ -141,6 +144,18 @@ pub enum Event {
     LawRefused(CoreError),
     /// The law computes again after refusing.
     LawResumed,
+    /// The convoy leader's odometry arrived (first time) or came back: its
+    /// speed is fed forward again.
+    ConvoyLeaderHeard {
+        /// The first time.
+        first: bool,
+    },
+    /// The convoy leader's odometry went stale: the follower goes on with its
+    /// predecessor alone (it does not stop).
+    ConvoyLeaderStale {
+        /// The timeout that passed, seconds.
+        timeout_secs: f64,
+    },
     /// A source's clock-offset estimate changed state.
     Offset {
         /// Whose clock.
@@ -161,6 +176,10 @@ pub struct Rejections {
     pub own_non_finite: u64,
     /// Own samples whose stamp went backwards.
     pub own_backwards: u64,
+    /// Convoy-leader samples with a non-finite field.
+    pub convoy_leader_non_finite: u64,
+    /// Convoy-leader samples whose stamp went backwards.
+    pub convoy_leader_backwards: u64,
 }
 
 impl Rejections {
@@ -170,6 +189,8 @@ impl Rejections {
             (Source::Leader, Rejection::Backwards) => &mut self.leader_backwards,
             (Source::Own, Rejection::NonFinite) => &mut self.own_non_finite,
             (Source::Own, Rejection::Backwards) => &mut self.own_backwards,
+            (Source::ConvoyLeader, Rejection::NonFinite) => &mut self.convoy_leader_non_finite,
+            (Source::ConvoyLeader, Rejection::Backwards) => &mut self.convoy_leader_backwards,
         };
         *c += 1;
         *c
@@ -208,6 +229,14 @@ pub struct FollowerLoop {
     own: Option<Track>,
     leader_clock: ClockOffset,
     own_clock: ClockOffset,
+    /// The convoy leader's last sample and clock, under the leader–predecessor
+    /// topology.
+    convoy_leader: Option<Track>,
+    convoy_leader_clock: ClockOffset,
+    /// Whether the last cycle fed the convoy leader's speed forward.
+    convoy_leader_heard: bool,
+    /// Whether any cycle has.
+    convoy_leader_ever: bool,
     last_cycle_nanos: Option<i64>,
     stale_timeout_nanos: i64,
     min_delay_nanos: i64,
@@ -249,6 +278,10 @@ impl FollowerLoop {
             own: None,
             leader_clock: ClockOffset::new(OffsetSettings::default()),
             own_clock: ClockOffset::new(OffsetSettings::default()),
+            convoy_leader: None,
+            convoy_leader_clock: ClockOffset::new(OffsetSettings::default()),
+            convoy_leader_heard: false,
+            convoy_leader_ever: false,
             last_cycle_nanos: None,
             stale_timeout_nanos: timeout_nanos(&settings),
             min_delay_nanos: (settings.min_delay_secs * 1e9).round() as i64,
@@ -278,6 +311,7 @@ impl FollowerLoop {
         match source {
             Source::Leader => &self.leader_clock,
             Source::Own => &self.own_clock,
+            Source::ConvoyLeader => &self.convoy_leader_clock,
         }
     }
 
@@ -285,6 +319,12 @@ impl FollowerLoop {
     /// advanced; `None` before its first sample.
     pub fn leader_age_nanos(&self, now_nanos: i64) -> Option<i64> {
         self.leader.map(|t| now_nanos - t.received_nanos)
+    }
+
+    /// Whether the last cycle fed the convoy leader's speed forward (under
+    /// the leader–predecessor topology, while its odometry is fresh).
+    pub fn feeds_convoy_leader(&self) -> bool {
+        self.convoy_leader_heard
     }
 
     /// The rejected samples so far.
@@ -311,6 +351,7 @@ impl FollowerLoop {
         let (slot, clock) = match source {
             Source::Leader => (&mut self.leader, &mut self.leader_clock),
             Source::Own => (&mut self.own, &mut self.own_clock),
+            Source::ConvoyLeader => (&mut self.convoy_leader, &mut self.convoy_leader_clock),
         };
         let why = if !sample.is_finite() {
             Rejection::NonFinite
@@ -343,6 +384,36 @@ impl FollowerLoop {
     /// changed (a rejection, the offset estimate) is pushed onto `events`.
     pub fn on_leader(&mut self, sample: OdomSample, received_nanos: i64, events: &mut Vec<Event>) {
         self.accept(Source::Leader, sample, received_nanos, events);
+    }
+
+    /// Takes a sample of the convoy leader's odometry (R₀'s) received at
+    /// `received_nanos` (own clock). Under the leader–predecessor topology
+    /// its speed is fed forward while it is fresh; otherwise it is kept and
+    /// unused. Follower 1, whose leader is R₀, is given each of its leader's
+    /// samples here too.
+    pub fn on_convoy_leader(&mut self, sample: OdomSample, received_nanos: i64, events: &mut Vec<Event>) {
+        self.accept(Source::ConvoyLeader, sample, received_nanos, events);
+    }
+
+    /// The convoy leader's speed to feed forward at `now_nanos`: `None` when
+    /// the topology does not hear it or its odometry is stale (said once,
+    /// and once again when it comes back).
+    fn convoy_leader_speed(&mut self, now_nanos: i64, events: &mut Vec<Event>) -> Option<f64> {
+        if !self.follower.params().law.topology.hears_leader() {
+            self.convoy_leader_heard = false;
+            return None;
+        }
+        let fresh = self.convoy_leader.filter(|t| now_nanos - t.received_nanos <= self.stale_timeout_nanos);
+        match (fresh.is_some(), self.convoy_leader_heard) {
+            (true, false) => events.push(Event::ConvoyLeaderHeard { first: !self.convoy_leader_ever }),
+            (false, true) => events.push(Event::ConvoyLeaderStale { timeout_secs: self.settings.stale_timeout_secs }),
+            _ => {}
+        }
+        if fresh.is_some() {
+            self.convoy_leader_ever = true;
+        }
+        self.convoy_leader_heard = fresh.is_some();
+        fresh.map(|t| t.sample.twist.v_mps)
     }
 
     /// Takes an own sample received at `received_nanos` (own clock) and runs
@@ -431,7 +502,8 @@ impl FollowerLoop {
         let dt_secs =
             self.last_cycle_nanos.map_or(self.settings.nominal_period_secs, |t| secs((now_nanos - t).max(0))).min(1.0);
         self.last_cycle_nanos = Some(now_nanos);
-        match self.follower.command(&own_pose, &observed, dt_secs) {
+        let convoy_leader_v_mps = self.convoy_leader_speed(now_nanos, events);
+        match self.follower.command(&own_pose, &observed, convoy_leader_v_mps, dt_secs) {
             Ok(out) => {
                 if refused_before {
                     events.push(Event::LawResumed);
@@ -604,5 +676,45 @@ mod tests {
         let mut e = Vec::new();
         assert!(l.on_own(sample(30, 0.0), 30 * MS, &mut e).expect("accepted").output.is_some());
         assert_eq!(e, vec![Event::LawResumed]);
+    }
+    #[test]
+    fn a_stale_convoy_leader_leaves_the_predecessor_alone_and_says_so_once() {
+        use crate::law::Topology;
+        let law = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT)
+            .and_then(|l| l.with_topology(Topology::LeaderPredecessor { leader_weight: 0.5 }))
+            .expect("valid");
+        let mut l = FollowerLoop::new(FollowerParams::new(law), LoopSettings::new(100.0), 0);
+        let head = |ms: i64| OdomSample { twist: Command::new(2.0, 0.0), ..sample(ms, 5.0) };
+        let mut e = Vec::new();
+        l.on_convoy_leader(head(0), 0, &mut e);
+        lead(&mut l, sample(0, 0.5), 0);
+        let (c, e) = cycle(&mut l, sample(0, 0.0), 0);
+        assert_eq!(e, vec![Event::Following { first: true }, Event::ConvoyLeaderHeard { first: true }]);
+        // At range d: 0.5 · 1 + 0.5 · 2.
+        assert!((c.expect("accepted").v_mps - 1.5).abs() < 1e-12);
+        assert!(l.feeds_convoy_leader());
+        // The convoy leader falls silent for longer than the timeout; the predecessor does not.
+        for k in 1..=40 {
+            lead(&mut l, sample(k * 10, 0.5 + k as f64 * 0.01), k * 10 * MS);
+            let (c, e) = cycle(&mut l, sample(k * 10, k as f64 * 0.01), k * 10 * MS);
+            let v = c.expect("accepted").v_mps;
+            if k * 10 <= 300 {
+                assert!(e.is_empty() && (v - 1.5).abs() < 1e-9, "{k}: {v} {e:?}");
+            } else if k * 10 == 310 {
+                assert_eq!(e, vec![Event::ConvoyLeaderStale { timeout_secs: 0.3 }]);
+                assert!((v - 1.0).abs() < 1e-9, "the predecessor alone: {v}");
+            } else {
+                assert!(e.is_empty() && (v - 1.0).abs() < 1e-9, "{k}: {v} {e:?}");
+            }
+        }
+        assert_eq!(l.state(), LoopState::Following, "a stale convoy leader does not stop the follower");
+        let mut e = Vec::new();
+        l.on_convoy_leader(head(405), 405 * MS, &mut e);
+        let (_, e) = cycle(&mut l, sample(410, 0.41), 410 * MS);
+        assert_eq!(e, vec![Event::ConvoyLeaderHeard { first: false }]);
+        let mut e = Vec::new();
+        l.on_convoy_leader(OdomSample { twist: Command::new(f64::NAN, 0.0), ..head(420) }, 420 * MS, &mut e);
+        assert_eq!(e, vec![Event::Rejected { source: Source::ConvoyLeader, why: Rejection::NonFinite, count: 1 }]);
+        assert_eq!(l.rejections().convoy_leader_non_finite, 1);
     }
 }

@@ -46,6 +46,25 @@
 //! (v < 0) keeps d, so the law is continuous through v = 0. It needs k_r > 0,
 //! for without spacing feedback nothing acts on the range.
 //!
+//! **Leader information.** Under [`Topology::LeaderPredecessor`] the follower
+//! also hears the convoy leader's odometry and blends its speed v₀ into the
+//! feed-forward, weighted by C₁ (PATH's cooperative cruise control, in the
+//! speed domain of a kinematic robot):
+//!
+//! ```text
+//! v = (1 − C₁) v_law + C₁ v₀ + k_r (r − d)        (a headway solves for v as above)
+//! ```
+//!
+//! On a line, with u the speed's deviation from v₀ and e = r − d, each pair
+//! obeys e' = C₁ u_{i−1} − k_r e and u_i = (1 − C₁) u_{i−1} + k_r e, so
+//! u_i = H(s) u_{i−1} with H(s) = ((1 − C₁) s + k_r) / (s + k_r): |H(jω)| < 1
+//! at every ω > 0 for 0 < C₁ ≤ 1, at constant distance. The leader's share
+//! does not pass down the chain, so a delay τ on the predecessor's link
+//! multiplies only the (1 − C₁) part (docs/string-stability.md). Only the
+//! speed is fed forward: the heading law, and so the path, stays the
+//! predecessor's. While the leader's odometry is stale the follower keeps
+//! going on its predecessor alone (C₁ = 0).
+//!
 //! The default gains, k_θ = k_r = 1 s⁻¹, give one-second time constants:
 //! slower than the law's own heading dynamics (v_i/d, 2 s⁻¹ at 1 m/s and
 //! d = 0.5 m), so the feedback only removes drift (latency, discretisation,
@@ -205,6 +224,57 @@ impl SpacingPolicy {
     }
 }
 
+/// Whose odometry a follower's speed law feeds forward.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[serde(tag = "topology", rename_all = "snake_case")]
+pub enum Topology {
+    /// The paper's: its predecessor's only.
+    #[default]
+    Predecessor,
+    /// Its predecessor's, and the convoy leader's speed weighted by C₁.
+    LeaderPredecessor {
+        /// C₁, the convoy leader's share of the speed fed forward, [0, 1].
+        leader_weight: f64,
+    },
+}
+
+impl Topology {
+    /// C₁ when a launch file names the topology without a weight: PATH's 0.5.
+    pub const DEFAULT_LEADER_WEIGHT: f64 = 0.5;
+
+    /// The topology's name as written in launch files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Topology::Predecessor => "predecessor",
+            Topology::LeaderPredecessor { .. } => "leader_predecessor",
+        }
+    }
+
+    /// C₁: 0 when only the predecessor is heard.
+    #[inline]
+    pub fn leader_weight(&self) -> f64 {
+        match *self {
+            Topology::Predecessor => 0.0,
+            Topology::LeaderPredecessor { leader_weight } => leader_weight,
+        }
+    }
+
+    /// Whether the follower needs the convoy leader's odometry.
+    pub fn hears_leader(&self) -> bool {
+        matches!(self, Topology::LeaderPredecessor { .. })
+    }
+
+    /// Checks C₁.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            Topology::Predecessor => Ok(()),
+            Topology::LeaderPredecessor { leader_weight } => {
+                check_range("leader_weight", leader_weight, 0.0, 1.0, false, "[0, 1]").map(|_| ())
+            }
+        }
+    }
+}
+
 /// The spacing error of a follower `range_m` from its predecessor while it
 /// moves at `v_mps`: r − (d + h·max(v, 0)). Every measurement of the spacing
 /// error (the law, the metrics, the live status line, the report) uses this.
@@ -232,6 +302,9 @@ pub struct LawParams {
     /// What range to keep: d, or d + h·v.
     #[serde(flatten)]
     pub policy: SpacingPolicy,
+    /// Whose speed is fed forward: the predecessor's, or the leader's too.
+    #[serde(flatten)]
+    pub topology: Topology,
 }
 
 impl LawParams {
@@ -246,6 +319,7 @@ impl LawParams {
             gains,
             pn_max_deviation_rad: Self::DEFAULT_PN_MAX_DEVIATION_RAD,
             policy: SpacingPolicy::ConstantDistance,
+            topology: Topology::Predecessor,
         };
         p.validate()?;
         Ok(p)
@@ -254,6 +328,13 @@ impl LawParams {
     /// The same parameters under `policy`, validated.
     pub fn with_policy(self, policy: SpacingPolicy) -> Result<Self> {
         let p = Self { policy, ..self };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The same parameters with `topology`, validated.
+    pub fn with_topology(self, topology: Topology) -> Result<Self> {
+        let p = Self { topology, ..self };
         p.validate()?;
         Ok(p)
     }
@@ -272,6 +353,14 @@ impl LawParams {
             "(0, 0.7854] rad (up to 45°)",
         )?;
         self.policy.validate()?;
+        self.topology.validate()?;
+        if self.topology.leader_weight() > 0.0 && self.gains.k_r_per_s <= 0.0 {
+            return Err(CoreError::OutOfRange {
+                name: "k_r_per_s",
+                value: self.gains.k_r_per_s,
+                allowed: "(0, 50] 1/s under leader_predecessor (without spacing feedback the leader's speed drifts the range)",
+            });
+        }
         if matches!(self.policy, SpacingPolicy::TimeHeadway { .. }) && self.gains.k_r_per_s <= 0.0 {
             return Err(CoreError::OutOfRange {
                 name: "k_r_per_s",
@@ -353,12 +442,17 @@ impl Guidance {
     /// `measured_los_rad`, when given, replaces the line-of-sight angle that
     /// the poses imply (a noisy bearing sensor); the range still comes from
     /// the poses.
+    ///
+    /// `convoy_leader_v_mps` is the convoy leader's speed when the follower
+    /// hears it and it is fresh; the law blends it in under
+    /// [`Topology::LeaderPredecessor`] and ignores it otherwise.
     #[inline]
     pub fn command(
         &mut self,
         own: &Pose,
         leader: &LeaderObservation,
         measured_los_rad: Option<f64>,
+        convoy_leader_v_mps: Option<f64>,
     ) -> Result<LawOutput> {
         let mut rel = Relative::between(own, &leader.pose);
         if let Some(los) = measured_los_rad {
@@ -367,13 +461,18 @@ impl Guidance {
             }
             rel = rel.with_los(own, leader.pose.theta_rad, los);
         }
-        self.command_from(leader, rel)
+        self.command_from(leader, rel, convoy_leader_v_mps)
     }
 
     /// [`Guidance::command`] with the geometry already computed: `rel` must be
     /// [`Relative::between`] the follower and `leader.pose` (a caller that needs it
     /// anyway saves computing it twice).
-    pub fn command_from(&mut self, leader: &LeaderObservation, rel: Relative) -> Result<LawOutput> {
+    pub fn command_from(
+        &mut self,
+        leader: &LeaderObservation,
+        rel: Relative,
+        convoy_leader_v_mps: Option<f64>,
+    ) -> Result<LawOutput> {
         let p = self.params;
         // Also refuses a NaN range.
         if rel.range_m.is_nan() || rel.range_m < MIN_RANGE_M {
@@ -397,7 +496,11 @@ impl Guidance {
                 deviation_rad
             }
         };
-        let v_law = leader.v_mps * rel.delta_leader_rad.cos() / deviation_rad.cos();
+        let v_pursuit = leader.v_mps * rel.delta_leader_rad.cos() / deviation_rad.cos();
+        let v_law = match (p.topology, convoy_leader_v_mps) {
+            (Topology::LeaderPredecessor { leader_weight: c1 }, Some(v0)) => (1.0 - c1) * v_pursuit + c1 * v0,
+            _ => v_pursuit,
+        };
         let k_r = p.gains.k_r_per_s;
         let (v_mps, spacing_error_m) = match p.policy {
             SpacingPolicy::ConstantDistance => {
@@ -437,7 +540,7 @@ mod tests {
     fn pursuit_behind_a_straight_leader_copies_it() {
         let params = LawParams::new(Law::VelocityPursuit, 0.5, Gains::PAPER).expect("valid");
         let mut g = Guidance::new(params);
-        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 1.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 1.0), None, None).expect("ok");
         assert!((out.command.v_mps - 1.0).abs() < 1e-12);
         assert!(out.command.omega_radps.abs() < 1e-12);
     }
@@ -463,7 +566,7 @@ mod tests {
         let mut err = None;
         for step in 0..200 {
             let a = 0.05 * f64::from(step);
-            match g.command(&own, &obs(a.cos(), a.sin(), a + 1.5, 1.0), None) {
+            match g.command(&own, &obs(a.cos(), a.sin(), a + 1.5, 1.0), None, None) {
                 Ok(out) => assert!(out.deviation_rad.abs() <= ALPHA_MAX_RAD),
                 Err(e) => {
                     err = Some((a, e));
@@ -484,8 +587,8 @@ mod tests {
         let mut g = Guidance::new(params);
         let own = Pose::new(0.0, 0.0, 0.0);
         // Line of sight starts just below π and crosses to −π.
-        let before = g.command(&own, &obs(-1.0, 0.01, 3.1, 1.0), None).expect("ok");
-        let after = g.command(&own, &obs(-1.0, -0.01, 3.1, 1.0), None).expect("ok");
+        let before = g.command(&own, &obs(-1.0, 0.01, 3.1, 1.0), None, None).expect("ok");
+        let after = g.command(&own, &obs(-1.0, -0.01, 3.1, 1.0), None, None).expect("ok");
         assert!(before.deviation_rad.abs() < 1e-12);
         assert!((after.deviation_rad - 0.01 * 0.02).abs() < 1e-5, "{}", after.deviation_rad);
     }
@@ -495,7 +598,7 @@ mod tests {
         let params = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
         let mut g = Guidance::new(params);
         // Leader 1 m ahead, stopped; follower pointing 0.3 rad off the line of sight.
-        let out = g.command(&Pose::new(0.0, 0.0, 0.3), &obs(1.0, 0.0, 0.0, 0.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.3), &obs(1.0, 0.0, 0.0, 0.0), None, None).expect("ok");
         assert!((out.spacing_error_m - 0.5).abs() < 1e-12);
         assert!(out.command.v_mps > 0.0);
         assert!(out.command.omega_radps < 0.0);
@@ -511,16 +614,16 @@ mod tests {
     fn a_time_headway_solves_for_the_speed_it_commands() {
         let mut g = Guidance::new(headway(0.5));
         // 1.2 m behind a leader at 1 m/s: v = (1 + 1·(1.2 − 0.5)) / (1 + 0.5).
-        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.2, 0.0, 0.0, 1.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.2, 0.0, 0.0, 1.0), None, None).expect("ok");
         assert!((out.command.v_mps - 1.7 / 1.5).abs() < 1e-12);
         assert!((out.spacing_error_m - (1.2 - 0.5 - 0.5 * out.command.v_mps)).abs() < 1e-12);
         // At d + h·v it holds v, with no error.
-        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.0, 0.0, 0.0, 1.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(1.0, 0.0, 0.0, 1.0), None, None).expect("ok");
         assert!((out.command.v_mps - 1.0).abs() < 1e-12 && out.spacing_error_m.abs() < 1e-12);
         // Backing up it keeps d, continuously through v = 0.
-        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.3, 0.0, 0.0, 0.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.3, 0.0, 0.0, 0.0), None, None).expect("ok");
         assert!((out.command.v_mps + 0.2).abs() < 1e-12, "{}", out.command.v_mps);
-        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 0.0), None).expect("ok");
+        let out = g.command(&Pose::new(0.0, 0.0, 0.0), &obs(0.5, 0.0, 0.0, 0.0), None, None).expect("ok");
         assert_eq!(out.command.v_mps, 0.0);
     }
 
@@ -534,5 +637,28 @@ mod tests {
             assert!(p.with_policy(SpacingPolicy::TimeHeadway { headway_secs: h }).is_err(), "{h}");
         }
         assert_eq!(spacing_error_m(1.0, 0.5, 0.0, 3.0), 0.5, "h = 0 ignores the speed");
+    }
+    #[test]
+    fn leader_information_blends_the_convoy_leaders_speed_into_the_feed_forward() {
+        let base = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT).expect("valid");
+        let lp = base.with_topology(Topology::LeaderPredecessor { leader_weight: 0.25 }).expect("valid");
+        let own = Pose::new(0.0, 0.0, 0.0);
+        // The predecessor 0.6 m ahead at 1 m/s, the convoy leader at 2 m/s: the
+        // feed-forward is 0.75 · 1 + 0.25 · 2, plus k_r (r − d) = 0.1.
+        let mut g = Guidance::new(lp);
+        let out = g.command(&own, &obs(0.6, 0.0, 0.0, 1.0), None, Some(2.0)).expect("ok");
+        assert!((out.command.v_mps - (1.25 + 0.1)).abs() < 1e-12, "{out:?}");
+        // Without a fresh leader speed, the predecessor alone.
+        let out = g.command(&own, &obs(0.6, 0.0, 0.0, 1.0), None, None).expect("ok");
+        assert!((out.command.v_mps - 1.1).abs() < 1e-12, "{out:?}");
+        // The paper's topology ignores a leader speed given.
+        let out = Guidance::new(base).command(&own, &obs(0.6, 0.0, 0.0, 1.0), None, Some(2.0)).expect("ok");
+        assert!((out.command.v_mps - 1.1).abs() < 1e-12, "{out:?}");
+        // Under a headway the blend is solved for the speed like the rest: (1.25 + 0.1) / (1 + 0.5).
+        let both = lp.with_policy(SpacingPolicy::TimeHeadway { headway_secs: 0.5 }).expect("valid");
+        let out = Guidance::new(both).command(&own, &obs(0.6, 0.0, 0.0, 1.0), None, Some(2.0)).expect("ok");
+        assert!((out.command.v_mps - 1.35 / 1.5).abs() < 1e-12, "{out:?}");
+        let err = base.with_topology(Topology::LeaderPredecessor { leader_weight: 1.5 }).expect_err("above 1");
+        assert!(err.to_string().contains("leader_weight"), "{err}");
     }
 }

@@ -64,7 +64,8 @@ pub use follower_loop::{
 };
 pub use kinematics::Relative;
 pub use law::{
-    spacing_error_m, Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, SpacingPolicy, ALPHA_MAX_RAD, K_MAX,
+    spacing_error_m, Gains, Guidance, Law, LawOutput, LawParams, LeaderObservation, SpacingPolicy, Topology,
+    ALPHA_MAX_RAD, K_MAX,
 };
 pub use metrics::{
     pursuit_circle_radius_m, pursuit_headway_circle_radius_m, FollowerMetrics, Gap, MetricsAccumulator, MetricsConfig,

@@ -34,6 +34,10 @@ pub struct MetricsConfig {
     /// Each follower's time headway h, seconds (0 at constant distance): its
     /// spacing error is r − (d + h·v), v its own speed.
     pub headways_secs: Vec<f64>,
+    /// Each follower's C₁/k_r, seconds: how far the convoy leader's speed
+    /// fed forward moves its steady range (0 when it hears its predecessor
+    /// alone): r = d + h·v + (C₁/k_r)(v − v₀). Empty: 0 for every follower.
+    pub leader_feed_forward_secs: Vec<f64>,
     /// The frequency at which the leader's speed is driven (a sine speed
     /// profile), Hz: each follower's gain at it is measured. `None`: none.
     pub excitation_hz: Option<f64>,
@@ -207,6 +211,11 @@ pub struct MetricsFile {
 /// c₀² = c₁² + r² + 2 s c₁ r sin α, with r = d + h|Ω|c₁ its range. That is a
 /// quadratic in c₁; its positive root is returned. h = 0 gives
 /// [`pursuit_circle_radius_m`] exactly. `None` when the circle is too small.
+///
+/// Any range linear in the follower's radius, r = d' + h'|Ω|c₁, closes the
+/// same triangle: under leader information the steady range is
+/// r = d + h|Ω|c₁ + (C₁/k_r)(|Ω|c₁ − v₀), so d' = d − (C₁/k_r)v₀ and
+/// h' = h + C₁/k_r (docs/string-stability.md).
 pub fn pursuit_headway_circle_radius_m(
     leader_radius_m: f64,
     turn_rate_radps: f64,
@@ -616,9 +625,14 @@ impl MetricsAccumulator {
             .enumerate()
             .map(|(i, acc)| {
                 let h = cfg.headways_secs.get(i).copied().unwrap_or(0.0);
+                let w = cfg.leader_feed_forward_secs.get(i).copied().unwrap_or(0.0);
                 closed = match (closed, cfg.leader_circle, cfg.pursuit_deviations_rad.get(i).copied().flatten()) {
-                    (Some(c), Some((_, omega)), Some(alpha)) => {
+                    (Some(c), Some((_, omega)), Some(alpha)) if w == 0.0 => {
                         pursuit_headway_circle_radius_m(c, omega, alpha, cfg.spacing_m, h)
+                    }
+                    (Some(c), Some((leader_radius, omega)), Some(alpha)) => {
+                        let v0 = leader_radius * omega.abs();
+                        pursuit_headway_circle_radius_m(c, omega, alpha, cfg.spacing_m - w * v0, h + w)
                     }
                     _ => None,
                 };

@@ -126,13 +126,27 @@ impl NetworkParams {
     }
 }
 
-/// Which of a follower's two inbound streams.
+/// Which of a follower's inbound streams.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinkKind {
     /// Its leader's odometry.
     Leader = 0,
     /// Its own robot's odometry.
     Own = 1,
+    /// The convoy leader's odometry, under the leader–predecessor topology.
+    ConvoyLeader = 2,
+}
+
+impl LinkKind {
+    /// The order of samples arriving at the same instant: the leaders' before
+    /// the follower's own, whose arrival runs a cycle.
+    fn rank(self) -> u8 {
+        match self {
+            LinkKind::Leader => 0,
+            LinkKind::ConvoyLeader => 1,
+            LinkKind::Own => 2,
+        }
+    }
 }
 
 /// One inbound stream with its random state.
@@ -151,7 +165,11 @@ pub struct Link {
 impl Link {
     /// Follower `robot`'s `kind` link in a run seeded with `seed`.
     pub fn new(params: LinkParams, seed: u64, robot: usize, kind: LinkKind) -> Self {
-        let stream = robot_seed(seed ^ 0x6E65_7477_6F72_6B00, 2 * robot + kind as usize);
+        let stream = match kind {
+            // A stream of its own, so the two original links draw as they always did.
+            LinkKind::ConvoyLeader => robot_seed(seed ^ 0x6C65_6164_6572_4C4B, robot),
+            LinkKind::Leader | LinkKind::Own => robot_seed(seed ^ 0x6E65_7477_6F72_6B00, 2 * robot + kind as usize),
+        };
         Self { params, rng: Rng::seeded(stream), bad: false, next_nanos: None, lost: 0, thinned: 0 }
     }
 
@@ -215,7 +233,7 @@ struct InFlight {
 
 impl InFlight {
     fn key(&self) -> (i64, u8, u64) {
-        (self.arrival_nanos, self.kind as u8, self.seq)
+        (self.arrival_nanos, self.kind.rank(), self.seq)
     }
 }
 
@@ -236,7 +254,7 @@ impl Ord for InFlight {
     }
 }
 
-/// One follower's inbound network: its two links, its clock, and the
+/// One follower's inbound network: its links, its clock, and the
 /// samples in flight. The simulator sends every sample through it; the
 /// follower node sends every sample DDS delivered, as an emulation.
 #[derive(Debug, Clone)]
@@ -245,6 +263,9 @@ pub struct Inbound {
     pub leader: Link,
     /// Its own robot's odometry.
     pub own: Link,
+    /// The convoy leader's odometry (used under the leader–predecessor
+    /// topology only; the same settings as the others).
+    pub convoy_leader: Link,
     /// Its clock against the plant's.
     pub clock: ClockParams,
     queue: BinaryHeap<Reverse<InFlight>>,
@@ -257,6 +278,7 @@ impl Inbound {
         Self {
             leader: Link::new(link, seed, robot, LinkKind::Leader),
             own: Link::new(link, seed, robot, LinkKind::Own),
+            convoy_leader: Link::new(link, seed, robot, LinkKind::ConvoyLeader),
             clock,
             queue: BinaryHeap::new(),
             seq: 0,
@@ -269,6 +291,7 @@ impl Inbound {
         let link = match kind {
             LinkKind::Leader => &mut self.leader,
             LinkKind::Own => &mut self.own,
+            LinkKind::ConvoyLeader => &mut self.convoy_leader,
         };
         let Some(arrival_nanos) = link.transmit(sent_nanos) else { return false };
         self.seq += 1;
@@ -290,9 +313,10 @@ impl Inbound {
         self.queue.pop().map(|Reverse(m)| (m.kind, m.sample, m.arrival_nanos))
     }
 
-    /// Samples lost and thinned so far, both links.
+    /// Samples lost and thinned so far, every link.
     pub fn counts(&self) -> (u64, u64) {
-        (self.leader.lost + self.own.lost, self.leader.thinned + self.own.thinned)
+        let links = [&self.leader, &self.own, &self.convoy_leader];
+        (links.iter().map(|l| l.lost).sum(), links.iter().map(|l| l.thinned).sum())
     }
 }
 

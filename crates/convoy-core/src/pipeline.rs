@@ -458,6 +458,7 @@ mod tests {
             transient_secs: 0.0,
             leader_circle: None,
             headways_secs: Vec::new(),
+            leader_feed_forward_secs: Vec::new(),
             excitation_hz: None,
             pursuit_deviations_rad: vec![Some(0.0); n - 1],
             law_names: vec!["velocity_pursuit"; n - 1],

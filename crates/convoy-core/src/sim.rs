@@ -93,6 +93,17 @@ pub fn metrics_config(
             _ => None,
         },
         headways_secs: followers.iter().map(|f| f.law.policy.headway_secs()).collect(),
+        leader_feed_forward_secs: followers
+            .iter()
+            .map(|f| {
+                let c1 = f.law.topology.leader_weight();
+                if c1 > 0.0 {
+                    c1 / f.law.gains.k_r_per_s
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
         excitation_hz: speed.excitation_hz(),
         pursuit_deviations_rad: followers
             .iter()
@@ -298,6 +309,11 @@ impl Simulation {
             for (k, inbound) in net.iter_mut().enumerate() {
                 inbound.send(LinkKind::Leader, state(&robots[k]), now);
                 inbound.send(LinkKind::Own, state(&robots[k + 1]), now);
+                // Beyond R₁, whose leader is R₀ already, the convoy leader's
+                // odometry is one more link.
+                if k > 0 && self.spec.followers[k].law.topology.hears_leader() {
+                    inbound.send(LinkKind::ConvoyLeader, state(&robots[0]), now);
+                }
             }
         }
         let leader_cmd = self.spec.leader_speed.command_over(&self.spec.leader, t, dt);
@@ -312,6 +328,11 @@ impl Simulation {
                     let leader = &self.samples[i - 1];
                     let sent = OdomSample { stamp_nanos: now, pose: leader.pose, twist: leader.command };
                     lp.on_leader(sent, now, &mut self.scratch);
+                    if lp.params().law.topology.hears_leader() {
+                        let head = &self.samples[0];
+                        let sent = OdomSample { stamp_nanos: now, pose: head.pose, twist: head.command };
+                        lp.on_convoy_leader(sent, now, &mut self.scratch);
+                    }
                     let r = &self.plant.robots()[i];
                     let own = OdomSample { stamp_nanos: now, pose: r.pose, twist: r.applied };
                     if let Some(cycle) = lp.on_own(own, now, &mut self.scratch) {
@@ -326,7 +347,11 @@ impl Simulation {
                         match kind {
                             LinkKind::Leader => {
                                 lp.on_leader(sample, local, &mut self.scratch);
+                                if i == 1 && lp.params().law.topology.hears_leader() {
+                                    lp.on_convoy_leader(sample, local, &mut self.scratch);
+                                }
                             }
+                            LinkKind::ConvoyLeader => lp.on_convoy_leader(sample, local, &mut self.scratch),
                             LinkKind::Own => {
                                 if let Some(cycle) = lp.on_own(sample, local, &mut self.scratch) {
                                     self.commands[i] = Some(cycle.command);

@@ -101,7 +101,7 @@ fn props_1_4_7_omega_is_bounded_on_the_constant_distance_manifold() {
                 let sigma = sigma0 + turned;
                 let (psi, k) = deviation_and_k(law, turned);
                 let (me, leader) = at(sigma, d, sigma + psi);
-                let out = g.command(&me, &leader, None).expect("law runs");
+                let out = g.command(&me, &leader, None, None).expect("law runs");
                 let bound = k * v_l.abs() / (d * psi.cos());
                 prop_assert!(
                     out.command.omega_radps.abs() <= bound * (1.0 + 1e-9) + 1e-12,
@@ -123,7 +123,7 @@ fn props_1_4_7_omega_is_bounded_on_the_constant_distance_manifold() {
             let (psi, k) = deviation_and_k(law, turn);
             let r = d * (1.0 + e_r);
             let (me, leader) = at(sigma, r, sigma + psi + e_theta);
-            let out = g.command(&me, &leader, None).expect("law runs");
+            let out = g.command(&me, &leader, None, None).expect("law runs");
             prop_assert!((out.spacing_error_m - d * e_r).abs() < 1e-9);
             prop_assert!((wrap_to_pi(out.heading_error_rad + e_theta)).abs() < 1e-9);
             let v_law = v_l * delta_l.cos() / psi.cos();

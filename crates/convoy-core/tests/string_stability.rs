@@ -7,13 +7,20 @@ mod common;
 use common::{convoy, run_metrics};
 use convoy_core::{
     pursuit_headway_circle_radius_m, ClockParams, ConvoySpec, FollowerMetrics, Gains, Law, LinkParams,
-    MetricsAccumulator, NetworkParams, SimOptions, Simulation, SpacingPolicy, SpeedProfile, StringStability,
+    MetricsAccumulator, NetworkParams, SimOptions, Simulation, SpacingPolicy, SpeedProfile, StringStability, Topology,
     Trajectory,
 };
 
 fn with_headway(mut spec: ConvoySpec, headway_secs: f64) -> ConvoySpec {
     for f in &mut spec.followers {
         f.law = f.law.with_policy(SpacingPolicy::TimeHeadway { headway_secs }).expect("valid headway");
+    }
+    spec
+}
+
+fn with_leader_information(mut spec: ConvoySpec, leader_weight: f64) -> ConvoySpec {
+    for f in &mut spec.followers {
+        f.law = f.law.with_topology(Topology::LeaderPredecessor { leader_weight }).expect("valid weight");
     }
     spec
 }
@@ -101,6 +108,39 @@ fn on_a_circle_the_pursuits_settle_on_the_closed_form_radii() {
 }
 
 #[test]
+fn under_leader_information_the_pursuits_settle_on_the_shifted_closed_form() {
+    // The same circle with C₁ = 0.5 of the convoy leader's speed fed forward,
+    // at constant distance and under the headway: each follower circles
+    // slower than R₀, so the leader's share pulls it in by (C₁/k_r)(v − v₀),
+    // and its range is d + h·v + (C₁/k_r)(v − v₀).
+    let d = 0.3;
+    for (h, omega, law) in [
+        (0.0, 0.5, Law::VelocityPursuit),
+        (0.5, -0.5, Law::VelocityPursuit),
+        (0.0, 0.5, Law::DeviatedPursuit { alpha_rad: -0.05 }),
+        (0.5, 0.5, Law::DeviatedPursuit { alpha_rad: -0.05 }),
+    ] {
+        let leader = Trajectory::Circle { v_mps: 1.0, omega_radps: omega };
+        let mut spec = with_leader_information(convoy(4, d, leader, law, Gains::DEFAULT), 0.5);
+        if h > 0.0 {
+            spec = with_headway(spec, h);
+        }
+        let metrics = run_metrics(spec, 100.0, 150.0, 100.0);
+        let alpha = match law {
+            Law::DeviatedPursuit { alpha_rad } => alpha_rad,
+            _ => 0.0,
+        };
+        let (mut c, w) = (2.0, 0.5 / Gains::DEFAULT.k_r_per_s);
+        for m in &metrics {
+            c = pursuit_headway_circle_radius_m(c, omega, alpha, d - w * 1.0, h + w).expect("fits");
+            assert_eq!(m.closed_form_radius_m, Some(c), "the report carries the closed form");
+            let fitted = m.steady_state_radius_m.expect("a circle");
+            assert!((fitted - c).abs() < 1e-4, "{law:?} h {h} R{}: fitted {fitted}, closed form {c}", m.robot);
+        }
+    }
+}
+
+#[test]
 fn a_zero_headway_is_the_constant_distance_closed_form() {
     for (c0, omega, alpha, d) in [(2.0, 0.5, 0.0, 0.3), (2.0, -0.5, 0.05, 0.3), (10.0, 0.1, -0.1, 0.5)] {
         let at_zero = pursuit_headway_circle_radius_m(c0, omega, alpha, d, 0.0);
@@ -178,4 +218,39 @@ fn predicting_the_own_pose_from_the_commands_sent_holds_a_shorter_headway() {
     let ss = StringStability::of(&commands);
     assert!(ss.strictly_stable, "from commands: {:?}", ss.l2_ratios);
     assert!(commands.iter().all(|m| m.peak_speed_mps <= 1.0 + 1e-9));
+}
+
+#[test]
+fn leader_information_holds_the_tail_at_constant_distance_where_the_predecessor_alone_amplifies() {
+    // The same sixteen robots and start as above, at constant distance, 30 ms
+    // on every link (the convoy leader's too): fed C₁ = 0.5 of the leader's
+    // speed, the tail stays within 10 % of it; the predecessor alone passes
+    // the start on larger (the test above: above 1.2 m/s).
+    for law in [Law::VelocityPursuit, Law::DeviatedPursuit { alpha_rad: -0.005 }] {
+        let informed = run_delayed(with_leader_information(wide_circle(law), 0.5), 80.0, 0.03);
+        let tail = informed.last().expect("followers").peak_speed_mps;
+        assert!(tail <= 1.1, "{law:?}: the tail peaks at {tail} m/s");
+        assert!(informed.iter().all(|m| m.min_gap_m >= 0.25), "{law:?}: a gap below d/2");
+    }
+    // Without delay on a line every pair attenuates the start: |H(jω)| < 1
+    // (docs/string-stability.md). On a circle it cannot: each pursuer circles
+    // slower than R₀, the leader's share holds it (C₁/k_r)(v₀ − v) closer
+    // than d, and that steady offset grows down the convoy (the test above
+    // of the closed form), so deep in it the L2 ratio passes 1.
+    let line = Trajectory::Circle { v_mps: 1.0, omega_radps: 0.0 };
+    let on_line = convoy(16, 0.5, line, Law::VelocityPursuit, Gains::DEFAULT);
+    let ss = StringStability::of(&run_delayed(with_leader_information(on_line, 0.5), 40.0, 0.0));
+    assert!(ss.strictly_stable, "on a line, no delay: L2 ratios {:?}", ss.l2_ratios);
+    let on_circle = run_delayed(with_leader_information(wide_circle(Law::VelocityPursuit), 0.5), 80.0, 0.0);
+    let ratios = StringStability::of(&on_circle).l2_ratios;
+    assert!(ratios.first().copied().flatten().is_some_and(|r| r < 1.0), "{ratios:?}");
+    assert!(ratios.last().copied().flatten().is_some_and(|r| r > 1.0), "the steady offset shows: {ratios:?}");
+}
+
+#[test]
+fn a_weight_of_zero_is_the_predecessor_alone_to_the_bit() {
+    let spec = wide_circle(Law::VelocityPursuit);
+    let alone = run_delayed(spec.clone(), 20.0, 0.03);
+    let zero = run_delayed(with_leader_information(spec, 0.0), 20.0, 0.03);
+    assert_eq!(format!("{alone:?}"), format!("{zero:?}"));
 }

@@ -105,6 +105,9 @@ pub struct Plan {
     /// Whether the governance signs whole RTPS messages (SROS2's default),
     /// on top of the encrypted submessages.
     pub rtps_sign: bool,
+    /// The followers (beyond R₁) that also read the convoy leader's
+    /// odometry: those under the leader–predecessor topology.
+    pub hear_convoy_leader: Vec<usize>,
 }
 
 /// Makes the keystore `dir` (which must not hold one) for `plan`: a CA,
@@ -129,7 +132,7 @@ pub fn create(dir: &Path, plan: &Plan) -> Result<Vec<String>> {
     write(&dir.join("enclaves/governance.p7s"), &governance_p7s)?;
     let validity = xml::Validity { not_before: iso(period.not_before_unix), not_after: iso(period.not_after_unix) };
     let mut made = Vec::new();
-    for (k, grant) in policy::grants(plan.robots).iter().enumerate() {
+    for (k, grant) in policy::grants(plan.robots, &plan.hear_convoy_leader).iter().enumerate() {
         let at = enclave_dir(dir, &grant.enclave);
         let (cert, key) = pki::issue(&ca, &grant.enclave, period, k as u32 + 2)?;
         write(&at.join("cert.pem"), &pem("a certificate", cert.to_pem())?)?;
@@ -256,7 +259,11 @@ mod tests {
     fn a_created_keystore_checks_and_each_kind_of_damage_is_named() {
         let d = tempfile::tempdir().expect("tmp");
         let ks = d.path().join("ks");
-        let made = create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true }).expect("created");
+        let made = create(
+            &ks,
+            &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true, hear_convoy_leader: Vec::new() },
+        )
+        .expect("created");
         assert!(made.contains(&"/convoy/follower_2".to_string()));
         let mut checked = check(&ks).expect("valid");
         checked.sort();
@@ -264,7 +271,10 @@ mod tests {
         made_sorted.sort();
         assert_eq!(checked, made_sorted);
         assert!(matches!(
-            create(&ks, &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true }),
+            create(
+                &ks,
+                &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true, hear_convoy_leader: Vec::new() }
+            ),
             Err(Error::Exists { .. })
         ));
 

@@ -7,7 +7,7 @@
 //! | `/convoy/plant` (every robot) | `/robotI/odom`, `/tf`, `/clock`, `/diagnostics`, `/reset`'s replies | `/robotI/cmd_vel`, `/reset`'s requests |
 //! | `/convoy/plant_I` (robot I alone) | as the plant, for robot I only | as the plant, for robot I only |
 //! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
-//! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom` |
+//! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom`, and `/robot0/odom` under the leader–predecessor topology |
 //! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel`, `/diagnostics` |
 //! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` |
 //! | `/convoy/convoy_play` | what it replays: the recorder's topics | nothing of the convoy's |
@@ -75,8 +75,9 @@ fn recorded(robots: usize) -> Vec<String> {
 }
 
 /// The grants of every enclave a convoy of `robots` robots (leader
-/// included) uses; see the module's table.
-pub fn grants(robots: usize) -> Vec<Grant> {
+/// included) uses; see the module's table. The followers in
+/// `hear_convoy_leader` also read the convoy leader's odometry.
+pub fn grants(robots: usize, hear_convoy_leader: &[usize]) -> Vec<Grant> {
     let all: Vec<usize> = (0..robots).collect();
     let mut out = vec![plant(&names::plant_node(None), &all)];
     out.extend(all.iter().map(|&i| plant(&names::plant_node(Some(&[i])), &[i])));
@@ -87,6 +88,10 @@ pub fn grants(robots: usize) -> Vec<Grant> {
         vec![dds_topic(&names::odom_topic(0))],
     ));
     for i in 1..robots {
+        let mut reads = vec![dds_topic(&names::odom_topic(i - 1)), dds_topic(&names::odom_topic(i))];
+        if i > 1 && hear_convoy_leader.contains(&i) {
+            reads.push(dds_topic(&names::odom_topic(0)));
+        }
         out.push(node(
             &names::follower_node(i),
             true,
@@ -95,7 +100,7 @@ pub fn grants(robots: usize) -> Vec<Grant> {
                 dds_topic(&names::cmd_vel_stamped_topic(i)),
                 dds_topic(names::DIAGNOSTICS_TOPIC),
             ],
-            vec![dds_topic(&names::odom_topic(i - 1)), dds_topic(&names::odom_topic(i))],
+            reads,
         ));
     }
     // The monitor also reads /diagnostics: the launcher starts the leader once every follower follows.
@@ -130,7 +135,7 @@ mod tests {
 
     #[test]
     fn a_follower_commands_only_its_own_robot_and_reads_only_its_leader_and_itself() {
-        let all = grants(4);
+        let all = grants(4, &[]);
         let f3 = grant(&all, "/convoy/follower_3");
         let cmd: Vec<&String> = f3.publish.iter().filter(|t| t.contains("cmd_vel")).collect();
         assert_eq!(cmd, ["rt/robot3/cmd_vel", "rt/robot3/cmd_vel_stamped"]);
@@ -141,8 +146,19 @@ mod tests {
     }
 
     #[test]
+    fn under_leader_predecessor_a_follower_also_reads_the_convoy_leader_and_no_more() {
+        let all = grants(5, &[3]);
+        let odom = |enclave: &str| -> Vec<String> {
+            grant(&all, enclave).subscribe.iter().filter(|t| t.contains("odom")).cloned().collect()
+        };
+        assert_eq!(odom("/convoy/follower_3"), ["rt/robot2/odom", "rt/robot3/odom", "rt/robot0/odom"]);
+        assert_eq!(odom("/convoy/follower_4"), ["rt/robot3/odom", "rt/robot4/odom"]);
+        assert!(!grant(&all, "/convoy/follower_3").publish.iter().any(|t| t.contains("robot0")));
+    }
+
+    #[test]
     fn the_plant_the_leader_and_the_readers_get_what_the_table_says() {
-        let all = grants(3);
+        let all = grants(3, &[]);
         assert_eq!(all.len(), 1 + 3 + 1 + 2 + 4);
         let plant = grant(&all, "/convoy/plant");
         for i in 0..3 {

@@ -30,7 +30,7 @@ pub struct SweepPoint {
 }
 
 /// The convoy-wide columns of sweep.csv, in the order [`summary`] gives.
-pub const SUMMARY_COLUMNS: [&str; 14] = [
+pub const SUMMARY_COLUMNS: [&str; 15] = [
     "spacing_error_rms_m_max",
     "spacing_error_rms_m_last",
     "spacing_error_max_m",
@@ -45,6 +45,7 @@ pub const SUMMARY_COLUMNS: [&str; 14] = [
     "min_gap_m",
     "speed_gain_max",
     "spacing_gain_max",
+    "tail_speed_gain",
 ];
 
 /// The convoy-wide metrics of a run: the largest spacing RMS over the
@@ -53,8 +54,10 @@ pub const SUMMARY_COLUMNS: [&str; 14] = [
 /// (1 or 0), the saturated commands of all followers, the last follower's
 /// peak speed, the largest peak speed of any follower, and the closest any
 /// follower came to its predecessor, and under a sine of speed the largest
-/// gain |Γ| of speed and of spacing error from one follower to the next.
-pub fn summary(m: &MetricsFile) -> [Option<f64>; 14] {
+/// gain |Γ| of speed and of spacing error from one follower to the next, and
+/// the last follower's speed amplitude over the leader's (the product of
+/// every follower's speed gain).
+pub fn summary(m: &MetricsFile) -> [Option<f64>; 15] {
     let f = &m.followers;
     let max = |g: fn(&convoy_core::FollowerMetrics) -> f64| f.iter().map(g).reduce(f64::max);
     let ss = &m.string_stability;
@@ -73,6 +76,7 @@ pub fn summary(m: &MetricsFile) -> [Option<f64>; 14] {
         f.iter().map(|x| x.min_gap_m).reduce(f64::min),
         f.iter().filter_map(|x| x.speed_gain).reduce(f64::max),
         f.iter().filter_map(|x| x.spacing_gain).reduce(f64::max),
+        f.iter().map(|x| x.speed_gain).product::<Option<f64>>().filter(|_| !f.is_empty()),
     ]
 }
 

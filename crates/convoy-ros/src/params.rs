@@ -24,7 +24,9 @@
 //! a bad value is refused with the reason, a good one takes effect on the
 //! next control cycle.
 
-use convoy_core::{FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, SpacingPolicy};
+use convoy_core::{
+    FilterParams, FollowerParams, Gains, Law, LawParams, Limits, LosNoise, NoiseParams, SpacingPolicy, Topology,
+};
 use ros2_client::ParameterValue;
 
 /// Every parameter name, in the order they are declared.
@@ -38,6 +40,8 @@ pub const FOLLOWER_PARAMETERS: &[&str] = &[
     "k_r_per_s",
     "spacing_policy",
     "headway_secs",
+    "topology",
+    "leader_weight",
     "filter_enabled",
     "filter_process_noise_m2ps3",
     "filter_range_std_m",
@@ -72,6 +76,11 @@ pub struct FollowerSettings {
     pub spacing_policy: String,
     /// h, seconds (time headway).
     pub headway_secs: f64,
+    /// The topology's launch-file name: fixed at start, for it decides what
+    /// the node subscribes to.
+    pub topology: String,
+    /// C₁, the convoy leader's share of the speed fed forward (leader_predecessor).
+    pub leader_weight: f64,
     /// The Kalman filter on the leader.
     pub filter_enabled: bool,
     /// Its process noise, m²/s³.
@@ -118,6 +127,11 @@ impl FollowerSettings {
             k_r_per_s: p.law.gains.k_r_per_s,
             spacing_policy: p.law.policy.name().into(),
             headway_secs: p.law.policy.headway_secs(),
+            topology: p.law.topology.name().into(),
+            leader_weight: match p.law.topology {
+                Topology::Predecessor => Topology::DEFAULT_LEADER_WEIGHT,
+                Topology::LeaderPredecessor { leader_weight } => leader_weight,
+            },
             filter_enabled: p.filter.is_some(),
             filter_process_noise_m2ps3: filter.process_noise_m2ps3,
             filter_range_std_m: filter.range_std_m,
@@ -156,12 +170,20 @@ impl FollowerSettings {
                 return Err(format!("spacing_policy {other:?} is unknown: allowed constant_distance, time_headway"))
             }
         };
+        // C₁ too is checked under either topology.
+        Topology::LeaderPredecessor { leader_weight: self.leader_weight }.validate().map_err(|e| e.to_string())?;
+        let topology = match self.topology.as_str() {
+            "predecessor" => Topology::Predecessor,
+            "leader_predecessor" => Topology::LeaderPredecessor { leader_weight: self.leader_weight },
+            other => return Err(format!("topology {other:?} is unknown: allowed predecessor, leader_predecessor")),
+        };
         let law = LawParams {
             law,
             spacing_m: self.spacing_m,
             gains: Gains { k_theta_per_s: self.k_theta_per_s, k_r_per_s: self.k_r_per_s },
             pn_max_deviation_rad: self.pn_max_deviation_rad,
             policy,
+            topology,
         };
         law.validate().map_err(|e| e.to_string())?;
         let los = match self.noise_los.as_str() {
@@ -196,6 +218,8 @@ impl FollowerSettings {
             ("k_r_per_s", Double(self.k_r_per_s)),
             ("spacing_policy", Str(self.spacing_policy.clone())),
             ("headway_secs", Double(self.headway_secs)),
+            ("topology", Str(self.topology.clone())),
+            ("leader_weight", Double(self.leader_weight)),
             ("filter_enabled", Boolean(self.filter_enabled)),
             ("filter_process_noise_m2ps3", Double(self.filter_process_noise_m2ps3)),
             ("filter_range_std_m", Double(self.filter_range_std_m)),
@@ -226,6 +250,17 @@ impl FollowerSettings {
             "noise_los" => next.noise_los = string(value)?,
             "spacing_policy" => next.spacing_policy = string(value)?,
             "headway_secs" => next.headway_secs = double(value)?,
+            "topology" => {
+                let wanted = string(value)?;
+                if wanted != self.topology {
+                    return Err(format!(
+                        "topology is fixed at start (it decides which odometry the node subscribes to): \
+                         it is {:?}; set followers.topology in the launch file",
+                        self.topology
+                    ));
+                }
+            }
+            "leader_weight" => next.leader_weight = double(value)?,
             "filter_enabled" => match value {
                 ParameterValue::Boolean(b) => next.filter_enabled = *b,
                 other => return Err(format!("expects a bool, got {other:?}")),
@@ -301,6 +336,22 @@ mod tests {
         let err = s.set("k_r_per_s", &ParameterValue::Double(0.0)).expect_err("no spacing feedback");
         assert!(err.contains("k_r_per_s") && err.contains("time_headway"), "{err}");
         assert!(s.set("spacing_policy", &ParameterValue::String("bumper".into())).is_err());
+        assert_eq!(FollowerSettings::from_params(&s.to_params().expect("valid")), s);
+    }
+
+    #[test]
+    fn the_leader_weight_is_live_and_the_topology_fixed_at_start() {
+        let law = LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT)
+            .and_then(|l| l.with_topology(Topology::LeaderPredecessor { leader_weight: 0.5 }))
+            .expect("valid");
+        let mut s = FollowerSettings::from_params(&FollowerParams::new(law));
+        s.set("leader_weight", &ParameterValue::Double(0.8)).expect("ok");
+        assert_eq!(s.to_params().expect("valid").law.topology, Topology::LeaderPredecessor { leader_weight: 0.8 });
+        let err = s.set("leader_weight", &ParameterValue::Double(1.5)).expect_err("above 1");
+        assert!(err.contains("leader_weight") && err.contains("[0, 1]"), "{err}");
+        s.set("topology", &ParameterValue::String("leader_predecessor".into())).expect("the same value is fine");
+        let err = s.set("topology", &ParameterValue::String("predecessor".into())).expect_err("fixed");
+        assert!(err.contains("fixed at start") && err.contains("followers.topology"), "{err}");
         assert_eq!(FollowerSettings::from_params(&s.to_params().expect("valid")), s);
     }
 }
