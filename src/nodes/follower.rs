@@ -541,6 +541,21 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
         };
 
         let sim = args.sim_time;
+        // Moves the predecessor's and the convoy leader's queued samples into `pending`.
+        macro_rules! take_leaders {
+            () => {
+                let now = |stamp| clock_nanos(sim, sim_now, stamp, epoch);
+                take_leader(&mut leader_odometry, LinkKind::Leader, now, sim, &mut drained, &mut pending);
+                take_leader(
+                    &mut convoy_leader_odometry,
+                    LinkKind::ConvoyLeader,
+                    now,
+                    sim,
+                    &mut convoy_leader_drained,
+                    &mut pending,
+                );
+            };
+        }
         // Hands every pending sample, in order, to the loop (or to the emulated network).
         macro_rules! feed_pending {
             () => {
@@ -566,8 +581,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 why = &mut shutdown => break Err(why),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leader(&mut leader_odometry, LinkKind::Leader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
-                    take_leader(&mut convoy_leader_odometry, LinkKind::ConvoyLeader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut convoy_leader_drained, &mut pending);
+                    take_leaders!();
                     feed_pending!();
                     let now = clock_nanos(sim, sim_now, 0, epoch);
                     let now = emulation
@@ -590,8 +604,7 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    take_leader(&mut leader_odometry, LinkKind::Leader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut drained, &mut pending);
-                    take_leader(&mut convoy_leader_odometry, LinkKind::ConvoyLeader, |stamp| clock_nanos(sim, sim_now, stamp, epoch), sim, &mut convoy_leader_drained, &mut pending);
+                    take_leaders!();
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
                 },

@@ -627,9 +627,7 @@ impl MetricsAccumulator {
                 let h = cfg.headways_secs.get(i).copied().unwrap_or(0.0);
                 let w = cfg.leader_feed_forward_secs.get(i).copied().unwrap_or(0.0);
                 closed = match (closed, cfg.leader_circle, cfg.pursuit_deviations_rad.get(i).copied().flatten()) {
-                    (Some(c), Some((_, omega)), Some(alpha)) if w == 0.0 => {
-                        pursuit_headway_circle_radius_m(c, omega, alpha, cfg.spacing_m, h)
-                    }
+                    // With w = 0 the shifted d' and h' are d and h exactly.
                     (Some(c), Some((leader_radius, omega)), Some(alpha)) => {
                         let v0 = leader_radius * omega.abs();
                         pursuit_headway_circle_radius_m(c, omega, alpha, cfg.spacing_m - w * v0, h + w)
