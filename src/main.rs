@@ -55,11 +55,22 @@ enum Command {
     /// Make or check an SROS2 keystore for a secured convoy (ROS_SECURITY_*).
     #[command(subcommand)]
     Keystore(keystore_cmd::KeystoreCommand),
-    /// Validate launch files and print what they describe.
+    /// Validate launch files, check that the share one host runs fits it (RustDDS numbers 120
+    /// participants per domain on a host), and print what they describe.
     Check {
         /// Launch files (launch_configs/*.yaml).
         #[arg(required = true)]
         configs: Vec<PathBuf>,
+        /// Check the share of `convoy launch --nodes NAMES` (ranges such as
+        /// follower_1-40 allowed) instead of the whole convoy on one host.
+        #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+        nodes: Vec<String>,
+        /// As `convoy launch --plant-per-robot`: one plant per robot.
+        #[arg(long)]
+        plant_per_robot: bool,
+        /// As `convoy launch --record DIR`: count the recorder too.
+        #[arg(long)]
+        record: bool,
     },
 }
 
@@ -69,7 +80,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(&args),
         Command::Sweep(args) => sweep::run(&args),
-        Command::Check { configs } => sim_cmd::check(&configs),
+        Command::Check { configs, nodes, plant_per_robot, record } => {
+            launch::check(&configs, &launch::HostShare { nodes, plant_per_robot, record })
+        }
         Command::Bench(args) => bench::run(&args),
         Command::Bag(command) => bag_cmd::run(&command),
         Command::Keystore(command) => keystore_cmd::run(&command),

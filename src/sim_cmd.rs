@@ -1,4 +1,4 @@
-//! `convoy sim` and `convoy check`.
+//! `convoy sim`.
 
 use anyhow::{Context, Result};
 use convoy_config::LaunchConfig;
@@ -214,28 +214,6 @@ pub fn write_metrics_file(dir: &Path, file: &MetricsFile) -> Result<()> {
     let mut json = serde_json::to_string_pretty(file)?;
     json.push('\n');
     std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))
-}
-
-pub fn check(configs: &[PathBuf]) -> Result<()> {
-    let mut failed = 0;
-    for path in configs {
-        match LaunchConfig::load(path) {
-            Ok(cfg) => println!(
-                "ok  {}: {} robots, leader {}, {} s at {} Hz",
-                path.display(),
-                cfg.robots(),
-                cfg.leader.as_ref().map_or("external", |t| t.name()),
-                cfg.duration_secs,
-                cfg.rate_hz
-            ),
-            Err(e) => {
-                eprintln!("error: {e}");
-                failed += 1;
-            }
-        }
-    }
-    anyhow::ensure!(failed == 0, "{failed} of {} launch files are invalid", configs.len());
-    Ok(())
 }
 
 fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) {

@@ -510,3 +510,63 @@ fn a_convoy_of_more_processes_than_loopback_discovery_announces_to() {
     );
     drop(plants);
 }
+
+/// RustDDS numbers at most 120 participants of a domain on one host. A
+/// launch that needs more is refused before anything starts, by `convoy
+/// check` as by `convoy launch`, with the limit and the way out (a share per
+/// host through `--nodes`, whose ranges `check` counts as `launch` would).
+#[test]
+fn a_convoy_past_the_hosts_participant_ids_is_refused_before_it_starts() {
+    let ros = Ros::new(63);
+    let cfg = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", 130);
+    let cfg = cfg.to_str().expect("utf8");
+    let out = ros.run(&["check", cfg], &[]);
+    assert!(!out.status.success(), "check of 130 robots on one host passed");
+    let err = common::stderr(&out);
+    for needle in [cfg, "robots: 130", "132 DDS participants", "at most 120", "robots up to 118", "--nodes"] {
+        assert!(err.contains(needle), "no {needle:?} in: {err}");
+    }
+    // Its halves fit, as its message suggests them.
+    for (nodes, participants) in [("plant,leader,follower_1-65", 68), ("follower_66-129", 65)] {
+        let out = ros.run(&["check", cfg, "--nodes", nodes], &[]);
+        assert!(out.status.success(), "--nodes {nodes}: {}", common::stderr(&out));
+        let said = format!("{participants} DDS participants on this host");
+        assert!(common::stdout(&out).contains(&said), "--nodes {nodes}: {}", common::stdout(&out));
+    }
+    // A plant per robot doubles the share: 118 robots no longer fit.
+    let cfg_118 = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", 118);
+    let out = ros.run(&["check", cfg_118.to_str().expect("utf8"), "--plant-per-robot"], &[]);
+    assert!(!out.status.success());
+    assert!(common::stderr(&out).contains("robots up to 59"), "{}", common::stderr(&out));
+
+    let mut launch = ros.convoy("launch", &["launch", cfg]);
+    let status = launch.wait_for(30.0).expect("the launcher exits");
+    assert!(!status.success());
+    let log = launch.log_text();
+    assert!(log.contains("at most 120") && log.contains("robots up to 118"), "{log}");
+    assert!(!log.contains("[plant]") && !log.contains("[follower_"), "a node started: {log}");
+}
+
+/// A node started when every participant id of its domain is taken on this
+/// host exits at once with an error that says so, names the limit and the
+/// way out, never hanging and never running without DDS.
+#[test]
+fn a_node_that_rustdds_cannot_number_exits_with_a_clear_error() {
+    let _serial = serial();
+    let ros = Ros::new(62);
+    let held: Vec<std::net::UdpSocket> = (0..120u16)
+        .map(|id| std::net::UdpSocket::bind(("0.0.0.0", 7400 + 250 * 62 + 10 + 2 * id)).expect("a free port"))
+        .collect();
+    let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
+    let cfg = cfg.to_str().expect("utf8");
+    for args in [&["follower", "--robot", "1", "--config", cfg][..], &["plant", "--config", cfg][..]] {
+        let mut node = ros.convoy(args[0], args);
+        let status = node.wait_for(30.0).unwrap_or_else(|| panic!("{} hung: {}", args[0], node.log_text()));
+        assert!(!status.success(), "{} ran", args[0]);
+        let log = node.log_text();
+        for needle in ["ROS_DOMAIN_ID 62", "all 120 participant ids", "another ROS_DOMAIN_ID", "--nodes"] {
+            assert!(log.contains(needle), "{}: no {needle:?} in: {log}", args[0]);
+        }
+    }
+    drop(held);
+}

@@ -206,6 +206,147 @@ fn node_specs(
     specs
 }
 
+/// `--nodes` names with ranges written out: `follower_1-40` is `follower_1`
+/// to `follower_40`, `plant_0-9` likewise; any other name stays as it is.
+fn expand_node_names(names: &[String]) -> Vec<String> {
+    let mut out = Vec::with_capacity(names.len());
+    for name in names {
+        let range = name.rsplit_once('_').and_then(|(prefix, range)| {
+            let (a, b) = range.split_once('-')?;
+            let (a, b) = (a.parse::<usize>().ok()?, b.parse::<usize>().ok()?);
+            (a <= b).then(|| (a..=b).map(|i| format!("{prefix}_{i}")).collect::<Vec<_>>())
+        });
+        match range {
+            Some(expanded) => out.extend(expanded),
+            None => out.push(name.clone()),
+        }
+    }
+    out
+}
+
+/// The nodes of `all` that `--nodes` names (all of them when it names
+/// none); the recorder, when there is one, is kept either way (`--record`
+/// asks for it by itself). An unknown name is refused with the known ones.
+fn select_nodes(all: Vec<NodeSpec>, nodes: &[String], config: &std::path::Path) -> Result<Vec<NodeSpec>> {
+    if nodes.is_empty() {
+        return Ok(all);
+    }
+    for name in nodes {
+        if !all.iter().any(|s| &s.name == name) {
+            let known: Vec<&str> = all.iter().map(|s| s.name.as_str()).collect();
+            let known = match known.len() {
+                0..=12 => known.join(", "),
+                n => format!(
+                    "{}, …, {} ({n} nodes; a range such as follower_1-10 names several)",
+                    known[..6].join(", "),
+                    known[n - 1]
+                ),
+            };
+            anyhow::bail!("--nodes: no node named {name:?} in {}; it has {known}", config.display());
+        }
+    }
+    Ok(all.into_iter().filter(|s| nodes.contains(&s.name) || s.name == "record").collect())
+}
+
+/// The DDS participants one launcher runs on its host: each of its nodes,
+/// and its own monitor.
+fn participants_on_host(specs: &[NodeSpec]) -> usize {
+    specs.len() + 1
+}
+
+/// Refuses a launch whose participants RustDDS cannot number on one host
+/// (see [`convoy_ros::env::PARTICIPANT_IDS`]): the followers past the limit
+/// would never start, and the ones before it would run beside them for
+/// nothing. `whole` says whether `specs` is the whole launch file (no `--nodes`).
+fn fits_one_host(cfg: &LaunchConfig, specs: &[NodeSpec], config: &std::path::Path, whole: bool) -> Result<()> {
+    let limit = usize::from(convoy_ros::env::PARTICIPANT_IDS);
+    let needed = participants_on_host(specs);
+    if needed <= limit {
+        return Ok(());
+    }
+    let count = |pred: &dyn Fn(&str) -> bool| specs.iter().filter(|s| pred(&s.name)).count();
+    let followers = count(&|n| n.starts_with("follower_"));
+    let plants = count(&|n| n == names::PLANT_NODE || n.starts_with("plant_"));
+    let others = specs.len() - followers - plants;
+    let robots = cfg.robots();
+    let allowed = if whole {
+        // Each robot past the first adds a follower, and with a plant per robot a plant too.
+        let per_robot = if plants > 1 { 2 } else { 1 };
+        let over = (needed - limit).div_ceil(per_robot);
+        format!("allowed on one host: robots up to {}", robots.saturating_sub(over))
+    } else {
+        format!("allowed: {limit} participants on one host, so fewer nodes in this host's --nodes")
+    };
+    // The example's shares: two halves, or hosts of 100 followers.
+    const SHARE: usize = 100;
+    let first = (robots / 2).clamp(1, SHARE);
+    anyhow::bail!(
+        "{}: robots: {robots} puts {needed} DDS participants on this host ({followers} followers, {plants} \
+         plant(s), {others} other node(s) and the launcher's monitor), but RustDDS numbers at most {limit} \
+         participants of one domain on one host (ids 0-{}), fewer if tools or other nodes share the domain; \
+         {allowed}. Spread the convoy over hosts, with DDS between them: run convoy launch on each with its share, \
+         for example --nodes plant,leader,follower_1-{first} on one and --nodes follower_{}-{} on the next{} \
+         (docs/across-machines.md)",
+        config.display(),
+        limit - 1,
+        first + 1,
+        (first + SHARE).min(robots - 1),
+        if first + SHARE < robots - 1 { ", and so on" } else { "" },
+    )
+}
+
+/// Which share of a launch file one host runs, as `convoy launch`'s
+/// `--nodes`, `--plant-per-robot` and `--record` give it.
+#[derive(Debug, Clone, Default)]
+pub struct HostShare {
+    /// The nodes `--nodes` names (every node when empty).
+    pub nodes: Vec<String>,
+    /// One plant per robot.
+    pub plant_per_robot: bool,
+    /// A recorder too.
+    pub record: bool,
+}
+
+/// How many DDS participants a launch of `cfg` (from `config`) would put
+/// on one host running `share`; refused as `convoy launch` refuses it.
+fn participants_of_share(cfg: &LaunchConfig, config: &std::path::Path, share: &HostShare) -> Result<usize> {
+    let path = config.to_str().context("the launch file's path is not UTF-8")?;
+    let sched = crate::nodes::sched::Sched::ON_SHARED_HOST;
+    let all = node_specs(cfg, path, false, share.plant_per_robot, share.record.then_some("bag"), sched, 0);
+    let nodes = expand_node_names(&share.nodes);
+    let specs = select_nodes(all, &nodes, config)?;
+    fits_one_host(cfg, &specs, config, nodes.is_empty())?;
+    Ok(participants_on_host(&specs))
+}
+
+/// `convoy check`: loads each launch file as `convoy launch` would, and
+/// checks that the share of it one host runs fits on that host; says what
+/// it found for each, and fails if any is refused.
+pub fn check(configs: &[PathBuf], share: &HostShare) -> Result<()> {
+    let mut failed = 0;
+    for path in configs {
+        match LaunchConfig::load(path).map_err(anyhow::Error::from).and_then(|cfg| {
+            let participants = participants_of_share(&cfg, path, share)?;
+            Ok((cfg, participants))
+        }) {
+            Ok((cfg, participants)) => println!(
+                "ok  {}: {} robots, leader {}, {} s at {} Hz; {participants} DDS participants on this host",
+                path.display(),
+                cfg.robots(),
+                cfg.leader.as_ref().map_or("external", |t| t.name()),
+                cfg.duration_secs,
+                cfg.rate_hz
+            ),
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                failed += 1;
+            }
+        }
+    }
+    anyhow::ensure!(failed == 0, "{failed} of {} launch files are invalid", configs.len());
+    Ok(())
+}
+
 /// The subcommands `convoy-node` runs (the rest only `convoy` does).
 const NODE_SUBCOMMANDS: [&str; 3] = ["plant", "leader", "follower"];
 
@@ -345,27 +486,19 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let mut specs = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
-    if !args.nodes.is_empty() {
-        let known: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
-        for name in &args.nodes {
-            anyhow::ensure!(
-                known.contains(name),
-                "--nodes: no node named {name:?} in {}; it has {}",
-                args.config.display(),
-                known.join(", ")
-            );
-        }
-        // --record asks for the recorder by itself.
-        specs.retain(|s| args.nodes.contains(&s.name) || (s.name == "record" && args.record.is_some()));
-    }
+    let all = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
+    let nodes = expand_node_names(&args.nodes);
+    let specs = select_nodes(all, &nodes, &args.config)?;
+    // Refused before any participant exists, the monitor's included.
+    fits_one_host(&cfg, &specs, &args.config, nodes.is_empty())?;
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.
-    let monitor_name = if args.nodes.is_empty() || args.nodes.iter().any(|n| n == names::LEADER_NODE) {
+    let monitor_name = if nodes.is_empty() || nodes.iter().any(|n| n == names::LEADER_NODE) {
         names::MONITOR_NODE.to_string()
     } else {
-        format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_"))
+        // A range's hyphen is no character of a ROS name.
+        format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_").replace('-', "_to_"))
     };
     // The monitor first, then each hub once it is up, then the rest: on
     // loopback every node must find the hubs and the monitor, which it does
@@ -792,5 +925,49 @@ mod tests {
                 assert_eq!(given, s.args[0] == "leader" || s.args[0] == "follower", "{}: {:?}", s.name, s.args);
             }
         }
+    }
+
+    #[test]
+    fn node_ranges_are_written_out_and_other_names_kept() {
+        let names = |v: &[&str]| expand_node_names(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert_eq!(
+            names(&["plant", "follower_2-4", "leader"]),
+            ["plant", "follower_2", "follower_3", "follower_4", "leader"]
+        );
+        assert_eq!(names(&["plant_0-1"]), ["plant_0", "plant_1"]);
+        // Not ranges: kept as written, and refused later if no node has that name.
+        assert_eq!(
+            names(&["follower_4-2", "follower_x-3", "follower_3"]),
+            ["follower_4-2", "follower_x-3", "follower_3"]
+        );
+    }
+
+    #[test]
+    fn a_share_is_counted_with_its_monitor_and_refused_past_the_hosts_ids() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let example = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
+        let text = std::fs::read_to_string(example).expect("example");
+        let file = |robots: usize| {
+            let p = dir.path().join(format!("r{robots}.yaml"));
+            std::fs::write(&p, text.replace("robots: 6\n", &format!("robots: {robots}\n"))).expect("write");
+            (LaunchConfig::load(&p).expect("valid"), p)
+        };
+        let share = |nodes: &[&str], plant_per_robot, record| HostShare {
+            nodes: nodes.iter().map(|s| s.to_string()).collect(),
+            plant_per_robot,
+            record,
+        };
+        let (cfg, p) = file(118);
+        assert_eq!(participants_of_share(&cfg, &p, &share(&[], false, false)).expect("fits"), 120);
+        assert!(participants_of_share(&cfg, &p, &share(&[], false, true)).is_err(), "a recorder is one more");
+        let (cfg, p) = file(119);
+        let e = participants_of_share(&cfg, &p, &share(&[], false, false)).expect_err("121 participants");
+        assert!(format!("{e}").contains("robots up to 118"), "{e}");
+        assert_eq!(participants_of_share(&cfg, &p, &share(&["follower_1-118"], false, false)).expect("fits"), 119);
+        let e =
+            participants_of_share(&cfg, &p, &share(&["follower_1-119"], false, false)).expect_err("no follower_119");
+        assert!(format!("{e}").contains("follower_119"), "{e}");
+        let (cfg, p) = file(59);
+        assert_eq!(participants_of_share(&cfg, &p, &share(&[], true, false)).expect("fits"), 119);
     }
 }

@@ -59,6 +59,20 @@ pub struct RosEnv {
 /// holds one of these ids.
 pub const LOOPBACK_ANNOUNCED_IDS: u16 = 12;
 
+/// How many participant ids RustDDS 0.15 numbers per domain on one host:
+/// 0 to 119, the ids whose well-known discovery ports RTPS's default port
+/// plan gives (2.5, 9.6.2.3). It takes the lowest whose port is free, and a
+/// participant built when all of them are taken fails: one host holds at most
+/// this many participants of one domain, convoy's and everyone else's.
+pub const PARTICIPANT_IDS: u16 = 120;
+
+/// Whether every participant id of `domain_id` is taken on this host: none
+/// of their well-known discovery ports can be bound.
+fn every_participant_id_taken(domain_id: u16) -> bool {
+    (0..PARTICIPANT_IDS)
+        .all(|id| std::net::UdpSocket::bind((Ipv4Addr::UNSPECIFIED, spdp_unicast_port(domain_id, id))).is_err())
+}
+
 /// Which participant id a node's DDS participant takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IdPlacement {
@@ -317,6 +331,12 @@ impl RosEnv {
                 .builtin_security(DomainParticipantSecurityConfigFiles::with_ros_default_names(dir, String::new()));
         }
         builder.build().map_err(|e| match secured {
+            // Not a fault of the enclave or of RustDDS: the host is full.
+            _ if matches!(e, rustdds::dds::CreateError::OutOfResources { .. })
+                && every_participant_id_taken(self.domain_id) =>
+            {
+                RosError::NoParticipantId { domain_id: self.domain_id, limit: PARTICIPANT_IDS }
+            }
             Secured::Enclave { name, dir } => {
                 RosError::Security(format!("DDS Security refused the enclave {name} ({}): {e:?}", dir.display()))
             }

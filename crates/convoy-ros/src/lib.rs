@@ -70,6 +70,20 @@ pub enum RosError {
         /// Why.
         reason: String,
     },
+    /// Every participant id RustDDS numbers on this host is taken in this domain.
+    #[error(
+        "cannot create a DDS participant on ROS_DOMAIN_ID {domain_id}: all {limit} participant ids RustDDS numbers \
+         on one host (0-{last}, RTPS's well-known discovery ports) are taken by other participants of this domain. \
+         Stop some of them (tools, recorders, other convoys), use another ROS_DOMAIN_ID, or spread the convoy over \
+         hosts (convoy launch --nodes on each; docs/across-machines.md)",
+        last = limit - 1
+    )]
+    NoParticipantId {
+        /// The domain.
+        domain_id: u16,
+        /// How many ids there are ([`crate::env::PARTICIPANT_IDS`]).
+        limit: u16,
+    },
     /// A message carried a value that must never reach a robot's state.
     #[error("{topic_field} is not finite ({value})")]
     NonFinite {
