@@ -173,14 +173,22 @@ fn on_simulated_time_the_plant_publishes_clock_and_the_convoy_runs_on_it() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics")).expect("json");
     // On /clock every node shares one clock and each follower predicts every
-    // sample by now − stamp exactly (measured: 0.06-0.42 mm largest, where `convoy sim`
-    // gives 0.04-0.06). Estimating each source's offset there instead, as
-    // between machines, read the /clock's 10 ms steps as delays and put the
-    // followers 3-27 mm off.
+    // sample by now − stamp exactly: on a quiet host the median spacing error
+    // is 0.04-0.23 mm and the largest 0.06-0.42 mm, where `convoy sim` gives
+    // 0.04-0.06. Estimating each source's offset there instead, as between
+    // machines, read the /clock's 10 ms steps as delays and put the followers
+    // 3-27 mm off, all the time: the median catches that. The largest error
+    // is bounded more loosely: on a host whose hypervisor takes a third to a
+    // half of the cores (vmstat's `st`), a follower's command now and then
+    // misses the next step and its robot drives two or three steps on one
+    // command, 1-1.3 mm off for a moment (docs/testing.md, "Flakes found").
     for f in m["followers"].as_array().expect("followers") {
+        let robot = &f["robot"];
+        let median = f["spacing_error_median_m"].as_f64().expect("median");
         let max = f["spacing_error_max_m"].as_f64().expect("max");
-        common::figure(&format!("on simulated time: R{} largest spacing error (m)", f["robot"]), max, 1e-3);
-        assert!(max < 1e-3, "on simulated time: {f}");
+        common::figure(&format!("on simulated time: R{robot} median spacing error (m)"), median, 1e-3);
+        common::figure(&format!("on simulated time: R{robot} largest spacing error (m)"), max, 5e-3);
+        assert!(median < 1e-3 && max < 5e-3, "on simulated time: {f}");
     }
 }
 

@@ -227,6 +227,28 @@ fn clock_nanos(sim_time: bool, sim_now: Option<i64>, before_first_clock: i64, ep
     }
 }
 
+/// How far ahead of the last /clock a sample's stamp may move this
+/// follower's simulated clock (see [`sim_clock_after`]), nanoseconds: a few
+/// steps of any plant's; a stamp further ahead is on another clock, and
+/// moves nothing.
+const SIM_STAMP_LEAD_MAX_NANOS: i64 = 100_000_000;
+
+/// On simulated time, the follower's clock once its own odometry stamped
+/// `stamp_nanos` came. The plant stamps each step's odometry with the
+/// /clock it publishes at that step, so the clock reads at least the stamp,
+/// even when the sample overtook that step's /clock on its way (two topics
+/// race through DDS). Without this, the cycles whose odometry came first
+/// ran one step in the past: a leader sample of the same step looked 0 old
+/// where one of the step before looked as old as its stamp says, or not,
+/// by which message won; the race put followers 1-3 mm off in half the runs
+/// of a simulated-time convoy, against 0.06-0.4 mm without it.
+fn sim_clock_after(sim_now: Option<i64>, stamp_nanos: i64) -> Option<i64> {
+    match sim_now {
+        Some(now) if stamp_nanos > now && stamp_nanos - now <= SIM_STAMP_LEAD_MAX_NANOS => Some(stamp_nanos),
+        other => other,
+    }
+}
+
 /// At most how many leader samples one take goes through (the reader keeps 10).
 const LEADER_TAKE_MAX: usize = 32;
 
@@ -604,6 +626,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                 Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
+                    if sim {
+                        sim_now = sim_clock_after(sim_now, sample.stamp_nanos);
+                    }
                     take_leaders!();
                     pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
                     feed_pending!();
@@ -647,4 +672,22 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
     );
     ros.stop().await;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: i64 = 1_000_000;
+
+    #[test]
+    fn own_odometry_that_overtook_its_clock_moves_the_simulated_clock_to_its_stamp() {
+        // The step's odometry came before its /clock: the clock reads the stamp.
+        assert_eq!(sim_clock_after(Some(1000 * MS), 1010 * MS), Some(1010 * MS));
+        // A stamp behind the clock (a late sample) moves nothing.
+        assert_eq!(sim_clock_after(Some(1000 * MS), 990 * MS), Some(1000 * MS));
+        // Before the first /clock nothing is known; a stamp far ahead is another clock.
+        assert_eq!(sim_clock_after(None, 1010 * MS), None);
+        assert_eq!(sim_clock_after(Some(1000 * MS), 1000 * MS + SIM_STAMP_LEAD_MAX_NANOS + 1), Some(1000 * MS));
+    }
 }

@@ -6,7 +6,7 @@
 //! serves `/reset`. With `--robots` it hosts only the robots named: one
 //! plant per robot, each on its robot's computer and clock.
 
-use super::ticker::StepTicker;
+use super::ticker::{Missed, StepTicker};
 use super::{
     diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
     subscription, wall_nanos, NetWatch, DIAGNOSTICS_PERIOD,
@@ -64,7 +64,8 @@ fn first_steps(sim_time: bool, some_robots: bool, dt: f64) -> (i64, StepTicker) 
         (false, true) => (now.div_euclid(period_nanos) + 1) * period_nanos,
     };
     let first_in = Duration::from_nanos((start_nanos - now).max(0) as u64);
-    (start_nanos, StepTicker::new(first_in, Duration::from_secs_f64(dt)))
+    let missed = if sim_time { Missed::Delay } else { Missed::Burst };
+    (start_nanos, StepTicker::new(first_in, Duration::from_secs_f64(dt), missed))
 }
 
 /// How many received commands a step takes first, per robot it hosts (see

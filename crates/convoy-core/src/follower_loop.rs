@@ -365,7 +365,12 @@ impl FollowerLoop {
                 t.sample = sample;
                 return true;
             }
-            if let Some(change) = clock.observe(sample.stamp_nanos, received_nanos) {
+            // Estimated either way (diagnostics show it), but where the offset
+            // is known (synchronised clocks, simulated time) the estimate
+            // predicts nothing, so its changes are no news: a "jump" there was
+            // a late sample, and saying prediction stopped would be false.
+            let change = clock.observe(sample.stamp_nanos, received_nanos);
+            if let Some(change) = change.filter(|_| self.settings.known_offset_nanos.is_none()) {
                 events.extend([Event::Offset { source, change }]);
             }
             let excess_nanos = match self.settings.known_offset_nanos {
