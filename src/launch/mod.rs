@@ -469,6 +469,11 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         cfg.override_duration(d)?;
     }
     let config = args.config.to_str().context("the launch file's path is not UTF-8")?.to_string();
+    // The nodes named, and whether they fit on this host, before anything is
+    // made: no directory, no nice value, no participant (the monitor's included).
+    let share =
+        HostShare { nodes: args.nodes.clone(), plant_per_robot: args.plant_per_robot, record: args.record.is_some() };
+    participants_of_share(&cfg, &args.config, &share)?;
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
@@ -489,8 +494,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let all = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
     let nodes = expand_node_names(&args.nodes);
     let specs = select_nodes(all, &nodes, &args.config)?;
-    // Refused before any participant exists, the monitor's included.
-    fits_one_host(&cfg, &specs, &args.config, nodes.is_empty())?;
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.

@@ -238,10 +238,10 @@ const SIM_STAMP_LEAD_MAX_NANOS: i64 = 100_000_000;
 /// /clock it publishes at that step, so the clock reads at least the stamp,
 /// even when the sample overtook that step's /clock on its way (two topics
 /// race through DDS). Without this, the cycles whose odometry came first
-/// ran one step in the past: a leader sample of the same step looked 0 old
-/// where one of the step before looked as old as its stamp says, or not,
-/// by which message won; the race put followers 1-3 mm off in half the runs
-/// of a simulated-time convoy, against 0.06-0.4 mm without it.
+/// ran one step in the past, and which message won decided how old a
+/// leader sample looked: one of the two causes found for a simulated-time
+/// convoy 1-3 mm off on a busy host (the other, the plant's burst of
+/// missed steps, is [`super::ticker::Missed::Delay`]'s; docs/testing.md).
 fn sim_clock_after(sim_now: Option<i64>, stamp_nanos: i64) -> Option<i64> {
     match sim_now {
         Some(now) if stamp_nanos > now && stamp_nanos - now <= SIM_STAMP_LEAD_MAX_NANOS => Some(stamp_nanos),

@@ -71,7 +71,8 @@ impl StepTicker {
                 {
                     *due = u64::from_ne_bytes(expirations);
                     if *missed == Missed::Delay && *due > 1 {
-                        // This tick now, the next a period from now.
+                        // This tick now, the next a period from now (should the
+                        // timer refuse, the next comes on the old grid instead).
                         *due = 1;
                         let _ = rearm(fd.get_ref(), *period, *period);
                     }
