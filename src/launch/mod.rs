@@ -313,10 +313,22 @@ fn participants_of_share(cfg: &LaunchConfig, config: &std::path::Path, share: &H
     let path = config.to_str().context("the launch file's path is not UTF-8")?;
     let sched = crate::nodes::sched::Sched::ON_SHARED_HOST;
     let all = node_specs(cfg, path, false, share.plant_per_robot, share.record.then_some("bag"), sched, 0);
-    let nodes = expand_node_names(&share.nodes);
+    Ok(participants_on_host(&share_specs(all, cfg, config, &share.nodes)?))
+}
+
+/// The nodes of `all` that `--nodes` (`names`, ranges allowed) gives one
+/// host, refused unless they fit on it: what `convoy launch` starts and
+/// what `convoy check` counts.
+fn share_specs(
+    all: Vec<NodeSpec>,
+    cfg: &LaunchConfig,
+    config: &std::path::Path,
+    names: &[String],
+) -> Result<Vec<NodeSpec>> {
+    let nodes = expand_node_names(names);
     let specs = select_nodes(all, &nodes, config)?;
     fits_one_host(cfg, &specs, config, nodes.is_empty())?;
-    Ok(participants_on_host(&specs))
+    Ok(specs)
 }
 
 /// `convoy check`: loads each launch file as `convoy launch` would, and
@@ -469,14 +481,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         cfg.override_duration(d)?;
     }
     let config = args.config.to_str().context("the launch file's path is not UTF-8")?.to_string();
-    // The nodes named, and whether they fit on this host, before anything is
-    // made: no directory, no nice value, no participant (the monitor's included).
-    let share =
-        HostShare { nodes: args.nodes.clone(), plant_per_robot: args.plant_per_robot, record: args.record.is_some() };
-    participants_of_share(&cfg, &args.config, &share)?;
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    }
     let console = Arc::new(Console::new());
     // First, so that the monitor's DDS threads and every node started inherit it.
     if let Err(e) = crate::nodes::sched::set_nice(args.nice) {
@@ -492,12 +496,16 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         None => None,
     };
     let all = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
-    let nodes = expand_node_names(&args.nodes);
-    let specs = select_nodes(all, &nodes, &args.config)?;
+    // The nodes named, and whether they fit on this host, before anything is
+    // made: no directory, no participant (the monitor's included).
+    let specs = share_specs(all, &cfg, &args.config, &args.nodes)?;
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
     let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.
-    let monitor_name = if nodes.is_empty() || nodes.iter().any(|n| n == names::LEADER_NODE) {
+    let monitor_name = if args.nodes.is_empty() || args.nodes.iter().any(|n| n == names::LEADER_NODE) {
         names::MONITOR_NODE.to_string()
     } else {
         // A range's hyphen is no character of a ROS name.
