@@ -54,7 +54,7 @@ for k in $(seq "$runs"); do
   rc=$?
   set -e
   secs=$(( $(date +%s) - start ))
-  worst="$(grep -ho 'figure: .*' "$run/output.log" | awk '
+  worst="$({ grep -ho 'figure: .*' "$run/output.log" || true; } | awk '
     { if (match($0, /, [0-9.]+ % of it/)) { p = substr($0, RSTART + 2, RLENGTH - 2) + 0; if (p >= best) { best = p; line = $0 } } }
     END { if (line != "") print substr(line, 9); else print "(no figures)" }')"
   if [ "$rc" = 0 ]; then passed=$((passed + 1)); verdict=passed; else verdict="FAILED ($(grep -m1 -A1 'panicked at' "$run/output.log" | tail -1 | cut -c1-160))"; fi
