@@ -171,7 +171,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     }
     let output = args.output.clone().unwrap_or_else(default_output);
     let mut bag = BagWriter::create(&output, options)?;
-    let mut ros = start_node("convoy_record", NodeOptions::new().start_parameter_services(false))?;
+    let mut ros = start_node(convoy_ros::names::RECORDER_NODE, NodeOptions::new().start_parameter_services(false))?;
     ros.warn_unless_announced("the nodes it records");
 
     let (tx, mut rx) = mpsc::unbounded_channel::<Sample>();

@@ -288,8 +288,28 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
     let vars = vec![("ROS_SECURITY_ENABLE".to_string(), "true".to_string())];
     let mut p = ros.convoy_with_env("permissive-plant", &["plant", "--config", cfg], &vars);
     assert!(common::log_contains(&p, "runs UNSECURED", 20.0), "{}", p.log_text());
-    std::thread::sleep(std::time::Duration::from_secs(1));
+    // ... and says so on /diagnostics too, at ERROR, for whoever monitors the fleet.
+    let seen = ros.peer("kilted", &["diagnostics", "--secs", "3"], 60.0);
+    let s = &seen["statuses"]["plant: security"];
+    assert_eq!(s["level"], 2, "{s}");
+    assert!(s["values"]["why"].as_str().is_some_and(|w| w.contains("ROS_SECURITY_KEYSTORE is not set")), "{s}");
     assert!(p.interrupt(20.0).expect("stops").success(), "{}", p.log_text());
+
+    // (g) A launch that would run a node unsecured, refused before it starts
+    // anything under --require-security, naming the node; and under Enforce.
+    std::fs::remove_dir_all(ks.join("enclaves/convoy/follower_2")).expect("remove an enclave");
+    for (strategy, flag, says) in [
+        ("Permissive", Some("--require-security"), "--require-security: 1 of 8 nodes would run UNSECURED (follower_2)"),
+        ("Enforce", None, "1 of 8 nodes would refuse to start (follower_2)"),
+    ] {
+        let out = ros.run(
+            &["launch", cfg, "--duration", "5"].into_iter().chain(flag).collect::<Vec<_>>(),
+            &secured(&ks, strategy),
+        );
+        let err = common::stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{strategy}: {err}");
+        assert!(err.contains(says) && err.contains("enclaves/convoy/follower_2/"), "{strategy}: {err}");
+    }
 
     // (f) Every announced id held by other participants of the domain (here
     // their discovery ports, as a participant binds them): a secured node at

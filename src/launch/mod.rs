@@ -73,6 +73,12 @@ pub struct LaunchArgs {
     #[arg(long, default_value_t = crate::nodes::sched::CONTROL_NICE, allow_negative_numbers = true,
           value_parser = clap::value_parser!(i32).range(-20..=19))]
     pub nice: i32,
+    /// Refuse to start unless every node of this launch (its monitor
+    /// included) would run secured: `ROS_SECURITY_ENABLE=true` and each
+    /// one's enclave in the keystore, where Permissive would run the ones
+    /// without credentials unsecured.
+    #[arg(long)]
+    pub require_security: bool,
 }
 
 /// How long each stage of the shutdown escalation waits.
@@ -331,6 +337,71 @@ fn share_specs(
     Ok(specs)
 }
 
+/// The DDS node name a launched node takes (the recorder's is `convoy_record`).
+fn dds_node_name(spec: &NodeSpec) -> &str {
+    if spec.name == "record" {
+        names::RECORDER_NODE
+    } else {
+        &spec.name
+    }
+}
+
+/// How the nodes `node_names` of one launch would run under `security`:
+/// `Ok(None)` when each runs secured, or security is off and not required;
+/// a warning naming the ones that would run unsecured (enabled, Permissive,
+/// their enclave's files missing); an error naming them where
+/// `require` (`--require-security`), and naming the ones that Enforce would
+/// refuse (each node would refuse by itself, one by one, later).
+fn security_of_share(
+    security: &convoy_ros::security::SecurityEnv,
+    node_names: &[&str],
+    require: bool,
+) -> Result<Option<String>> {
+    use convoy_ros::security::Secured;
+    if !security.enabled {
+        anyhow::ensure!(
+            !require,
+            "--require-security: ROS_SECURITY_ENABLE is not true, so all {} nodes of this launch would run unsecured",
+            node_names.len()
+        );
+        return Ok(None);
+    }
+    let mut unsecured = Vec::new();
+    let mut refused = Vec::new();
+    for &name in node_names {
+        match security.decide(name) {
+            Ok(Secured::Unsecured(why)) => unsecured.push((name, why)),
+            Ok(_) => {}
+            Err(e) => refused.push((name, e.to_string())),
+        }
+    }
+    let list = |nodes: &[(&str, String)]| nodes.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ");
+    if let Some((_, first)) = refused.first() {
+        anyhow::bail!(
+            "{} of {} nodes would refuse to start ({}); the first: {first}",
+            refused.len(),
+            node_names.len(),
+            list(&refused)
+        );
+    }
+    let Some((_, first)) = unsecured.first() else { return Ok(None) };
+    let summary = format!(
+        "{} of {} nodes would run UNSECURED ({}), anyone on the domain able to read and drive them; the first: {first}",
+        unsecured.len(),
+        node_names.len(),
+        list(&unsecured)
+    );
+    anyhow::ensure!(
+        !require,
+        "--require-security: {summary}. Create their enclaves (convoy keystore create) or point ROS_SECURITY_KEYSTORE \
+         at the keystore that has them"
+    );
+    Ok(Some(format!(
+        "warning: security: {summary}. The plant and each follower among them report it at ERROR on /diagnostics; \
+         --require-security (or ROS_SECURITY_STRATEGY=Enforce) refuses such a launch"
+    )))
+}
+
 /// `convoy check`: loads each launch file as `convoy launch` would, and
 /// checks that the share of it one host runs fits on that host; says what
 /// it found for each, and fails if any is refused.
@@ -499,10 +570,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     // The nodes named, and whether they fit on this host, before anything is
     // made: no directory, no participant (the monitor's included).
     let specs = share_specs(all, &cfg, &args.config, &args.nodes)?;
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    }
-    let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.
     let monitor_name = if args.nodes.is_empty() || args.nodes.iter().any(|n| n == names::LEADER_NODE) {
@@ -511,6 +578,17 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         // A range's hyphen is no character of a ROS name.
         format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_").replace('-', "_to_"))
     };
+    // Which nodes would run unsecured, said once here rather than in each of
+    // a hundred nodes' logs, or refused; also before anything is made.
+    let security = convoy_ros::RosEnv::from_env()?.security;
+    let node_names: Vec<&str> = specs.iter().map(dds_node_name).chain([monitor_name.as_str()]).collect();
+    if let Some(warning) = security_of_share(&security, &node_names, args.require_security)? {
+        console.line("launch", &warning, true);
+    }
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
     // The monitor first, then each hub once it is up, then the rest: on
     // loopback every node must find the hubs and the monitor, which it does
     // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
@@ -980,5 +1058,41 @@ mod tests {
         assert!(format!("{e}").contains("follower_119"), "{e}");
         let (cfg, p) = file(59);
         assert_eq!(participants_of_share(&cfg, &p, &share(&[], true, false)).expect("fits"), 119);
+    }
+
+    #[test]
+    fn the_nodes_that_would_run_unsecured_are_named_once_and_refused_where_security_is_required() {
+        use convoy_ros::security::{enclave_dir, enclave_of, SecurityEnv, Strategy, ENCLAVE_FILES};
+        let keystore = tempfile::tempdir().expect("tmp");
+        // The plant's enclave has its files; the followers' and the monitor's do not.
+        let plant = enclave_dir(keystore.path(), &enclave_of(names::PLANT_NODE));
+        std::fs::create_dir_all(&plant).expect("mkdir");
+        for f in ENCLAVE_FILES {
+            std::fs::write(plant.join(f), "").expect("write");
+        }
+        let nodes = [names::PLANT_NODE, "follower_1", "follower_2", names::MONITOR_NODE];
+        let on = |strategy| SecurityEnv {
+            enabled: true,
+            strategy,
+            keystore: Some(keystore.path().to_path_buf()),
+            enclave_override: None,
+        };
+        let warning = security_of_share(&on(Strategy::Permissive), &nodes, false).expect("runs").expect("warns");
+        assert!(
+            warning.contains("3 of 4 nodes would run UNSECURED (follower_1, follower_2, convoy_launch)"),
+            "{warning}"
+        );
+        assert!(warning.contains("enclaves/convoy/follower_1/") && warning.contains("--require-security"), "{warning}");
+        let e = security_of_share(&on(Strategy::Permissive), &nodes, true).expect_err("required");
+        assert!(format!("{e}").starts_with("--require-security: 3 of 4 nodes would run UNSECURED"), "{e}");
+        let e = security_of_share(&on(Strategy::Enforce), &nodes, false).expect_err("Enforce refuses");
+        assert!(
+            format!("{e}").contains("3 of 4 nodes would refuse to start (follower_1, follower_2, convoy_launch)"),
+            "{e}"
+        );
+        assert_eq!(security_of_share(&on(Strategy::Permissive), &nodes[..1], true).expect("secured"), None);
+        assert_eq!(security_of_share(&SecurityEnv::OFF, &nodes, false).expect("off"), None);
+        let e = security_of_share(&SecurityEnv::OFF, &nodes, true).expect_err("off but required");
+        assert!(format!("{e}").contains("ROS_SECURITY_ENABLE is not true"), "{e}");
     }
 }

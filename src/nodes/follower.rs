@@ -612,7 +612,9 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
                         .unwrap_or(now);
                     let lost = emulation.as_ref().map(|em| em.inbound.counts());
                     let stamp = if sim { now } else { now + wall_minus_now };
-                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, vec![status(i, &control, now, wall_minus_now, lost)]));
+                    let mut statuses = vec![status(i, &control, now, wall_minus_now, lost)];
+                    statuses.extend(ros.security_status());
+                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, statuses));
                     if let Some(next) = watch.check(&env) {
                         break Ok((next, true));
                     }

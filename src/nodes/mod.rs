@@ -92,6 +92,11 @@ pub struct RosNode {
     spinner: Option<tokio::task::JoinHandle<()>>,
     /// Whether its DDS is confined to loopback ([`RosEnv::loopback_only`]).
     loopback_only: bool,
+    /// Its node name.
+    name: String,
+    /// Why it runs unsecured although security is enabled (Permissive, its
+    /// credentials missing); `None` when secured or off.
+    unsecured: Option<String>,
     _context: Context,
 }
 
@@ -122,6 +127,20 @@ pub enum Endpoint {
 }
 
 impl RosNode {
+    /// Its `NAME: security` status at ERROR, for its `/diagnostics`, while
+    /// it runs unsecured with `ROS_SECURITY_ENABLE=true` (under Permissive,
+    /// its enclave's files missing): a monitor sees which nodes of a fleet
+    /// anyone on the domain can drive, not only the node's own log.
+    pub fn security_status(&self) -> Option<convoy_ros::msg::DiagnosticStatus> {
+        self.unsecured.as_ref().map(|why| convoy_ros::msg::DiagnosticStatus {
+            level: convoy_ros::msg::DiagnosticStatus::ERROR,
+            name: format!("{}: security", self.name),
+            message: "runs UNSECURED although ROS_SECURITY_ENABLE=true".into(),
+            hardware_id: String::new(),
+            values: vec![convoy_ros::msg::KeyValue { key: "why".into(), value: why.clone() }],
+        })
+    }
+
     /// The context under the node (its DDS participant and discovery).
     pub fn context(&self) -> &Context {
         &self._context
@@ -259,7 +278,18 @@ pub fn start_node_placed(env: &RosEnv, name: &str, options: NodeOptions, placeme
         env.address.map(|a| format!(", address {a}")).unwrap_or_default(),
         context.domain_participant().participant_id()
     );
-    Ok(RosNode { node, spinner: Some(spinner), loopback_only: env.loopback_only(), _context: context })
+    let unsecured = match secured {
+        convoy_ros::security::Secured::Unsecured(why) => Some(why),
+        _ => None,
+    };
+    Ok(RosNode {
+        node,
+        spinner: Some(spinner),
+        loopback_only: env.loopback_only(),
+        name: name.to_string(),
+        unsecured,
+        _context: context,
+    })
 }
 
 fn topic_name(topic: &str) -> Result<Name> {

@@ -278,7 +278,8 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 Some((k, msg)) = cmds.next() => take_command(&mut plant, &mut watch, (robots[k], k), msg, mono_nanos()),
                 _ = diagnostics_ticker.tick() => {
                     let now = mono_nanos();
-                    let status = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
+                    let mut status: Vec<_> = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
+                    status.extend(ros.security_status());
                     let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { wall_nanos() };
                     let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
                     second_writers.check(ros.context());

@@ -118,8 +118,7 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize]) -> Vec<Grant> {
     out
 }
 
-/// The recorder's node name (`convoy record`).
-pub const RECORDER_NODE: &str = "convoy_record";
+pub use convoy_names::RECORDER_NODE;
 /// The player's node name (`convoy play`).
 pub const PLAYER_NODE: &str = "convoy_play";
 /// The benchmark's probe node name (`convoy bench`).

@@ -11,6 +11,8 @@ pub const PLANT_NODE: &str = "plant";
 pub const LEADER_NODE: &str = "leader";
 /// The launcher's monitoring node name.
 pub const MONITOR_NODE: &str = "convoy_launch";
+/// The recorder's node name (`convoy record`, and `convoy launch --record`).
+pub const RECORDER_NODE: &str = "convoy_record";
 /// The odometry frame every pose is in.
 pub const ODOM_FRAME: &str = "odom";
 /// Simulated time, when the plant runs on it.
