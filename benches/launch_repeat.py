@@ -35,7 +35,25 @@ It also gives the peak speed the plant applied to the first and the last
 follower (a wave of speed down the chain shows there first), and counts the
 followers' "leader odometry stale" warnings and the
 plant's "no cmd_vel" stops in the run's log, up to the launcher's shutdown
-(after it, the followers stop first and the plant stops their robots).
+(after it, the followers stop first and the plant stops their robots),
+and the clock alarms: "clocks drift apart" and "clock offset jumped"
+warnings, which on one host (one clock) are all false. A run holds only
+with no stop and no clock alarm.
+
+`--hosts 2` spreads each run over two hosts: two network namespaces that the
+bench makes itself, joined by a veth pair (10.231.K.1 and .2, nothing else on
+their links), each node confined to its namespace's veth
+(`ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`, `CONVOY_NETWORK_INTERFACE`). Host B
+runs `convoy launch --nodes follower_S-(N-1)` (the second half of the chain,
+S = `--split`, default N/2) and starts first; host A runs the plant, the
+leader and `follower_1-(S-1)`, `--host-lead` seconds later. Host A's monitor
+records every robot, and is judged; host B's launcher is ended with SIGINT
+once host A's has finished, and must exit 0 too. Each host holds fewer than
+RustDDS's 120 participants (`convoy check --nodes` says so before the run).
+
+    python3 benches/launch_repeat.py --robots 150 --rate 50 --hosts 2 --runs 3 \\
+        --policy time_headway --omega 0.02 --duration 120 --out out/launch150-2hosts
+
 Prints one row per run and a summary; exits 0 when every run held.
 `--reread` judges the runs already in `--out` again without running them.
 """
@@ -94,13 +112,25 @@ def one_run(args, k: int) -> dict:
     cfg.write_text(CONFIG.format(robots=args.robots, duration=args.duration, rate=args.rate, omega=args.omega,
                                  policy=policy))
     (out / "window.json").write_text(json.dumps({"window_s": args.window}) + "\n")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_base + k), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    started = time.monotonic()
+    domain = str(args.domain_base + k)
+    launch = [args.convoy, "launch", str(cfg), "--quiet", "--sched", args.sched]
+    if args.hosts == 1:
+        env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        started = time.monotonic()
+        rc = run_launch(args, out, launch + ["--out", str(out)], [], env)
+        ended = {"exit": rc, "wall_s": time.monotonic() - started}
+    else:
+        ended = two_hosts(args, k, out, launch, domain)
+    (out / "exit.json").write_text(json.dumps(ended) + "\n")
+    return judge(k, out)
+
+
+def run_launch(args, out: Path, cmd: list, prefix: list, env: dict):
+    """Runs one `convoy launch` (behind `prefix`, e.g. `ip netns exec NS`)
+    to its end, logging to out/launch.log; its exit code (None: killed
+    after the run's time and 300 s more)."""
     with (out / "launch.log").open("w") as log:
-        proc = subprocess.Popen(
-            [args.convoy, "launch", str(cfg), "--out", str(out), "--quiet", "--sched", args.sched],
-            env=env, stdout=log, stderr=subprocess.STDOUT,
-        )
+        proc = subprocess.Popen(prefix + cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         stopper = None
         if args.sigstop is not None:
             stopper = threading.Thread(target=freeze_follower, args=(args, out, proc), daemon=True)
@@ -112,9 +142,62 @@ def one_run(args, k: int) -> dict:
             rc = None
         if stopper is not None:
             stopper.join(timeout=5.0)
-    wall = time.monotonic() - started
-    (out / "exit.json").write_text(json.dumps({"exit": rc, "wall_s": wall}) + "\n")
-    return judge(k, out)
+    return rc
+
+
+def ip(*words: str):
+    subprocess.run(["ip", *words], check=True)
+
+
+def two_hosts(args, k: int, out: Path, launch: list, domain: str) -> dict:
+    """Run `k` over two network namespaces joined by one veth pair (see the
+    module's doc): host B's followers first, then host A's launcher; host B's
+    ended with SIGINT after host A's. Removes both namespaces, whatever
+    happens."""
+    split = args.split or args.robots // 2
+    tag = f"cv{os.getpid() % 10000}r{k}"
+    hosts = [(f"{tag}a", f"{tag}va", f"10.231.{k % 250}.1/24"), (f"{tag}b", f"{tag}vb", f"10.231.{k % 250}.2/24")]
+    b_out = out / "host-b"
+    b_out.mkdir(exist_ok=True)
+    try:
+        for ns, _, _ in hosts:
+            ip("netns", "add", ns)
+        ip("link", "add", hosts[0][1], "netns", hosts[0][0], "type", "veth", "peer", "name", hosts[1][1],
+           "netns", hosts[1][0])
+        for ns, dev, addr in hosts:
+            ip("-n", ns, "addr", "add", addr, "dev", dev)
+            ip("-n", ns, "link", "set", dev, "up")
+            ip("-n", ns, "link", "set", "lo", "up")
+            # DDS discovery's multicast leaves by the veth: the only link there is.
+            ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+        head = "follower_1" if split == 2 else f"follower_1-{split - 1}"
+        shares = [["--nodes", f"plant,leader,{head}"],
+                  ["--nodes", f"follower_{split}-{args.robots - 1}"]]
+        envs = [dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+                     CONVOY_NETWORK_INTERFACE=dev) for _, dev, _ in hosts]
+        for (ns, _, _), share, env in zip(hosts, shares, envs):
+            subprocess.run(["ip", "netns", "exec", ns, args.convoy, "check", launch[2], *share], env=env,
+                           check=True)
+        started = time.monotonic()
+        # Host B outlives host A: a long duration, ended by SIGINT below.
+        with (b_out / "launch.log").open("w") as b_log:
+            b = subprocess.Popen(["ip", "netns", "exec", hosts[1][0], *launch, "--out", str(b_out), *shares[1],
+                                  "--duration", str(args.duration + args.host_lead + 600)],
+                                 env=envs[1], stdout=b_log, stderr=subprocess.STDOUT)
+            time.sleep(args.host_lead)
+            rc = run_launch(args, out, launch + ["--out", str(out), *shares[0]], ["ip", "netns", "exec", hosts[0][0]],
+                            envs[0])
+            wall = time.monotonic() - started
+            b.send_signal(signal.SIGINT)
+            try:
+                rc_b = b.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                b.kill()
+                rc_b = None
+        return {"exit": rc, "exit_host_b": rc_b, "wall_s": wall, "split": split}
+    finally:
+        for ns, _, _ in hosts:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
 def freeze_follower(args, out: Path, launch: subprocess.Popen):
@@ -153,20 +236,29 @@ def t_last_of(out: Path) -> float:
 
 def judge(k: int, out: Path) -> dict:
     """Whether run `k`, kept in `out`, held (see the module's doc)."""
-    row = {"run": k + 1, "exit": None, "wall_s": float("nan"), "sigterm": False, "stale": 0, "no_cmd": 0}
+    row = {"run": k + 1, "exit": None, "wall_s": float("nan"), "sigterm": False, "stale": 0, "no_cmd": 0,
+           "clock_alarms": 0}
     try:
         ended = json.loads((out / "exit.json").read_text())
         text = (out / "launch.log").read_text(errors="replace")
         # Warnings after the launcher began its shutdown are the shutdown's: the
         # followers stop first, and the plant stops each robot whose commands ended.
         running = text.split("[launch] shutting down:")[0]
+        # Host B's followers (--hosts 2) log there; its launcher ends after A's.
+        other = out / "host-b" / "launch.log"
+        other_text = other.read_text(errors="replace") if other.exists() else ""
+        other_running = other_text.split("[launch] shutting down:")[0]
+        both = running + other_running
         row.update(
             exit=ended["exit"],
             wall_s=ended["wall_s"],
-            sigterm="sending SIGTERM" in text,
-            stale=running.count("leader odometry stale"),
-            no_cmd=running.count("no cmd_vel for"),
+            sigterm="sending SIGTERM" in text + other_text,
+            stale=both.count("leader odometry stale"),
+            no_cmd=both.count("no cmd_vel for"),
+            clock_alarms=both.count("clocks drift apart") + both.count("clock offset jumped"),
         )
+        if "exit_host_b" in ended and ended["exit_host_b"] != 0:
+            row["error"] = f"{other}: host B's launcher exited {ended['exit_host_b']}"
         config = (out / "convoy.yaml").read_text()
         duration = float(re.search(r"^duration_secs: *([0-9.]+)", config, re.M)[1])
         headway = "time_headway" in config
@@ -187,6 +279,8 @@ def judge(k: int, out: Path) -> dict:
         "error" not in row
         and row["exit"] == 0
         and not row["sigterm"]
+        and row["no_cmd"] == 0
+        and row["clock_alarms"] == 0
         and row["min_fraction"] >= 0.9
         and row["peak_last_mps"] <= (1.2 if stopped else 1.1) * row["peak_leader_mps"]
         and row["covered_s"] >= duration - 2.0
@@ -215,32 +309,40 @@ def main() -> int:
     ap.add_argument("--sigstop-for", type=float, default=1.0, help="seconds frozen")
     ap.add_argument("--window", type=float, default=20.0,
                     help="under time_headway, the last seconds over which every follower must drive")
+    ap.add_argument("--hosts", type=int, choices=[1, 2], default=1,
+                    help="2: the convoy over two network namespaces joined by a veth (needs root)")
+    ap.add_argument("--split", type=int, default=None,
+                    help="with --hosts 2, the first follower on host B (default: robots / 2)")
+    ap.add_argument("--host-lead", type=float, default=15.0,
+                    help="with --hosts 2, seconds host B's followers start before host A")
     ap.add_argument("--reread", action="store_true", help="judge the runs already in --out again, running nothing")
     args = ap.parse_args()
     if not 2 <= args.robots <= 1000 or args.runs < 1 or args.duration <= 2.0:
         ap.error("--robots must be 2 to 1000, --runs at least 1, --duration over 2 s")
+    if args.hosts == 2 and args.split is not None and not 2 <= args.split <= args.robots - 1:
+        ap.error(f"--split {args.split}: allowed 2 to {args.robots - 1} (a follower of host B; host A keeps follower 1)")
     if args.reread and not args.out.is_dir():
         ap.error(f"--out {args.out}: no such directory to reread")
     if not 0 <= args.domain_base <= 232 - args.runs:
         ap.error(f"--domain-base must leave room for {args.runs} domains below 233")
     print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each, "
-          f"{args.policy}\n")
+          f"{args.policy}{', over 2 hosts' if args.hosts == 2 else ''}\n")
     print("| run | held | every follower drove (least, % of leader) | last follower travelled | "
           "sets cover (s) | last spacing RMS (mm) | peak speed, first / last follower (m/s) | stale warnings | "
-          "no-cmd_vel stops | clean shutdown | wall (s) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "no-cmd_vel stops | clock alarms | clean shutdown | wall (s) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for k in range(args.runs):
         r = judge(k, args.out / f"run{k}") if args.reread else one_run(args, k)
         rows.append(r)
         if "error" in r:
-            print(f"| {r['run']} | no | {r['error']} | | | | | {r['stale']} | {r['no_cmd']} | exit {r['exit']} | {r['wall_s']:.0f} |")
+            print(f"| {r['run']} | no | {r['error']} | | | | | {r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | exit {r['exit']} | {r['wall_s']:.0f} |")
         else:
             clean = "yes" if r["exit"] == 0 and not r["sigterm"] else f"no (exit {r['exit']}, SIGTERM {r['sigterm']})"
             print(f"| {r['run']} | {'yes' if r['held'] else 'no'} | {100 * r['min_fraction']:.0f} % | "
                   f"{100 * r['last_fraction']:.0f} % of {r['leader_m']:.1f} m | {r['covered_s']:.1f} | "
                   f"{1000 * r['last_rms_m']:.2f} | {r['peak_first_mps']:.2f} / {r['peak_last_mps']:.2f} | "
-                  f"{r['stale']} | {r['no_cmd']} | {clean} | {r['wall_s']:.0f} |",
+                  f"{r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | {clean} | {r['wall_s']:.0f} |",
                   flush=True)
     held = sum(r["held"] for r in rows)
     print(f"\nheld {held} of {len(rows)}")
