@@ -2,8 +2,8 @@
 //! Every check names the key it refuses and the allowed range.
 
 use crate::raw::{
-    RawConfig, RawFilter, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork, RawNoise,
-    RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTopology, RawTrajectory,
+    RawConfig, RawFilter, RawFollowers, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork,
+    RawNoise, RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTopology, RawTrajectory,
 };
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
@@ -104,90 +104,8 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
 
     let f = &raw.followers;
     let follower_count = (raw.robots - 1) as usize;
-    let mut seen = vec![false; follower_count + 1];
-    for (n, o) in f.overrides.iter().enumerate() {
-        let key = format!("followers.overrides[{n}].robot");
-        if o.robot < 1 || o.robot >= raw.robots {
-            return Err(
-                c.err(key, format!("{} is out of range; allowed 1 to {} (a follower)", o.robot, raw.robots - 1))
-            );
-        }
-        if std::mem::replace(&mut seen[o.robot as usize], true) {
-            return Err(c.err(key, format!("robot {} is overridden twice", o.robot)));
-        }
-    }
-    let mut followers = Vec::with_capacity(follower_count);
-    for robot in 1..=follower_count {
-        let found = f.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
-        let (prefix, law, alpha, k, pn_max, (policy, headway), topology, gains, noise, filter, lim) = match found {
-            None => (
-                "followers.".to_string(),
-                f.law,
-                f.alpha_rad,
-                f.k,
-                f.pn_max_deviation_rad,
-                (f.spacing_policy, f.headway_secs),
-                (f.topology, f.leader_weight),
-                f.gains.unwrap_or_default(),
-                f.noise.unwrap_or_default(),
-                f.filter.unwrap_or_default(),
-                f.limits.unwrap_or_default(),
-            ),
-            Some((n, o)) => (
-                format!("followers.overrides[{n}]."),
-                o.law.unwrap_or(f.law),
-                o.alpha_rad.or(f.alpha_rad),
-                o.k.or(f.k),
-                o.pn_max_deviation_rad.or(f.pn_max_deviation_rad),
-                (o.spacing_policy.or(f.spacing_policy), o.headway_secs.or(f.headway_secs)),
-                (o.topology.or(f.topology), o.leader_weight.or(f.leader_weight)),
-                f.gains.unwrap_or_default().merged(&o.gains.unwrap_or_default()),
-                f.noise.unwrap_or_default().merged(&o.noise.unwrap_or_default()),
-                f.filter.unwrap_or_default().merged(&o.filter.unwrap_or_default()),
-                f.limits.unwrap_or_default().merged(&o.limits.unwrap_or_default()),
-            ),
-        };
-        let law = match law {
-            RawLaw::VelocityPursuit => Law::VelocityPursuit,
-            RawLaw::DeviatedPursuit => Law::DeviatedPursuit {
-                alpha_rad: c.required(
-                    &format!("{prefix}alpha_rad"),
-                    alpha,
-                    "for deviated_pursuit, in [-0.17453, 0.17453] rad",
-                )?,
-            },
-            RawLaw::ProportionalNavigation => Law::ProportionalNavigation {
-                k: c.required(&format!("{prefix}k"), k, "for proportional_navigation, in (1, 1.1]")?,
-            },
-        };
-        let policy = match policy.unwrap_or(RawSpacingPolicy::ConstantDistance) {
-            RawSpacingPolicy::ConstantDistance => SpacingPolicy::ConstantDistance,
-            RawSpacingPolicy::TimeHeadway => SpacingPolicy::TimeHeadway {
-                headway_secs: c.required(
-                    &format!("{prefix}headway_secs"),
-                    headway,
-                    "for time_headway, in [0, 60] s",
-                )?,
-            },
-        };
-        let mut law_params = LawParams {
-            law,
-            spacing_m,
-            gains: gains_of(&gains),
-            pn_max_deviation_rad: LawParams::DEFAULT_PN_MAX_DEVIATION_RAD,
-            policy,
-            topology: topology_of(&c, &prefix, topology)?,
-        };
-        if let Some(m) = pn_max {
-            law_params.pn_max_deviation_rad = m;
-        }
-        law_params.validate().map_err(|e| c.core(&gain_prefix(&prefix, &e), e))?;
-        let noise = noise_of(&c, &format!("{prefix}noise."), &noise)?;
-        let filter = filter_of(&c, &format!("{prefix}filter."), &filter, &noise)?;
-        let limits = limits(&c, &format!("{prefix}limits."), &lim)?;
-        followers.push(FollowerParams { law: law_params, noise, filter, limits });
-    }
-
+    check_overrides(&c, f, raw.robots)?;
+    let followers = (1..=follower_count).map(|robot| follower(&c, f, robot, spacing_m)).collect::<Result<Vec<_>>>()?;
     let stale_timeout_secs = match f.stale_timeout_secs {
         Some(t) => c.range("followers.stale_timeout_secs", t, 0.0, 10.0, true, "(0, 10] s")?,
         None => DEFAULT_STALE_TIMEOUT_SECS,
@@ -221,41 +139,136 @@ pub fn validate(raw: &RawConfig, file: &Path) -> Result<LaunchConfig> {
             Some(d) => c.range("followers.min_delay_secs", d, 0.0, 1.0, false, "[0, 1] s")?,
             None => 0.0,
         },
-        clocks_synchronized: match f.clocks.as_deref() {
-            None | Some("independent") => false,
-            Some("synchronized") => {
-                if let Some(k) = network.as_ref().and_then(|n| {
-                    n.followers.iter().position(|(_, clock)| clock.offset_secs != 0.0 || clock.drift_ppm != 0.0)
-                }) {
-                    return Err(c.err(
-                        "followers.clocks",
-                        format!(
-                            "synchronized contradicts the network model, which gives follower {}'s clock an offset or drift; allowed independent there",
-                            k + 1
-                        ),
-                    ));
-                }
-                true
-            }
-            Some(other) => {
-                return Err(
-                    c.err("followers.clocks", format!("{other:?} is not allowed; allowed independent or synchronized"))
-                )
-            }
-        },
+        clocks_synchronized: clocks_synchronized(&c, f, network.as_ref())?,
         stale_timeout_secs,
-        own_from_commands: match f.own_prediction.as_deref() {
-            None | Some("odometry") => false,
-            Some("commands") => true,
-            Some(other) => {
-                return Err(c.err(
-                    "followers.own_prediction",
-                    format!("{other:?} is not allowed; allowed odometry or commands"),
-                ))
-            }
-        },
+        own_from_commands: own_from_commands(&c, f)?,
         network,
     })
+}
+
+/// `followers.own_prediction`: whether a follower predicts its own pose
+/// from its commands (`commands`) rather than its odometry (`odometry`, the
+/// default).
+fn own_from_commands(c: &Checker, f: &RawFollowers) -> Result<bool> {
+    match f.own_prediction.as_deref() {
+        None | Some("odometry") => Ok(false),
+        Some("commands") => Ok(true),
+        Some(other) => {
+            Err(c.err("followers.own_prediction", format!("{other:?} is not allowed; allowed odometry or commands")))
+        }
+    }
+}
+
+/// Refuses a follower override of a robot that is no follower, or of one
+/// overridden twice.
+fn check_overrides(c: &Checker, f: &RawFollowers, robots: i64) -> Result<()> {
+    let mut seen = vec![false; robots as usize];
+    for (n, o) in f.overrides.iter().enumerate() {
+        let key = format!("followers.overrides[{n}].robot");
+        if o.robot < 1 || o.robot >= robots {
+            return Err(c.err(key, format!("{} is out of range; allowed 1 to {} (a follower)", o.robot, robots - 1)));
+        }
+        if std::mem::replace(&mut seen[o.robot as usize], true) {
+            return Err(c.err(key, format!("robot {} is overridden twice", o.robot)));
+        }
+    }
+    Ok(())
+}
+
+/// Follower `robot`'s parameters: the `followers` section, with its
+/// override's keys over it where it has one; errors name the key where it
+/// was given (`followers.` or `followers.overrides[N].`).
+fn follower(c: &Checker, f: &RawFollowers, robot: usize, spacing_m: f64) -> Result<FollowerParams> {
+    let found = f.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
+    let (prefix, law, alpha, k, pn_max, (policy, headway), topology, gains, noise, filter, lim) = match found {
+        None => (
+            "followers.".to_string(),
+            f.law,
+            f.alpha_rad,
+            f.k,
+            f.pn_max_deviation_rad,
+            (f.spacing_policy, f.headway_secs),
+            (f.topology, f.leader_weight),
+            f.gains.unwrap_or_default(),
+            f.noise.unwrap_or_default(),
+            f.filter.unwrap_or_default(),
+            f.limits.unwrap_or_default(),
+        ),
+        Some((n, o)) => (
+            format!("followers.overrides[{n}]."),
+            o.law.unwrap_or(f.law),
+            o.alpha_rad.or(f.alpha_rad),
+            o.k.or(f.k),
+            o.pn_max_deviation_rad.or(f.pn_max_deviation_rad),
+            (o.spacing_policy.or(f.spacing_policy), o.headway_secs.or(f.headway_secs)),
+            (o.topology.or(f.topology), o.leader_weight.or(f.leader_weight)),
+            f.gains.unwrap_or_default().merged(&o.gains.unwrap_or_default()),
+            f.noise.unwrap_or_default().merged(&o.noise.unwrap_or_default()),
+            f.filter.unwrap_or_default().merged(&o.filter.unwrap_or_default()),
+            f.limits.unwrap_or_default().merged(&o.limits.unwrap_or_default()),
+        ),
+    };
+    let law = match law {
+        RawLaw::VelocityPursuit => Law::VelocityPursuit,
+        RawLaw::DeviatedPursuit => Law::DeviatedPursuit {
+            alpha_rad: c.required(
+                &format!("{prefix}alpha_rad"),
+                alpha,
+                "for deviated_pursuit, in [-0.17453, 0.17453] rad",
+            )?,
+        },
+        RawLaw::ProportionalNavigation => Law::ProportionalNavigation {
+            k: c.required(&format!("{prefix}k"), k, "for proportional_navigation, in (1, 1.1]")?,
+        },
+    };
+    let policy = match policy.unwrap_or(RawSpacingPolicy::ConstantDistance) {
+        RawSpacingPolicy::ConstantDistance => SpacingPolicy::ConstantDistance,
+        RawSpacingPolicy::TimeHeadway => SpacingPolicy::TimeHeadway {
+            headway_secs: c.required(&format!("{prefix}headway_secs"), headway, "for time_headway, in [0, 60] s")?,
+        },
+    };
+    let mut law_params = LawParams {
+        law,
+        spacing_m,
+        gains: gains_of(&gains),
+        pn_max_deviation_rad: LawParams::DEFAULT_PN_MAX_DEVIATION_RAD,
+        policy,
+        topology: topology_of(c, &prefix, topology)?,
+    };
+    if let Some(m) = pn_max {
+        law_params.pn_max_deviation_rad = m;
+    }
+    law_params.validate().map_err(|e| c.core(&gain_prefix(&prefix, &e), e))?;
+    let noise = noise_of(c, &format!("{prefix}noise."), &noise)?;
+    let filter = filter_of(c, &format!("{prefix}filter."), &filter, &noise)?;
+    let limits = limits(c, &format!("{prefix}limits."), &lim)?;
+    Ok(FollowerParams { law: law_params, noise, filter, limits })
+}
+
+/// `followers.clocks`: whether the robots' clocks are synchronised, which
+/// the network model must not contradict with a follower's clock offset or
+/// drift.
+fn clocks_synchronized(c: &Checker, f: &RawFollowers, network: Option<&NetworkParams>) -> Result<bool> {
+    match f.clocks.as_deref() {
+        None | Some("independent") => Ok(false),
+        Some("synchronized") => {
+            if let Some(k) = network.and_then(|n| {
+                n.followers.iter().position(|(_, clock)| clock.offset_secs != 0.0 || clock.drift_ppm != 0.0)
+            }) {
+                return Err(c.err(
+                    "followers.clocks",
+                    format!(
+                        "synchronized contradicts the network model, which gives follower {}'s clock an offset or drift; allowed independent there",
+                        k + 1
+                    ),
+                ));
+            }
+            Ok(true)
+        }
+        Some(other) => {
+            Err(c.err("followers.clocks", format!("{other:?} is not allowed; allowed independent or synchronized")))
+        }
+    }
 }
 
 /// The network model, resolved to one link and clock per follower.
