@@ -175,9 +175,13 @@ def two_hosts(args, k: int, out: Path, launch: list, domain: str) -> dict:
                   ["--nodes", f"follower_{split}-{args.robots - 1}"]]
         envs = [dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
                      CONVOY_NETWORK_INTERFACE=dev) for _, dev, _ in hosts]
-        for (ns, _, _), share, env in zip(hosts, shares, envs):
-            subprocess.run(["ip", "netns", "exec", ns, args.convoy, "check", launch[2], *share], env=env,
-                           check=True)
+        # Each share fits its host (convoy check counts it), said in the run's directory.
+        for (ns, _, _), share, env, where in zip(hosts, shares, envs, [out, b_out]):
+            checked = subprocess.run(["ip", "netns", "exec", ns, args.convoy, "check", launch[2], *share], env=env,
+                                     capture_output=True, text=True)
+            (where / "check.txt").write_text(checked.stdout + checked.stderr)
+            if checked.returncode != 0:
+                raise RuntimeError(f"convoy check {' '.join(share)}: {checked.stderr.strip()}")
         started = time.monotonic()
         # Host B outlives host A: a long duration, ended by SIGINT below.
         with (b_out / "launch.log").open("w") as b_log:
