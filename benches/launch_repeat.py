@@ -120,7 +120,7 @@ def one_run(args, k: int) -> dict:
         rc = run_launch(args, out, launch + ["--out", str(out)], [], env)
         ended = {"exit": rc, "wall_s": time.monotonic() - started}
     else:
-        ended = two_hosts(args, k, out, launch, domain)
+        ended = two_hosts(args, k, out, cfg, launch, domain)
     (out / "exit.json").write_text(json.dumps(ended) + "\n")
     return judge(k, out)
 
@@ -149,7 +149,7 @@ def ip(*words: str):
     subprocess.run(["ip", *words], check=True)
 
 
-def two_hosts(args, k: int, out: Path, launch: list, domain: str) -> dict:
+def two_hosts(args, k: int, out: Path, cfg: Path, launch: list, domain: str) -> dict:
     """Run `k` over two network namespaces joined by one veth pair (see the
     module's doc): host B's followers first, then host A's launcher; host B's
     ended with SIGINT after host A's. Removes both namespaces, whatever
@@ -177,7 +177,7 @@ def two_hosts(args, k: int, out: Path, launch: list, domain: str) -> dict:
                      CONVOY_NETWORK_INTERFACE=dev) for _, dev, _ in hosts]
         # Each share fits its host (convoy check counts it), said in the run's directory.
         for (ns, _, _), share, env, where in zip(hosts, shares, envs, [out, b_out]):
-            checked = subprocess.run(["ip", "netns", "exec", ns, args.convoy, "check", launch[2], *share], env=env,
+            checked = subprocess.run(["ip", "netns", "exec", ns, args.convoy, "check", str(cfg), *share], env=env,
                                      capture_output=True, text=True)
             (where / "check.txt").write_text(checked.stdout + checked.stderr)
             if checked.returncode != 0:
