@@ -381,50 +381,118 @@ impl CircleFit {
     }
 }
 
-/// A robot's travelled path, thinned to points at least `min_step_m` apart.
+/// A robot's travelled path, thinned to points at least `min_step_m` apart,
+/// and the distance from a point to its most recent `window_m` metres.
 ///
-/// The distance to its most recent `window_m` metres is the minimum over
-/// a few thousand segments (20 spacings at a hundredth of a spacing each),
-/// for every follower on every step. So the segments are kept in blocks of
-/// [`PathHistory::BLOCK`], each with a ball that holds it: a block whose
-/// ball is farther than the best segment so far cannot hold a nearer one,
-/// and is skipped. The search starts from the block that was nearest last
-/// time, so nearly every other block is skipped. The result is the same
-/// minimum a scan of every segment finds.
+/// That distance is the minimum over about a thousand segments (20 spacings
+/// at a hundredth of a spacing each, or one per step), for every follower on
+/// every step. So the segments are kept in blocks of [`PathHistory::BLOCK`],
+/// and the blocks in groups of [`PathHistory::GROUP`], each with a ball that
+/// holds all its points: a ball farther than the best segment so far cannot
+/// hold a nearer one, and is skipped with everything in it. The search starts
+/// from the block that was nearest last time, so nearly every ball is
+/// skipped. Balls are compared in squared distances, and a segment is
+/// measured exactly only where it may be the nearest, so the result is the
+/// same minimum, bit for bit, that a scan of every segment finds.
+///
+/// The path behind the window can never be in a later window (the walk back
+/// starts from the newest point, and the path only grows), so it is dropped,
+/// whole groups at a time: the memory is a window's, however long the run.
 #[derive(Debug, Clone)]
 struct PathHistory {
     points: Vec<(f64, f64)>,
-    /// `walked[k]`: the path's length from `points[0]` to `points[k]`.
+    /// `walked[k]`: the path's length from its start to `points[k]`.
     walked: Vec<f64>,
     /// Block j holds segments jB … jB + B − 1, that is points jB … (j + 1)B.
     blocks: Vec<Ball>,
+    /// Group g holds blocks gG … gG + G − 1.
+    groups: Vec<Ball>,
     /// The block of the nearest segment last time.
     cursor: usize,
+    /// Where the window began last time: the first point whose walked
+    /// length is not below `beyond` (see [`PathHistory::distance`]).
+    split: usize,
     min_step_m: f64,
+    window_m: f64,
 }
 
-/// A ball that holds every point of a block: centre and radius.
+/// A ball that holds every point of a block or group: its centre (the first
+/// point while it grows), and the farthest point's distance from it.
 #[derive(Debug, Clone, Copy)]
 struct Ball {
     x: f64,
     y: f64,
+    r2: f64,
     r: f64,
+}
+
+impl Ball {
+    fn at((x, y): (f64, f64)) -> Self {
+        Self { x, y, r2: 0.0, r: 0.0 }
+    }
+
+    /// A ball about the middle of `points`' bounding box: about half the
+    /// radius of one about an end, so that fewer balls near a query pass.
+    fn around(points: &[(f64, f64)]) -> Self {
+        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        for &(x, y) in points {
+            (lo, hi) = ((lo.0.min(x), lo.1.min(y)), (hi.0.max(x), hi.1.max(y)));
+        }
+        let mut ball = Self::at((0.5 * (lo.0 + hi.0), 0.5 * (lo.1 + hi.1)));
+        points.iter().for_each(|&p| ball.grow(p));
+        ball
+    }
+
+    fn grow(&mut self, (x, y): (f64, f64)) {
+        let (dx, dy) = (x - self.x, y - self.y);
+        let d2 = dx * dx + dy * dy;
+        if d2 > self.r2 {
+            (self.r2, self.r) = (d2, d2.sqrt());
+        }
+    }
+
+    /// Whether a point of the ball may be within `best` of (x, y). The 1e-9 m
+    /// of slack is far more than rounding can take from a distance, so a ball
+    /// that holds the minimum never looks farther.
+    fn may_hold(&self, x: f64, y: f64, best: f64) -> bool {
+        let (dx, dy) = (x - self.x, y - self.y);
+        let reach = best + self.r + 1e-9;
+        dx * dx + dy * dy <= reach * reach
+    }
 }
 
 impl PathHistory {
     /// Segments per block.
-    const BLOCK: usize = 32;
+    const BLOCK: usize = 16;
+    /// Blocks per group.
+    const GROUP: usize = 16;
+    /// Points per group.
+    const GROUP_POINTS: usize = Self::BLOCK * Self::GROUP;
 
-    fn new(start: (f64, f64), min_step_m: f64) -> Self {
-        let mut p = Self { points: Vec::new(), walked: Vec::new(), blocks: Vec::new(), cursor: 0, min_step_m };
+    fn new(start: (f64, f64), min_step_m: f64, window_m: f64) -> Self {
+        let mut p = Self {
+            points: Vec::new(),
+            walked: Vec::new(),
+            blocks: Vec::new(),
+            groups: Vec::new(),
+            cursor: 0,
+            split: 0,
+            min_step_m,
+            window_m,
+        };
         p.append(start);
         p
     }
 
     fn push(&mut self, x: f64, y: f64) {
-        match self.points.last() {
-            Some(&(lx, ly)) if (x - lx).hypot(y - ly) < self.min_step_m => {}
-            _ => self.append((x, y)),
+        let Some(&(lx, ly)) = self.points.last() else { return self.append((x, y)) };
+        // Squared lengths decide all but a sliver around the step, where the
+        // exact length does (so the same points are kept as by it alone).
+        let (dx, dy) = (x - lx, y - ly);
+        let (d2, step2) = (dx * dx + dy * dy, self.min_step_m * self.min_step_m);
+        let short = if (d2 - step2).abs() > 1e-12 * step2 { d2 < step2 } else { dx.hypot(dy) < self.min_step_m };
+        if !short {
+            self.append((x, y));
         }
     }
 
@@ -436,69 +504,176 @@ impl PathHistory {
         };
         if n > 0 {
             // p ends segment n − 1.
-            let b = &mut self.blocks[(n - 1) / Self::BLOCK];
-            b.r = b.r.max((p.0 - b.x).hypot(p.1 - b.y));
-        }
-        if n.is_multiple_of(Self::BLOCK) {
-            self.blocks.push(Ball { x: p.0, y: p.1, r: 0.0 });
+            self.blocks[(n - 1) / Self::BLOCK].grow(p);
+            self.groups[(n - 1) / Self::GROUP_POINTS].grow(p);
         }
         self.points.push(p);
         self.walked.push(walked);
+        if n.is_multiple_of(Self::BLOCK) {
+            // p completes the block before (whose ball then shrinks to fit)
+            // and starts the next.
+            if let Some(j) = (n / Self::BLOCK).checked_sub(1) {
+                self.blocks[j] = Ball::around(&self.points[j * Self::BLOCK..=n]);
+            }
+            self.blocks.push(Ball::at(p));
+        }
+        if n.is_multiple_of(Self::GROUP_POINTS) {
+            if let Some(g) = (n / Self::GROUP_POINTS).checked_sub(1) {
+                self.groups[g] = Ball::around(&self.points[g * Self::GROUP_POINTS..=n]);
+            }
+            self.groups.push(Ball::at(p));
+            self.drop_behind();
+        }
+    }
+
+    /// Drops the groups of points that no window can reach again: every walk back from now on passes the window's
+    /// length at or after the newest point whose walked length is below the
+    /// newest point's minus `window_m`.
+    fn drop_behind(&mut self) {
+        let Some(&newest) = self.walked.last() else { return };
+        let dead = self.walked.partition_point(|&w| w < newest - self.window_m).saturating_sub(1);
+        let groups = dead / Self::GROUP_POINTS;
+        if groups == 0 {
+            return;
+        }
+        self.points.drain(..groups * Self::GROUP_POINTS);
+        self.walked.drain(..groups * Self::GROUP_POINTS);
+        self.blocks.drain(..groups * Self::GROUP);
+        self.groups.drain(..groups);
+        self.cursor = self.cursor.saturating_sub(groups * Self::GROUP);
+        self.split = self.split.saturating_sub(groups * Self::GROUP_POINTS);
     }
 
     /// Distance from (x, y) to the path's most recent `window_m` metres,
     /// from `head` (where the robot is now) back: every segment up to and
     /// including the one that takes the walk back past `window_m`.
-    fn distance(&mut self, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
+    ///
+    /// Candidates are compared by squared distance; the exact distance (a
+    /// `hypot`, many times dearer) is taken only of those that may be the
+    /// nearest, usually one.
+    fn distance(&mut self, x: f64, y: f64, head: (f64, f64)) -> f64 {
         let q = (x, y);
-        let mut best = (x - head.0).hypot(y - head.1);
-        let Some(&newest) = self.points.last() else { return best };
+        let mut best = f64::INFINITY;
+        let (hx, hy) = (x - head.0, y - head.1);
+        let Some(&newest) = self.points.last() else { return hx.hypot(hy) };
         let last = self.points.len() - 1;
-        best = best.min(point_segment_distance(q, newest, head));
         // The walk back passes `window_m` at the newest point whose walked
-        // length is below this; segments from there on count.
-        let beyond = self.walked[last] + (head.0 - newest.0).hypot(head.1 - newest.1) - window_m;
-        let first = self.walked.partition_point(|&w| w < beyond).saturating_sub(1);
-        if first >= last {
-            return best;
+        // length is below `beyond`; segments from there on count. The square
+        // root stands in for the exact length unless a walked length lies
+        // so close to `beyond` that the two could disagree.
+        let beyond_at = |to_newest: f64| self.walked[last] + to_newest - self.window_m;
+        let (nx, ny) = (head.0 - newest.0, head.1 - newest.1);
+        let mut beyond = beyond_at((nx * nx + ny * ny).sqrt());
+        let mut split = self.split_from(self.split, beyond);
+        let close = |k: usize| self.walked.get(k).is_some_and(|w| (w - beyond).abs() <= 1e-9 * (1.0 + w.abs()));
+        if close(split) || split.checked_sub(1).is_some_and(close) {
+            beyond = beyond_at(nx.hypot(ny));
+            split = self.split_from(split, beyond);
         }
-        let (lo_block, hi_block) = (first / Self::BLOCK, (last - 1) / Self::BLOCK);
-        let cursor = self.cursor.clamp(lo_block, hi_block);
+        self.split = split;
+        let first = split.saturating_sub(1);
+        let blocks = (first < last).then(|| (first / Self::BLOCK, (last - 1) / Self::BLOCK));
+        // The block nearest last time first, for a small best early.
+        let cursor = blocks.map_or(0, |(lo, hi)| self.cursor.clamp(lo, hi));
         let mut nearest = cursor;
-        let scan = |j: usize, best: &mut f64| {
-            let b = self.blocks[j];
-            // Rounding cannot make a block that holds the minimum look farther.
-            if (x - b.x).hypot(y - b.y) - b.r > *best + 1e-9 {
-                return false;
-            }
-            let mut found = false;
-            for k in (j * Self::BLOCK).max(first)..((j + 1) * Self::BLOCK).min(last) {
-                let d = point_segment_distance(q, self.points[k], self.points[k + 1]);
-                if d < *best {
-                    *best = d;
-                    found = true;
-                }
-            }
-            found
-        };
-        if scan(cursor, &mut best) {
+        if blocks.is_some() && self.scan(cursor, first, last, q, &mut best) {
             nearest = cursor;
         }
-        for j in (lo_block..=hi_block).rev().filter(|&j| j != cursor) {
-            if scan(j, &mut best) {
-                nearest = j;
+        consider(hx * hx + hy * hy, || hx.hypot(hy), &mut best);
+        consider(point_segment_distance_sq(q, newest, head), || point_segment_distance(q, newest, head), &mut best);
+        if let Some((lo_block, hi_block)) = blocks {
+            for g in (lo_block / Self::GROUP..=hi_block / Self::GROUP).rev() {
+                if !self.groups[g].may_hold(x, y, best) {
+                    continue;
+                }
+                let blocks = (g * Self::GROUP).max(lo_block)..((g + 1) * Self::GROUP).min(hi_block + 1);
+                for j in blocks.rev().filter(|&j| j != cursor) {
+                    if self.scan(j, first, last, q, &mut best) {
+                        nearest = j;
+                    }
+                }
+            }
+            self.cursor = nearest;
+        }
+        best
+    }
+
+    /// The first point whose walked length is not below `beyond` (what
+    /// `partition_point` finds), walked to from `from`: the window moves on
+    /// about a point per step, so this is a step or two, where a binary
+    /// search would touch a dozen places of a long path.
+    fn split_from(&self, from: usize, beyond: f64) -> usize {
+        let w = &self.walked;
+        let mut k = from.min(w.len());
+        while k < w.len() && w[k] < beyond {
+            k += 1;
+        }
+        while k > 0 && w[k - 1] >= beyond {
+            k -= 1;
+        }
+        k
+    }
+
+    /// Lowers `best` to the nearest of block j's segments from `first` to
+    /// `last` if one is nearer; whether one was.
+    fn scan(&self, j: usize, first: usize, last: usize, q: (f64, f64), best: &mut f64) -> bool {
+        if !self.blocks[j].may_hold(q.0, q.1, *best) {
+            return false;
+        }
+        let from = (j * Self::BLOCK).max(first);
+        let to = ((j + 1) * Self::BLOCK).min(last);
+        let mut squares = [0.0; Self::BLOCK];
+        let mut least = f64::INFINITY;
+        for (sq, k) in squares.iter_mut().zip(from..to) {
+            *sq = point_segment_distance_sq(q, self.points[k], self.points[k + 1]);
+            least = least.min(*sq);
+        }
+        // Rounding moves a square by far less than this: whichever segment
+        // is exactly nearest is among those within it of the least square.
+        let near = least * (1.0 + 1e-12) + f64::MIN_POSITIVE;
+        let mut found = false;
+        for (&sq, k) in squares.iter().zip(from..to) {
+            if sq <= near {
+                let (a, b) = (self.points[k], self.points[k + 1]);
+                found |= consider(sq, || point_segment_distance(q, a, b), best);
             }
         }
-        self.cursor = nearest;
-        best
+        found
     }
 }
 
-fn point_segment_distance(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+/// Lowers `best` to a candidate's exact distance if it is nearer, where its
+/// squared distance `d2` says it may be; whether it was.
+fn consider(d2: f64, exact: impl FnOnce() -> f64, best: &mut f64) -> bool {
+    // The 1e-9 m of slack is far more than rounding moves a square root.
+    let near = *best + 1e-9;
+    if d2 > near * near {
+        return false;
+    }
+    let d = exact();
+    let nearer = d < *best;
+    if nearer {
+        *best = d;
+    }
+    nearer
+}
+
+/// The foot of q on the segment ab: the vector from it to q.
+fn from_segment(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
     let (abx, aby) = (b.0 - a.0, b.1 - a.1);
     let len2 = abx * abx + aby * aby;
     let t = if len2 > 0.0 { (((q.0 - a.0) * abx + (q.1 - a.1) * aby) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    (q.0 - a.0 - t * abx).hypot(q.1 - a.1 - t * aby)
+    (q.0 - a.0 - t * abx, q.1 - a.1 - t * aby)
+}
+
+fn point_segment_distance(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (ex, ey) = from_segment(q, a, b);
+    ex.hypot(ey)
+}
+
+fn point_segment_distance_sq(q: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (ex, ey) = from_segment(q, a, b);
+    ex * ex + ey * ey
 }
 
 #[derive(Debug, Clone)]
@@ -550,13 +725,14 @@ impl MetricsAccumulator {
     pub fn new(config: MetricsConfig) -> Self {
         let n = config.initial.len();
         let min_step_m = config.spacing_m / 100.0;
+        let window_m = Self::WINDOW_SPACINGS * config.spacing_m;
         let behind = config.spacing_m * n as f64;
         let paths = config
             .initial
             .iter()
             .map(|p| {
                 let (s, c) = p.theta_rad.sin_cos();
-                PathHistory::new((p.x_m - behind * c, p.y_m - behind * s), min_step_m)
+                PathHistory::new((p.x_m - behind * c, p.y_m - behind * s), min_step_m, window_m)
             })
             .collect();
         Self {
@@ -570,7 +746,6 @@ impl MetricsAccumulator {
     /// Takes every robot's sample at `t_secs`, leader first.
     pub fn push(&mut self, t_secs: f64, samples: &[RobotSample]) {
         let counted = t_secs >= self.config.transient_secs;
-        let window_m = Self::WINDOW_SPACINGS * self.config.spacing_m;
         let phase =
             self.config.excitation_hz.filter(|_| counted).map(|f| (std::f64::consts::TAU * f * t_secs).sin_cos());
         if let (Some((sin, cos)), Some(leader)) = (phase, samples.first()) {
@@ -597,7 +772,7 @@ impl MetricsAccumulator {
                 acc.spacing_fit.push((cos, sin), error);
             }
             acc.heading.push(wrap_to_pi(f.theta_rad - l.theta_rad));
-            acc.path.push(self.paths[i].distance(f.x_m, f.y_m, window_m, (l.x_m, l.y_m)));
+            acc.path.push(self.paths[i].distance(f.x_m, f.y_m, (l.x_m, l.y_m)));
             if self.config.leader_circle.is_some() {
                 acc.circle.push(f.x_m, f.y_m);
             }
@@ -725,19 +900,20 @@ mod tests {
 
     #[test]
     fn path_distance_to_a_polyline() {
-        let mut p = PathHistory::new((0.0, 0.0), 0.01);
+        let mut p = PathHistory::new((0.0, 0.0), 0.01, 10.0);
         for k in 1..=10 {
             p.push(f64::from(k) * 0.1, 0.0);
         }
-        assert!((p.distance(0.55, 0.3, 10.0, (1.0, 0.0)) - 0.3).abs() < 1e-12);
+        assert!((p.distance(0.55, 0.3, (1.0, 0.0)) - 0.3).abs() < 1e-12);
     }
 
-    /// What the blocks stand in for: every segment of the window, newest first.
-    fn distance_by_scanning(p: &PathHistory, x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
+    /// What the balls stand in for: every segment of the window, newest
+    /// first, from every point the path ever kept.
+    fn distance_by_scanning(points: &[(f64, f64)], x: f64, y: f64, window_m: f64, head: (f64, f64)) -> f64 {
         let mut best = (x - head.0).hypot(y - head.1);
         let mut prev = head;
         let mut walked = 0.0;
-        for &pt in p.points.iter().rev() {
+        for &pt in points.iter().rev() {
             best = best.min(point_segment_distance((x, y), pt, prev));
             walked += (prev.0 - pt.0).hypot(prev.1 - pt.1);
             if walked > window_m {
@@ -749,27 +925,42 @@ mod tests {
     }
 
     #[test]
-    fn the_blocks_find_the_minimum_a_scan_of_every_segment_finds() {
+    fn the_balls_find_the_minimum_a_scan_of_every_segment_finds() {
         // A weaving, looping path, queried from points on it, beside it and
         // far from it, with windows shorter and longer than the path.
         let mut rng = crate::noise::Rng::seeded(7);
-        let mut p = PathHistory::new((0.0, 0.0), 0.005);
+        let windows = [0.5, 10.0, 1e4];
+        let mut paths = windows.map(|w| PathHistory::new((0.0, 0.0), 0.005, w));
+        let mut kept = vec![(0.0, 0.0)];
         let (mut x, mut y, mut th) = (0.0_f64, 0.0_f64, 0.0_f64);
         for step in 0..20_000 {
             th += 0.02 * (f64::from(step) * 0.003).sin() + 0.01 * rng.standard_normal();
             x += 0.004 * th.cos();
             y += 0.004 * th.sin();
-            p.push(x, y);
+            paths.iter_mut().for_each(|p| p.push(x, y));
+            let newest = *paths[0].points.last().expect("a point");
+            if kept.last() != Some(&newest) {
+                kept.push(newest);
+            }
             if step % 37 == 0 {
                 for (dx, dy) in [(0.0, 0.0), (0.3, -0.2), (-2.0, 1.5), (25.0, 0.0)] {
                     let (qx, qy) = (x - 0.5 * th.cos() + dx, y - 0.5 * th.sin() + dy);
-                    for window in [0.5, 10.0, 1e4] {
-                        let fast = p.distance(qx, qy, window, (x + 0.001, y));
-                        let slow = distance_by_scanning(&p, qx, qy, window, (x + 0.001, y));
+                    for (p, window) in paths.iter_mut().zip(windows) {
+                        let fast = p.distance(qx, qy, (x + 0.001, y));
+                        let slow = distance_by_scanning(&kept, qx, qy, window, (x + 0.001, y));
                         assert_eq!(fast, slow, "step {step}, query ({qx}, {qy}), window {window}");
                     }
                 }
             }
+        }
+        // 80 m of path, about 10,000 points: the short windows keep what
+        // they can reach and at most two groups more, the longest all.
+        assert_eq!(paths[2].points.len(), kept.len());
+        assert!(kept.len() > 9_000);
+        for (p, window) in paths.iter().zip(windows).take(2) {
+            let reach = (window / 0.005) as usize + 2 * PathHistory::GROUP_POINTS;
+            assert!(p.points.len() <= reach, "window {window}: {} points", p.points.len());
+            assert_eq!((p.walked.len(), p.blocks.len()), (p.points.len(), p.points.len().div_ceil(PathHistory::BLOCK)));
         }
     }
 }
