@@ -20,6 +20,7 @@
 
 #![deny(missing_docs)]
 
+pub mod grant;
 pub mod pki;
 pub mod policy;
 pub mod xml;
@@ -164,11 +165,12 @@ pub fn iso(unix: i64) -> String {
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}", secs / 3600, secs / 60 % 60, secs % 60)
 }
 
-/// Validates the enclave in `dir`: every file present; the certificate
+/// Validates the enclave in `dir` as RustDDS will at start-up, and where
+/// it does not (certificates' validity): every file present; the certificate
 /// issued by the identity CA, valid now, and matching the key; governance
-/// and permissions signed by the permissions CA and unaltered; the
-/// permissions granted to the certificate's subject. Returns the enclave's
-/// subject (`/convoy/plant`).
+/// and permissions signed with the permissions CA's own key and unaltered; a
+/// grant whose subject is the certificate's, compared as a distinguished
+/// name, valid now. Returns the enclave's subject (`/convoy/plant`).
 pub fn check_enclave(dir: &Path) -> Result<String> {
     for f in ENCLAVE_FILES {
         let p = dir.join(f);
@@ -187,33 +189,21 @@ pub fn check_enclave(dir: &Path) -> Result<String> {
     if !matches {
         return Err(Error::Invalid { file: key_file, reason: "this key is not the one cert.pem certifies".into() });
     }
-    let subject = pki::common_name(&cert)
-        .ok_or_else(|| Error::Invalid { file: cert_file.clone(), reason: "no common name in its subject".into() })?;
+    let invalid = |file: &Path| {
+        let file = file.to_path_buf();
+        move |reason: String| Error::Invalid { file, reason }
+    };
+    let subject = pki::common_name(&cert).ok_or_else(|| invalid(&cert_file)("no common name in its subject".into()))?;
+    let subject_dn = grant::Dn::of_certificate(cert.subject_name())
+        .ok_or_else(|| invalid(&cert_file)("its subject has a value that is not text".into()))?;
     let governance_file = dir.join("governance.p7s");
     pki::verify_signed(&permissions_ca, &read(&governance_file)?, &governance_file)?;
     let permissions_file = dir.join("permissions.p7s");
     let permissions = pki::verify_signed(&permissions_ca, &read(&permissions_file)?, &permissions_file)?;
-    if !permissions.contains(&format!("<subject_name>CN={subject}</subject_name>")) {
-        return Err(Error::Invalid {
-            file: permissions_file,
-            reason: format!("grants nothing to CN={subject}, the subject of cert.pem"),
-        });
-    }
-    // Validity, `YYYY-MM-DDThh:mm:ss`, which compares as text.
+    let grants = grant::grants(&permissions).map_err(invalid(&permissions_file))?;
     let now = iso(std::time::SystemTime::UNIX_EPOCH.elapsed().map_or(0, |d| d.as_secs() as i64));
-    let field = |tag: &str| {
-        let open = format!("<{tag}>");
-        let at = permissions.find(&open)? + open.len();
-        Some(permissions[at..].split('<').next()?.trim().to_string())
-    };
-    match (field("not_before"), field("not_after")) {
-        (Some(from), Some(until)) if from.as_str() <= now.as_str() && now.as_str() <= until.as_str() => Ok(subject),
-        (Some(from), Some(until)) => Err(Error::Invalid {
-            file: permissions_file,
-            reason: format!("the grant is valid from {from} to {until}, not now ({now} UTC)"),
-        }),
-        _ => Err(Error::Invalid { file: permissions_file, reason: "the grant has no validity".into() }),
-    }
+    grant::grant_for(&grants, &subject_dn, &now).map_err(invalid(&permissions_file))?;
+    Ok(subject)
 }
 
 /// Validates the keystore `dir`: its CA and every enclave in it
@@ -310,5 +300,79 @@ mod tests {
         let e = check_enclave(&plant).expect_err("wrong key").to_string();
         assert!(e.contains("plant/key.pem"), "{e}");
         assert!(check(&ks).is_err());
+    }
+
+    #[test]
+    fn grants_and_signatures_are_checked_as_strictly_as_rustdds_checks_them() {
+        let d = tempfile::tempdir().expect("tmp");
+        let ks = d.path().join("ks");
+        let plan = Plan { robots: 4, domain_id: 5, valid_days: 30, rtps_sign: false, hear_convoy_leader: Vec::new() };
+        create(&ks, &plan).expect("created");
+        let ca = pki::Ca::load(&ks).expect("ca");
+        let enclave = enclave_dir(&ks, "/convoy/follower_2");
+        let xml = std::fs::read_to_string(enclave.join("permissions.xml")).expect("read");
+        let field = |tag: &str| {
+            let at = xml.find(&format!("<{tag}>")).expect("tag") + tag.len() + 2;
+            xml[at..].split('<').next().expect("text").to_string()
+        };
+        let (from, until) = (field("not_before"), field("not_after"));
+        // Each case: the permissions as signed, and what the refusal must say.
+        let resign = |text: &str, signer: &pki::Ca| {
+            std::fs::write(enclave.join("permissions.p7s"), pki::sign(signer, text).expect("signed")).expect("w");
+            check_enclave(&enclave).map(|_| ()).map_err(|e| e.to_string())
+        };
+        let subject = "<subject_name>CN=/convoy/follower_2</subject_name>";
+        let cases: Vec<(String, &str)> = vec![
+            // Another subject's grant only, and one that names more than the subject.
+            (
+                xml.replace(subject, "<subject_name>CN=/convoy/follower_3</subject_name>"),
+                "grants nothing to CN=/convoy/follower_2",
+            ),
+            (xml.replace(subject, "<subject_name>CN=/convoy/follower_2,O=x</subject_name>"), "grants nothing"),
+            // Not valid yet, and no longer valid.
+            (xml.replace(&from, "2099-01-01T00:00:00"), "is valid from 2099-01-01T00:00:00"),
+            (xml.replace(&until, "2021-01-01T00:00:00"), "to 2021-01-01T00:00:00, not now"),
+        ];
+        for (text, says) in &cases {
+            let e = resign(text, &ca).expect_err(says);
+            assert!(e.contains("follower_2/permissions.p7s") && e.contains(says), "{e}");
+        }
+        // The subject's own grant decides, not the first validity of the file:
+        // another subject's grant, valid, comes first; the subject's has expired.
+        let other = xml.replace(subject, "<subject_name>CN=/convoy/follower_3</subject_name>");
+        let grant = |t: &str| t[t.find("<grant ").expect("grant")..t.find("</grant>").expect("end") + 8].to_string();
+        let two = xml.replace(&grant(&xml), &(grant(&other) + &grant(&xml).replace(&until, "2021-01-01T00:00:00")));
+        let e = resign(&two, &ca).expect_err("expired own grant");
+        assert!(e.contains("not now"), "{e}");
+        // Signed by an identity that chains to the CA (follower 3's), granting
+        // follower 2 what follower 3 may: refused, where a chain check passed it.
+        let f3 = enclave_dir(&ks, "/convoy/follower_3");
+        let identity = pki::Ca {
+            cert: pki::read_cert(&f3.join("cert.pem")).expect("cert"),
+            key: pki::read_key(&f3.join("key.pem")).expect("key"),
+        };
+        let e = resign(&xml.replace("robot2/cmd_vel", "robot1/cmd_vel"), &identity).expect_err("identity signed");
+        assert!(e.contains("permissions.p7s") && e.contains("permissions CA's key"), "{e}");
+        // The CA's own signature of the same document passes.
+        resign(&xml, &ca).expect("the CA's signature");
+
+        // Altered governance.
+        let g = std::fs::read_to_string(enclave.join("governance.p7s")).expect("read");
+        std::fs::write(
+            enclave.join("governance.p7s"),
+            g.replace("<enable_join_access_control>true", "<enable_join_access_control>false"),
+        )
+        .expect("w");
+        let e = check_enclave(&enclave).expect_err("altered governance").to_string();
+        assert!(e.contains("follower_2/governance.p7s") && e.contains("signature"), "{e}");
+
+        // A certificate not valid yet.
+        let f1 = enclave_dir(&ks, "/convoy/follower_1");
+        let soon = pki::Period { not_before_unix: 4_000_000_000, not_after_unix: 4_100_000_000 };
+        let (cert, key) = pki::issue(&ca, "/convoy/follower_1", soon, 98).expect("issued");
+        std::fs::write(f1.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
+        std::fs::write(f1.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+        let e = check_enclave(&f1).expect_err("not yet valid").to_string();
+        assert!(e.contains("follower_1/cert.pem") && e.contains("not valid before"), "{e}");
     }
 }

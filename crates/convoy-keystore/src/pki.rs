@@ -124,17 +124,22 @@ pub fn sign(ca: &Ca, document: &str) -> Result<Vec<u8>> {
     p7.to_smime(document.as_bytes(), flags).map_err(&e)
 }
 
-/// The document of the S/MIME `signed`, if `ca` signed it and it was not altered since.
+/// The document of the S/MIME `signed`, if `ca`'s own key signed it and it
+/// was not altered since. A certificate that merely chains to `ca` (any
+/// enclave's identity, where one CA issues both) does not do: the signer is
+/// looked up among `ca` alone, never among the certificates the message
+/// carries, as DDS Security checks against the permissions CA's key.
 pub fn verify_signed(ca: &X509, signed: &[u8], file: &Path) -> Result<String> {
     let bad = |reason: String| Error::Invalid { file: file.to_path_buf(), reason };
     let (p7, content) = Pkcs7::from_smime(signed).map_err(|e| bad(format!("not S/MIME ({e})")))?;
     let mut store = X509StoreBuilder::new().map_err(ssl("a certificate store"))?;
     store.add_cert(ca.clone()).map_err(ssl("a certificate store"))?;
     let store = store.build();
-    let certs = Stack::new().map_err(ssl("a certificate stack"))?;
+    let mut certs = Stack::new().map_err(ssl("a certificate stack"))?;
+    certs.push(ca.clone()).map_err(ssl("a certificate stack"))?;
     let mut out = Vec::new();
-    p7.verify(&certs, &store, content.as_deref(), Some(&mut out), Pkcs7Flags::TEXT)
-        .map_err(|e| bad(format!("its signature does not verify against the permissions CA ({e})")))?;
+    p7.verify(&certs, &store, content.as_deref(), Some(&mut out), Pkcs7Flags::TEXT | Pkcs7Flags::NOINTERN)
+        .map_err(|e| bad(format!("its signature does not verify with the permissions CA's key ({e})")))?;
     String::from_utf8(out).map_err(|_| bad("the signed document is not UTF-8".into()))
 }
 
