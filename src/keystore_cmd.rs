@@ -27,6 +27,17 @@ pub enum KeystoreCommand {
         /// (SROS2's default, sign; none saves CPU, see BENCHMARKS.md).
         #[arg(long, value_parser = ["sign", "none"], default_value = "sign")]
         rtps_protection: String,
+        /// The topics `convoy play` may publish, comma-separated: names (/robot1/odom), the kinds
+        /// odom, cmd_vel, cmd_vel_stamped for every robot, or tf, clock, diagnostics
+        /// [default: every recorded topic but the robots' cmd_vel: the player's key drives nothing].
+        #[arg(long, value_delimiter = ',', conflicts_with = "from_bag")]
+        play_topics: Option<Vec<String>>,
+        /// The topics of this bag are what `convoy play` may publish (instead of --play-topics).
+        #[arg(long)]
+        from_bag: Option<PathBuf>,
+        /// The topics `convoy record` may subscribe to, as --play-topics [default: every topic of the convoy].
+        #[arg(long, value_delimiter = ',')]
+        record_topics: Option<Vec<String>>,
     },
     /// Validate a keystore: the CA, and every enclave's certificate, key and signed documents.
     Check {
@@ -44,7 +55,16 @@ fn hear_convoy_leader(cfg: &LaunchConfig) -> Vec<usize> {
 /// Runs `command`.
 pub fn run(command: &KeystoreCommand) -> Result<()> {
     match command {
-        KeystoreCommand::Create { dir, config, domain, valid_days, rtps_protection } => {
+        KeystoreCommand::Create {
+            dir,
+            config,
+            domain,
+            valid_days,
+            rtps_protection,
+            play_topics,
+            from_bag,
+            record_topics,
+        } => {
             let cfg = LaunchConfig::load(config)?;
             let domain_id = match domain {
                 Some(d) => *d,
@@ -56,12 +76,31 @@ pub fn run(command: &KeystoreCommand) -> Result<()> {
                 convoy_ros::env::MAX_DOMAIN_ID
             );
             anyhow::ensure!(*valid_days >= 1, "--valid-days {valid_days}: allowed 1 or more");
+            let robots = cfg.robots();
+            let topics = |flag: &str, words: &Option<Vec<String>>| {
+                words
+                    .as_deref()
+                    .map(|w| {
+                        convoy_keystore::policy::expand_topics(robots, w).map_err(|e| anyhow::anyhow!("{flag} {e}"))
+                    })
+                    .transpose()
+            };
+            let play = match from_bag {
+                Some(bag) => {
+                    let bag = convoy_bag::Bag::open(bag)?;
+                    let names = bag.metadata().topics_with_message_count.iter();
+                    Some(names.map(|t| t.topic_metadata.name.clone()).collect())
+                }
+                None => topics("--play-topics", play_topics)?,
+            };
+            let bags = convoy_keystore::policy::BagAccess { play, record: topics("--record-topics", record_topics)? };
             let plan = Plan {
-                robots: cfg.robots(),
+                robots,
                 domain_id,
                 valid_days: *valid_days,
                 rtps_sign: rtps_protection == "sign",
                 hear_convoy_leader: hear_convoy_leader(&cfg),
+                bags,
             };
             let made =
                 convoy_keystore::create(dir, &plan).with_context(|| format!("creating keystore {}", dir.display()))?;

@@ -27,13 +27,12 @@ fn secured(keystore: &Path, strategy: &str) -> Vec<(String, String)> {
     ]
 }
 
-fn keystore(ros: &Ros, cfg: &str) -> std::path::PathBuf {
+fn keystore(ros: &Ros, cfg: &str, more: &[&str]) -> std::path::PathBuf {
     let ks = ros.path("keystore");
     let domain = ros.domain.to_string();
-    let out = common::convoy(
-        ros.dir.path(),
-        &["keystore", "create", ks.to_str().expect("utf8"), "--config", cfg, "--domain", &domain],
-    );
+    let mut args = vec!["keystore", "create", ks.to_str().expect("utf8"), "--config", cfg, "--domain", &domain];
+    args.extend(more);
+    let out = common::convoy(ros.dir.path(), &args);
     assert!(out.status.success(), "{}", common::stderr(&out));
     let out = common::convoy(ros.dir.path(), &["keystore", "check", ks.to_str().expect("utf8")]);
     assert!(out.status.success(), "{}", common::stderr(&out));
@@ -91,7 +90,9 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // machine is about 90 % busy while the intruders run and 65 % after.
     let cfg = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", ROBOTS);
     let cfg = cfg.to_str().expect("utf8");
-    let ks = keystore(&ros, cfg);
+    // The secured replay below sends the robots' commands: the player's
+    // enclave is made for them (by default it may send none).
+    let ks = keystore(&ros, cfg, &["--play-topics", "odom,cmd_vel"]);
     let enforce = secured(&ks, "Enforce");
 
     // The intruding convoy node's bag: the same convoy circling the other way.
@@ -261,7 +262,7 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
     let ros = Ros::new(46);
     let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
     let cfg = cfg.to_str().expect("utf8");
-    let ks = keystore(&ros, cfg);
+    let ks = keystore(&ros, cfg, &[]);
     let plant = Tamper::new(&ks, "plant");
     let refused = |case: &str, file: &str, reason: &str| {
         let out = ros.run(&["plant", "--config", cfg], &secured(&ks, "Enforce"));
@@ -278,6 +279,25 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
     plant.foreign_identity();
     refused("a certificate from another CA", "cert.pem", "not issued by the identity CA");
     plant.restore();
+    plant.sign_permissions_as(
+        &ks,
+        "follower_3",
+        "<topic>rt/robot1/cmd_vel</topic>",
+        "<topic>rt/robot*/cmd_vel</topic>",
+    );
+    refused("permissions signed by another enclave's key", "permissions.p7s", "permissions CA's key");
+    plant.restore();
+
+    // The player's enclave of a keystore made without --play-topics may send
+    // no robot's commands: the writer is refused, and the player says so.
+    let bag = ros.path("two-seconds");
+    let out =
+        common::convoy(ros.dir.path(), &["sim", cfg, "--duration", "2", "-q", "--bag", bag.to_str().expect("utf8")]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let out = ros.run(&["play", bag.to_str().expect("utf8"), "--topics", "/robot1/cmd_vel"], &secured(&ks, "Enforce"));
+    let err = common::stderr(&out);
+    assert!(!out.status.success(), "the default player drove a robot: {err}");
+    assert!(err.contains("rt/robot1/cmd_vel") && err.contains("not allowed by security"), "{err}");
 
     // Enforce without the enclave's files at all.
     let out = ros.run(&["plant", "--config", cfg], &secured(&ros.path("no-such-keystore"), "Enforce"));
@@ -348,7 +368,7 @@ fn bad_credentials_are_refused_under_enforce_and_permissive_without_a_keystore_w
 fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     let ros = Ros::new(47);
     let cfg = launch_config("example1-circle-velocity-pursuit.yaml");
-    let ks = keystore(&ros, cfg.to_str().expect("utf8"));
+    let ks = keystore(&ros, cfg.to_str().expect("utf8"), &[]);
     let env = |keystore: &Path| convoy_ros::RosEnv {
         domain_id: ros.domain,
         range: convoy_ros::DiscoveryRange::Localhost,
@@ -376,8 +396,10 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     leader.restore();
     leader.expired_identity();
     assert!(build(&ks).is_ok(), "RustDDS now refuses an expired certificate itself (see the doc)");
-    let grant =
-        convoy_keystore::policy::grants(6, &[]).into_iter().find(|g| g.enclave == "/convoy/leader").expect("leader");
+    let grant = convoy_keystore::policy::grants(6, &[], &Default::default())
+        .into_iter()
+        .find(|g| g.enclave == "/convoy/leader")
+        .expect("leader");
     let expired = convoy_keystore::xml::Validity {
         not_before: convoy_keystore::iso(PAST.not_before_unix),
         not_after: convoy_keystore::iso(PAST.not_after_unix),
@@ -390,6 +412,9 @@ fn rustdds_itself_refuses_altered_expired_and_foreign_credentials() {
     leader.restore();
     leader.foreign_identity();
     refused("a certificate from another CA");
+    leader.restore();
+    leader.sign_permissions_as(&ks, "follower_3", "rt/robot0/cmd_vel<", "rt/robot2/cmd_vel<");
+    refused("permissions signed by another enclave's key, which chains to the CA");
     leader.restore();
     assert!(build(&ks).is_ok(), "restored");
 }
@@ -442,6 +467,22 @@ impl Tamper {
         let altered = p7s.replace(from, to);
         assert_ne!(altered, p7s);
         std::fs::write(self.dir.join("permissions.p7s"), altered).expect("w");
+    }
+
+    /// Edits the permissions and signs them again with another enclave's
+    /// key: its certificate chains to the keystore's CA, the CA's own key
+    /// is not its.
+    fn sign_permissions_as(&self, ks: &Path, other: &str, from: &str, to: &str) {
+        let xml = std::fs::read_to_string(self.dir.join("permissions.xml")).expect("read");
+        let altered = xml.replace(from, to);
+        assert_ne!(altered, xml);
+        let at = ks.join("enclaves/convoy").join(other);
+        let signer = convoy_keystore::pki::Ca {
+            cert: convoy_keystore::pki::read_cert(&at.join("cert.pem")).expect("cert"),
+            key: convoy_keystore::pki::read_key(&at.join("key.pem")).expect("key"),
+        };
+        let signed = convoy_keystore::pki::sign(&signer, &altered).expect("signed");
+        std::fs::write(self.dir.join("permissions.p7s"), signed).expect("w");
     }
 
     fn identity(&self, ca: &convoy_keystore::pki::Ca, period: convoy_keystore::pki::Period) {

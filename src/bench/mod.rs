@@ -430,6 +430,7 @@ fn run_one(args: &BenchArgs, imp: Impl, robots: usize, rate_hz: f64, domain: u16
                 rtps_sign: args.rtps_protection == "sign",
                 // The benchmark's followers hear their predecessors only.
                 hear_convoy_leader: Vec::new(),
+                bags: Default::default(),
             },
         )?;
         convoy_ros::security::SecurityEnv {

@@ -109,6 +109,8 @@ pub struct Plan {
     /// The followers (beyond R₁) that also read the convoy leader's
     /// odometry: those under the leader–predecessor topology.
     pub hear_convoy_leader: Vec<usize>,
+    /// What the recorder and the player may touch.
+    pub bags: policy::BagAccess,
 }
 
 /// Makes the keystore `dir` (which must not hold one) for `plan`: a CA,
@@ -133,7 +135,7 @@ pub fn create(dir: &Path, plan: &Plan) -> Result<Vec<String>> {
     write(&dir.join("enclaves/governance.p7s"), &governance_p7s)?;
     let validity = xml::Validity { not_before: iso(period.not_before_unix), not_after: iso(period.not_after_unix) };
     let mut made = Vec::new();
-    for (k, grant) in policy::grants(plan.robots, &plan.hear_convoy_leader).iter().enumerate() {
+    for (k, grant) in policy::grants(plan.robots, &plan.hear_convoy_leader, &plan.bags).iter().enumerate() {
         let at = enclave_dir(dir, &grant.enclave);
         let (cert, key) = pki::issue(&ca, &grant.enclave, period, k as u32 + 2)?;
         write(&at.join("cert.pem"), &pem("a certificate", cert.to_pem())?)?;
@@ -251,7 +253,14 @@ mod tests {
         let ks = d.path().join("ks");
         let made = create(
             &ks,
-            &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true, hear_convoy_leader: Vec::new() },
+            &Plan {
+                robots: 3,
+                domain_id: 5,
+                valid_days: 30,
+                rtps_sign: true,
+                hear_convoy_leader: Vec::new(),
+                bags: Default::default(),
+            },
         )
         .expect("created");
         assert!(made.contains(&"/convoy/follower_2".to_string()));
@@ -263,7 +272,14 @@ mod tests {
         assert!(matches!(
             create(
                 &ks,
-                &Plan { robots: 3, domain_id: 5, valid_days: 30, rtps_sign: true, hear_convoy_leader: Vec::new() }
+                &Plan {
+                    robots: 3,
+                    domain_id: 5,
+                    valid_days: 30,
+                    rtps_sign: true,
+                    hear_convoy_leader: Vec::new(),
+                    bags: Default::default()
+                }
             ),
             Err(Error::Exists { .. })
         ));
@@ -306,7 +322,14 @@ mod tests {
     fn grants_and_signatures_are_checked_as_strictly_as_rustdds_checks_them() {
         let d = tempfile::tempdir().expect("tmp");
         let ks = d.path().join("ks");
-        let plan = Plan { robots: 4, domain_id: 5, valid_days: 30, rtps_sign: false, hear_convoy_leader: Vec::new() };
+        let plan = Plan {
+            robots: 4,
+            domain_id: 5,
+            valid_days: 30,
+            rtps_sign: false,
+            hear_convoy_leader: Vec::new(),
+            bags: Default::default(),
+        };
         create(&ks, &plan).expect("created");
         let ca = pki::Ca::load(&ks).expect("ca");
         let enclave = enclave_dir(&ks, "/convoy/follower_2");

@@ -9,8 +9,9 @@
 //! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
 //! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom`, and `/robot0/odom` under the leader–predecessor topology |
 //! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel`, `/diagnostics` |
-//! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` |
-//! | `/convoy/convoy_play` | what it replays: the recorder's topics | nothing of the convoy's |
+//! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` (or those it was created for) |
+//! | `/convoy/convoy_play` | what it replays: the recorder's topics but the robots' `cmd_vel` (or those it was created for) | nothing of the convoy's |
+//! | `/convoy/convoy_operator` | `/reset`'s requests, the followers' parameter services' requests | their replies |
 //! | `/convoy/convoy_bench_probe` | nothing of the convoy's | `/tf` and every `/robotI/cmd_vel_stamped` |
 //!
 //! Every node also publishes and subscribes to the graph topic
@@ -32,6 +33,53 @@ pub struct Grant {
     pub publish: Vec<String>,
     /// DDS topic names (or glob patterns) it may subscribe to.
     pub subscribe: Vec<String>,
+}
+
+/// What the recorder and the player may touch, as ROS topic names.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct BagAccess {
+    /// What `convoy play` may publish; `None`: every topic a recording of
+    /// the convoy takes but the robots' `cmd_vel`, so that the player's key
+    /// drives nothing.
+    pub play: Option<Vec<String>>,
+    /// What `convoy record` may subscribe to; `None`: every topic of the convoy.
+    pub record: Option<Vec<String>>,
+}
+
+/// The topic kinds a list of topics may name for every robot at once.
+pub const ROBOT_TOPIC_KINDS: [&str; 3] = ["odom", "cmd_vel", "cmd_vel_stamped"];
+/// The convoy's topics a list may name by a word.
+pub const CONVOY_TOPIC_WORDS: [&str; 3] = ["tf", "clock", "diagnostics"];
+
+/// ROS topic names from `words`: a name (`/robot2/cmd_vel`, `/scan`) as it
+/// is, a robot topic kind (`cmd_vel`) for each of the `robots`, and `tf`,
+/// `clock` or `diagnostics` for the convoy's topics of those names.
+pub fn expand_topics(robots: usize, words: &[String]) -> Result<Vec<String>, String> {
+    let mut out = Vec::new();
+    for w in words.iter().map(|w| w.trim()) {
+        if w.starts_with('/') {
+            let valid = w.len() > 1
+                && !w.ends_with('/')
+                && !w.contains("//")
+                && w.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
+            if !valid {
+                return Err(format!("`{w}` is not a ROS topic name (/letters_digits/and_underscores)"));
+            }
+            out.push(w.to_string());
+        } else if let Some(kind) = ROBOT_TOPIC_KINDS.iter().find(|k| **k == w) {
+            out.extend((0..robots).map(|i| format!("/robot{i}/{kind}")));
+        } else if CONVOY_TOPIC_WORDS.contains(&w) {
+            out.push(format!("/{w}"));
+        } else {
+            return Err(format!(
+                "`{w}`: allowed a topic name starting with /, or one of {}, {}",
+                ROBOT_TOPIC_KINDS.join(", "),
+                CONVOY_TOPIC_WORDS.join(", ")
+            ));
+        }
+    }
+    out.dedup();
+    Ok(out)
 }
 
 /// The graph topic every node writes and reads.
@@ -62,6 +110,32 @@ fn plant(name: &str, robots: &[usize]) -> Grant {
     node(name, true, publish, subscribe)
 }
 
+/// The services a follower answers for its parameters (rclcpp's and rclpy's set).
+pub const PARAMETER_SERVICES: [&str; 6] = [
+    "describe_parameters",
+    "get_parameter_types",
+    "get_parameters",
+    "list_parameters",
+    "set_parameters",
+    "set_parameters_atomically",
+];
+
+/// The operator: may reset the plant and read and set the followers'
+/// parameters, and nothing else (it reads and drives no robot).
+fn operator(robots: usize) -> Grant {
+    let reset = names::RESET_SERVICE.trim_start_matches('/');
+    let mut requests = vec![format!("rq/{reset}Request")];
+    let mut replies = vec![format!("rr/{reset}Reply")];
+    for i in 1..robots {
+        let follower = names::follower_node(i);
+        for service in PARAMETER_SERVICES {
+            requests.push(format!("rq/{follower}/{service}Request"));
+            replies.push(format!("rr/{follower}/{service}Reply"));
+        }
+    }
+    node(OPERATOR_NODE, false, requests, replies)
+}
+
 /// Every topic a recording of the convoy takes (and a replay sends).
 fn recorded(robots: usize) -> Vec<String> {
     let mut topics = Vec::new();
@@ -76,8 +150,9 @@ fn recorded(robots: usize) -> Vec<String> {
 
 /// The grants of every enclave a convoy of `robots` robots (leader
 /// included) uses; see the module's table. The followers in
-/// `hear_convoy_leader` also read the convoy leader's odometry.
-pub fn grants(robots: usize, hear_convoy_leader: &[usize]) -> Vec<Grant> {
+/// `hear_convoy_leader` also read the convoy leader's odometry; `bags` says
+/// what the recorder and the player may touch.
+pub fn grants(robots: usize, hear_convoy_leader: &[usize], bags: &BagAccess) -> Vec<Grant> {
     let all: Vec<usize> = (0..robots).collect();
     let mut out = vec![plant(&names::plant_node(None), &all)];
     out.extend(all.iter().map(|&i| plant(&names::plant_node(Some(&[i])), &[i])));
@@ -110,8 +185,13 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize]) -> Vec<Grant> {
         .chain([dds_topic(names::DIAGNOSTICS_TOPIC)])
         .collect();
     out.push(node(names::MONITOR_NODE, false, Vec::new(), monitored));
-    out.push(node(RECORDER_NODE, false, Vec::new(), recorded(robots)));
-    out.push(node(PLAYER_NODE, false, recorded(robots), Vec::new()));
+    let dds = |topics: &[String]| topics.iter().map(|t| dds_topic(t)).collect::<Vec<_>>();
+    let record = bags.record.as_deref().map_or_else(|| recorded(robots), dds);
+    out.push(node(RECORDER_NODE, false, Vec::new(), record));
+    let drives = |t: &String| (0..robots).any(|i| *t == dds_topic(&names::cmd_vel_topic(i)));
+    let play = bags.play.as_deref().map_or_else(|| recorded(robots).into_iter().filter(|t| !drives(t)).collect(), dds);
+    out.push(node(PLAYER_NODE, false, play, Vec::new()));
+    out.push(operator(robots));
     let mut probe = vec![dds_topic(names::TF_TOPIC)];
     probe.extend((1..robots).map(|i| dds_topic(&names::cmd_vel_stamped_topic(i))));
     out.push(node(PROBE_NODE, false, Vec::new(), probe));
@@ -121,6 +201,8 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize]) -> Vec<Grant> {
 pub use convoy_names::RECORDER_NODE;
 /// The player's node name (`convoy play`).
 pub const PLAYER_NODE: &str = "convoy_play";
+/// The operator's node name: resets the plant and sets followers' parameters.
+pub const OPERATOR_NODE: &str = "convoy_operator";
 /// The benchmark's probe node name (`convoy bench`).
 pub const PROBE_NODE: &str = "convoy_bench_probe";
 
@@ -134,7 +216,7 @@ mod tests {
 
     #[test]
     fn a_follower_commands_only_its_own_robot_and_reads_only_its_leader_and_itself() {
-        let all = grants(4, &[]);
+        let all = grants(4, &[], &BagAccess::default());
         let f3 = grant(&all, "/convoy/follower_3");
         let cmd: Vec<&String> = f3.publish.iter().filter(|t| t.contains("cmd_vel")).collect();
         assert_eq!(cmd, ["rt/robot3/cmd_vel", "rt/robot3/cmd_vel_stamped"]);
@@ -146,7 +228,7 @@ mod tests {
 
     #[test]
     fn under_leader_predecessor_a_follower_also_reads_the_convoy_leader_and_no_more() {
-        let all = grants(5, &[3]);
+        let all = grants(5, &[3], &BagAccess::default());
         let odom = |enclave: &str| -> Vec<String> {
             grant(&all, enclave).subscribe.iter().filter(|t| t.contains("odom")).cloned().collect()
         };
@@ -157,8 +239,8 @@ mod tests {
 
     #[test]
     fn the_plant_the_leader_and_the_readers_get_what_the_table_says() {
-        let all = grants(3, &[]);
-        assert_eq!(all.len(), 1 + 3 + 1 + 2 + 4);
+        let all = grants(3, &[], &BagAccess::default());
+        assert_eq!(all.len(), 1 + 3 + 1 + 2 + 5);
         let plant = grant(&all, "/convoy/plant");
         for i in 0..3 {
             assert!(plant.publish.contains(&format!("rt/robot{i}/odom")));
@@ -179,5 +261,63 @@ mod tests {
         // The launcher hears the followers follow before it starts the leader.
         assert!(grant(&all, "/convoy/convoy_launch").subscribe.contains(&"rt/diagnostics".to_string()));
         assert!(!grant(&all, "/convoy/convoy_play").subscribe.iter().any(|t| t.starts_with("rt/robot")));
+    }
+
+    #[test]
+    fn the_player_drives_nothing_unless_it_is_created_to() {
+        let cmd =
+            |g: &Grant| -> Vec<String> { g.publish.iter().filter(|t| t.ends_with("/cmd_vel")).cloned().collect() };
+        let all = grants(3, &[], &BagAccess::default());
+        let play = grant(&all, "/convoy/convoy_play");
+        assert!(cmd(play).is_empty(), "{:?}", play.publish);
+        assert!(play.publish.contains(&"rt/robot2/odom".to_string()) && play.publish.contains(&"rt/tf".to_string()));
+        // Created for cmd_vel: every robot's; for one topic: that one only.
+        let words = |w: &[&str]| expand_topics(3, &w.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let bags = BagAccess { play: Some(words(&["cmd_vel", "tf"]).expect("valid")), record: None };
+        let all = grants(3, &[], &bags);
+        assert_eq!(
+            cmd(grant(&all, "/convoy/convoy_play")),
+            ["rt/robot0/cmd_vel", "rt/robot1/cmd_vel", "rt/robot2/cmd_vel"]
+        );
+        let bags = BagAccess { play: Some(words(&["/robot1/odom"]).expect("valid")), record: Some(Vec::new()) };
+        let all = grants(3, &[], &bags);
+        let play: Vec<&String> =
+            grant(&all, "/convoy/convoy_play").publish.iter().filter(|t| t.starts_with("rt/robot")).collect();
+        assert_eq!(play, ["rt/robot1/odom"]);
+        assert!(!grant(&all, "/convoy/convoy_record").subscribe.iter().any(|t| t.starts_with("rt/robot")));
+        for bad in ["cmdvel", "/robot1/", "robot1/odom", "/a b"] {
+            let e = words(&[bad]).expect_err(bad);
+            assert!(e.contains(bad), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_operator_resets_and_sets_follower_parameters_and_nothing_else() {
+        let all = grants(3, &[], &BagAccess::default());
+        let op = grant(&all, "/convoy/convoy_operator");
+        let own: Vec<&String> =
+            op.publish.iter().chain(&op.subscribe).filter(|t| !t.starts_with("rt/") && *t != GRAPH_TOPIC).collect();
+        assert!(
+            own.iter().all(|t| t.starts_with("rq/reset") || t.starts_with("rr/reset") || t.contains("/follower_")),
+            "{own:?}"
+        );
+        assert!(
+            op.publish.contains(&"rq/resetRequest".to_string()) && op.subscribe.contains(&"rr/resetReply".to_string())
+        );
+        assert!(op.publish.contains(&"rq/follower_2/set_parametersRequest".to_string()));
+        assert!(op.subscribe.contains(&"rr/follower_1/set_parametersReply".to_string()));
+        // No robot topic, no plant's or leader's parameters.
+        assert!(!op
+            .publish
+            .iter()
+            .chain(&op.subscribe)
+            .any(|t| t.contains("robot") || t.contains("rq/plant") || t.contains("rq/leader")));
+        // Each follower answers the operator's requests: they are its own services.
+        let f2 = grant(&all, "/convoy/follower_2");
+        assert!(
+            f2.subscribe.contains(&"rq/follower_2/*".to_string())
+                && f2.publish.contains(&"rr/follower_2/*".to_string())
+        );
+        assert!(grant(&all, "/convoy/plant").subscribe.contains(&"rq/resetRequest".to_string()));
     }
 }
