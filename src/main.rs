@@ -14,6 +14,7 @@ mod progress;
 mod record;
 mod sim_cmd;
 mod sweep;
+mod topic_filter;
 
 use clap::{Parser, Subcommand};
 use convoy::nodes;

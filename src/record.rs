@@ -14,6 +14,7 @@
 
 use crate::bag_topics::{self, Recordable};
 use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
+use crate::topic_filter::{FilterArgs, TopicFilter};
 use anyhow::{Context as _, Result};
 use convoy_bag::{BagWriter, TopicId, WriterOptions};
 use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
@@ -34,6 +35,21 @@ pub struct RecordArgs {
     /// Record every topic whose type convoy knows, as it is discovered.
     #[arg(long, short)]
     pub all: bool,
+    /// Also record every discovered topic whose whole name matches this regular expression.
+    #[arg(long, short = 'e', value_name = "REGEX")]
+    pub regex: Option<String>,
+    /// Also record every discovered topic of these types (nav_msgs/msg/Odometry).
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub topic_types: Vec<String>,
+    /// Leave out the topics whose whole name matches this regular expression (even named ones).
+    #[arg(long, value_name = "REGEX")]
+    pub exclude_regex: Option<String>,
+    /// Leave out these topics.
+    #[arg(long, num_args = 1.., value_name = "TOPIC")]
+    pub exclude_topics: Vec<String>,
+    /// Leave out the topics of these types.
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub exclude_topic_types: Vec<String>,
     /// The bag directory to create; default rosbag2_YYYY_MM_DD-HH_MM_SS.
     #[arg(long, short)]
     pub output: Option<PathBuf>,
@@ -134,12 +150,16 @@ fn default_output() -> PathBuf {
     PathBuf::from(format!("rosbag2_{y}_{mo:02}_{d:02}-{h:02}_{mi:02}_{s:02}"))
 }
 
-fn check(args: &RecordArgs) -> Result<()> {
-    anyhow::ensure!(args.all || !args.topics.is_empty(), "name the topics to record, or pass --all");
-    anyhow::ensure!(!args.all || args.topics.is_empty(), "pass either topics or --all, not both");
-    for t in &args.topics {
-        anyhow::ensure!(t.starts_with('/'), "topic {t:?}: give the absolute name (starting with /)");
-    }
+fn check(args: &RecordArgs) -> Result<TopicFilter> {
+    let filter = TopicFilter::new(&FilterArgs {
+        all: args.all,
+        topics: &args.topics,
+        types: &args.topic_types,
+        regex: args.regex.as_deref(),
+        exclude_topics: &args.exclude_topics,
+        exclude_types: &args.exclude_topic_types,
+        exclude_regex: args.exclude_regex.as_deref(),
+    })?;
     anyhow::ensure!(
         args.flush_interval.is_finite() && args.flush_interval > 0.0 && args.flush_interval <= 60.0,
         "--flush-interval = {} is out of range: allowed (0, 60] s",
@@ -151,11 +171,11 @@ fn check(args: &RecordArgs) -> Result<()> {
     if let Some(b) = args.max_bag_size {
         anyhow::ensure!(b >= 1024, "--max-bag-size = {b} is out of range: allowed ≥ 1024 bytes (rosbag2's minimum)");
     }
-    Ok(())
+    Ok(filter)
 }
 
 pub async fn run(args: RecordArgs) -> Result<()> {
-    check(&args)?;
+    let filter = check(&args)?;
     let mut options = WriterOptions {
         max_bag_size_bytes: args.max_bag_size,
         max_bag_duration_ns: args.max_bag_duration.map(|s| (s * 1e9) as u64),
@@ -179,11 +199,10 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     let mut waits = Waits::default();
     let mut subscribed: BTreeSet<String> = BTreeSet::new();
     let mut skipped: BTreeSet<String> = BTreeSet::new();
-    let wanted: BTreeSet<String> = args.topics.iter().cloned().collect();
     // Named topics of a known type are subscribed at once, so that nothing
     // their publishers send after start-up is missed.
-    for name in &wanted {
-        if let Some(kind) = Recordable::by_convention(name) {
+    for name in filter.named() {
+        if let Some(kind) = Recordable::by_convention(name).filter(|k| filter.takes(name, &k.type_name())) {
             subscribe(&mut ros, &mut bag, name, kind, &tx)?;
             subscribed.insert(name.clone());
         }
@@ -206,10 +225,11 @@ pub async fn run(args: RecordArgs) -> Result<()> {
                         None if t.name.starts_with('/') => t.name.clone(),
                         None => continue,
                     };
-                    if subscribed.contains(&name) || !(args.all || wanted.contains(&name)) {
+                    if subscribed.contains(&name) {
                         continue;
                     }
                     match Recordable::from_dds_name(&t.type_name) {
+                        Some(kind) if !filter.takes(&name, &kind.type_name()) => {}
                         Some(kind) => match subscribe(&mut ros, &mut bag, &name, kind, &tx) {
                             Ok(()) => {
                                 info!("recording {name} ({})", kind.type_name());
@@ -220,7 +240,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
                             },
                         },
                         // --all skips foreign types quietly; a named topic says why once.
-                        None => if skipped.insert(name.clone()) && wanted.contains(&name) {
+                        None => if skipped.insert(name.clone()) && filter.names(&name) {
                             warn!("topic {name} has type {}, which convoy cannot record", t.type_name);
                         },
                     }

@@ -94,12 +94,41 @@ fn a_mixed_law_convoy_runs() {
     let ros = Ros::new(32);
     let cfg = launch_config("mixed-laws.yaml");
     let out = ros.path("out");
+    // A recorder beside it, choosing its topics as ros2 bag record does: the
+    // odometry by a regex, the commands by type, robot 1's odometry and
+    // everything of robot 2 left out, /tf and /diagnostics not chosen.
+    let bag = ros.path("filtered");
+    let mut recorder = ros.convoy(
+        "record",
+        &[
+            "record",
+            "-o",
+            bag.to_str().expect("utf8"),
+            "--regex",
+            "/robot[0-9]+/odom",
+            "--topic-types",
+            "geometry_msgs/msg/Twist",
+            "--exclude-topics",
+            "/robot1/odom",
+            "--exclude-regex",
+            ".*/robot2/.*",
+        ],
+    );
     let mut launch = ros.convoy(
         "launch",
         &["launch", cfg.to_str().expect("utf8"), "--duration", "20", "--out", out.to_str().expect("utf8")],
     );
     let status = launch.wait_for(60.0).expect("ends");
     assert!(status.success(), "{}", launch.log_text());
+    assert!(recorder.interrupt(20.0).expect("the recorder stops").success(), "{}", recorder.log_text());
+    let recorded = convoy_bag::Bag::open(&bag).expect("the filtered bag");
+    let mut topics: Vec<&str> =
+        recorded.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
+    topics.sort();
+    let mut expected: Vec<String> = (0..6).filter(|&i| i != 2).map(|i| format!("/robot{i}/cmd_vel")).collect();
+    expected.extend([0, 3, 4, 5].map(|i| format!("/robot{i}/odom")));
+    expected.sort();
+    assert_eq!(topics, expected, "{}", recorder.log_text());
     // The leader starts once every follower follows, so the run opens with
     // the convoy at rest in line, d apart, as the offline simulator's does.
     assert!(launch.log_text().contains("every follower follows (5 in"), "{}", launch.log_text());
