@@ -241,6 +241,13 @@ pub fn check(dir: &Path) -> Result<Vec<String>> {
 mod tests {
     use super::*;
 
+    /// Gives the enclave in `dir` a new identity for `subject` from `ca`, valid over `period`.
+    fn reissue(ca: &pki::Ca, dir: &Path, subject: &str, period: pki::Period) {
+        let (cert, key) = pki::issue(ca, subject, period, 99).expect("issued");
+        std::fs::write(dir.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
+        std::fs::write(dir.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+    }
+
     #[test]
     fn iso_dates() {
         assert_eq!(iso(0), "1970-01-01T00:00:00");
@@ -251,38 +258,22 @@ mod tests {
     fn a_created_keystore_checks_and_each_kind_of_damage_is_named() {
         let d = tempfile::tempdir().expect("tmp");
         let ks = d.path().join("ks");
-        let made = create(
-            &ks,
-            &Plan {
-                robots: 3,
-                domain_id: 5,
-                valid_days: 30,
-                rtps_sign: true,
-                hear_convoy_leader: Vec::new(),
-                bags: Default::default(),
-            },
-        )
-        .expect("created");
+        let plan = Plan {
+            robots: 3,
+            domain_id: 5,
+            valid_days: 30,
+            rtps_sign: true,
+            hear_convoy_leader: Vec::new(),
+            bags: Default::default(),
+        };
+        let made = create(&ks, &plan).expect("created");
         assert!(made.contains(&"/convoy/follower_2".to_string()));
         let mut checked = check(&ks).expect("valid");
         checked.sort();
         let mut made_sorted = made.clone();
         made_sorted.sort();
         assert_eq!(checked, made_sorted);
-        assert!(matches!(
-            create(
-                &ks,
-                &Plan {
-                    robots: 3,
-                    domain_id: 5,
-                    valid_days: 30,
-                    rtps_sign: true,
-                    hear_convoy_leader: Vec::new(),
-                    bags: Default::default()
-                }
-            ),
-            Err(Error::Exists { .. })
-        ));
+        assert!(matches!(create(&ks, &plan), Err(Error::Exists { .. })));
 
         // Permissions altered after signing.
         let f2 = enclave_dir(&ks, "/convoy/follower_2");
@@ -295,9 +286,7 @@ mod tests {
         let ca = pki::Ca::load(&ks).expect("ca");
         let f1 = enclave_dir(&ks, "/convoy/follower_1");
         let past = pki::Period { not_before_unix: 1_600_000_000, not_after_unix: 1_700_000_000 };
-        let (cert, key) = pki::issue(&ca, "/convoy/follower_1", past, 99).expect("issued");
-        std::fs::write(f1.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
-        std::fs::write(f1.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+        reissue(&ca, &f1, "/convoy/follower_1", past);
         let e = check_enclave(&f1).expect_err("expired").to_string();
         assert!(e.contains("follower_1/cert.pem") && e.contains("expired"), "{e}");
 
@@ -392,9 +381,7 @@ mod tests {
         // A certificate not valid yet.
         let f1 = enclave_dir(&ks, "/convoy/follower_1");
         let soon = pki::Period { not_before_unix: 4_000_000_000, not_after_unix: 4_100_000_000 };
-        let (cert, key) = pki::issue(&ca, "/convoy/follower_1", soon, 98).expect("issued");
-        std::fs::write(f1.join("cert.pem"), cert.to_pem().expect("pem")).expect("w");
-        std::fs::write(f1.join("key.pem"), key.private_key_to_pem_pkcs8().expect("pem")).expect("w");
+        reissue(&ca, &f1, "/convoy/follower_1", soon);
         let e = check_enclave(&f1).expect_err("not yet valid").to_string();
         assert!(e.contains("follower_1/cert.pem") && e.contains("not valid before"), "{e}");
     }
