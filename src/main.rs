@@ -13,6 +13,7 @@ mod play;
 mod progress;
 mod record;
 mod sim_cmd;
+mod storage_args;
 mod sweep;
 mod topic_filter;
 

@@ -65,6 +65,9 @@ pub struct RecordArgs {
     /// Close the open chunk at least this often, seconds (what a SIGKILL can lose).
     #[arg(long, default_value_t = 1.0, value_name = "SECS")]
     pub flush_interval: f64,
+    /// The MCAP files' layout: chunks, compression, CRCs.
+    #[command(flatten)]
+    pub storage: crate::storage_args::StorageArgs,
 }
 
 /// One received sample, on its way to the bag writer.
@@ -181,6 +184,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         max_bag_duration_ns: args.max_bag_duration.map(|s| (s * 1e9) as u64),
         flush_interval_ns: (args.flush_interval * 1e9) as u64,
         ros_distro: bag_topics::ros_distro(),
+        storage: args.storage.config()?,
         ..WriterOptions::default()
     };
     if let Some(path) = &args.config {

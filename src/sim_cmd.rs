@@ -25,6 +25,9 @@ pub struct SimArgs {
     /// types a launched run has: every /robotI/odom and /robotI/cmd_vel.
     #[arg(long, value_name = "DIR")]
     pub bag: Option<PathBuf>,
+    /// The bag's MCAP layout (with --bag).
+    #[command(flatten)]
+    pub storage: crate::storage_args::StorageArgs,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -38,11 +41,12 @@ struct SimBag {
 }
 
 impl SimBag {
-    fn create(dir: &Path, cfg: &LaunchConfig) -> Result<Self> {
+    fn create(dir: &Path, cfg: &LaunchConfig, storage: convoy_bag::StorageConfig) -> Result<Self> {
         let text = std::fs::read_to_string(&cfg.file).with_context(|| format!("reading {}", cfg.file.display()))?;
         let options = convoy_bag::WriterOptions {
             ros_distro: crate::bag_topics::ros_distro(),
             extra_metadata: vec![crate::bag_topics::config_record(&text, &cfg.file)],
+            storage,
             ..convoy_bag::WriterOptions::default()
         };
         let mut writer = convoy_bag::BagWriter::create(dir, options)?;
@@ -114,7 +118,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let csv_path = args.out.join("trajectory.csv");
     let mut csv = BufWriter::new(File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?);
     writeln!(csv, "t,robot,x,y,theta,v,omega")?;
-    let mut bag = args.bag.as_deref().map(|dir| SimBag::create(dir, &cfg)).transpose()?;
+    let storage = args.storage.config()?;
+    let mut bag = args.bag.as_deref().map(|dir| SimBag::create(dir, &cfg, storage)).transpose()?;
 
     let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
     // Runs below two million robot-steps finish too fast to need progress.

@@ -85,6 +85,51 @@ fn independent_readers_decode_every_message_of_a_simulated_bag_as_written() {
     );
 }
 
+/// Each storage preset, and a storage configuration file, writes a bag that
+/// both independent readers decode to exactly the default bag's messages;
+/// the compressed ones are smaller, and say so in their chunks.
+#[test]
+fn every_storage_preset_writes_the_same_messages_that_independent_readers_decode() {
+    let tmp = common::workdir();
+    let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
+    std::fs::write(tmp.path().join("lz4.yaml"), "compression: Lz4\ncompressionLevel: Fast\nchunkSize: 65536\n")
+        .expect("w");
+    let sim = |bag: &str, storage: &[&str]| {
+        let mut args = vec!["sim", cfg.to_str().expect("utf8"), "-q", "--duration", "20", "--out", "sim", "--bag", bag];
+        args.extend(storage);
+        let out = convoy(tmp.path(), &args);
+        assert!(out.status.success(), "{bag}: {}", stderr(&out));
+        let path = tmp.path().join(bag);
+        let file = path.join(format!("{bag}_0.mcap"));
+        (read_with_python(&path), std::fs::metadata(&file).expect("the file").len(), file)
+    };
+    let (plain, plain_bytes, _) = sim("none", &[]);
+    for (bag, storage, compression) in [
+        ("fastwrite", &["--storage-preset-profile", "fastwrite"][..], None),
+        ("zstd_fast", &["--storage-preset-profile", "zstd_fast"], Some("zstd")),
+        ("zstd_small", &["--storage-preset-profile", "zstd_small"], Some("zstd")),
+        ("lz4", &["--storage-config-file", "lz4.yaml"], Some("lz4")),
+    ] {
+        let (read, bytes, file) = sim(bag, storage);
+        assert_eq!(read, plain, "{bag}: the readers decoded other messages");
+        let mcap = std::fs::read(&file).expect("read");
+        let chunks: Vec<String> = mcap::read::LinearReader::new(&mcap)
+            .expect("mcap")
+            .filter_map(|r| match r.expect("a record") {
+                mcap::records::Record::Chunk { header, .. } => Some(header.compression),
+                _ => None,
+            })
+            .collect();
+        match compression {
+            None => assert!(chunks.is_empty(), "{bag}: {} chunks", chunks.len()),
+            Some(c) => {
+                assert!(!chunks.is_empty() && chunks.iter().all(|x| x == c), "{bag}: {chunks:?}");
+                assert!(bytes < plain_bytes / 2, "{bag}: {bytes} bytes against {plain_bytes} uncompressed");
+            }
+        }
+    }
+}
+
 /// Values of `topic` (Twist linear.x) as a reader decoded them, in log-time order.
 fn twist_values(read: &Value, reader: &str, topic: &str) -> Vec<f64> {
     read[reader][topic]["values"]

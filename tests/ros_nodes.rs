@@ -96,7 +96,8 @@ fn a_mixed_law_convoy_runs() {
     let out = ros.path("out");
     // A recorder beside it, choosing its topics as ros2 bag record does: the
     // odometry by a regex, the commands by type, robot 1's odometry and
-    // everything of robot 2 left out, /tf and /diagnostics not chosen.
+    // everything of robot 2 left out, /tf and /diagnostics not chosen; its
+    // chunks compressed (tests/bags.rs checks what the presets write).
     let bag = ros.path("filtered");
     let mut recorder = ros.convoy(
         "record",
@@ -112,6 +113,8 @@ fn a_mixed_law_convoy_runs() {
             "/robot1/odom",
             "--exclude-regex",
             ".*/robot2/.*",
+            "--storage-preset-profile",
+            "zstd_fast",
         ],
     );
     let mut launch = ros.convoy(

@@ -99,6 +99,14 @@ pub enum Error {
         /// The topic name.
         topic: String,
     },
+    /// A writer option, or a storage configuration file, is wrong.
+    #[error("{option}: {reason}")]
+    BadOption {
+        /// The option (and its file).
+        option: String,
+        /// What is wrong, with what is allowed.
+        reason: String,
+    },
     /// Writing an MCAP record failed.
     #[error("writing {path}: {source}")]
     Write {

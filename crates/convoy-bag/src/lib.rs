@@ -35,10 +35,12 @@ pub mod metadata;
 pub mod msgdef;
 pub mod qos;
 pub mod reader;
+pub mod storage;
 pub mod writer;
 
 pub use error::{Error, Result};
 pub use metadata::{BagMetadata, FileInformation, TopicInformation, TopicMetadata};
 pub use qos::{Durability, History, QosProfile, Reliability, RmwTime};
 pub use reader::{reindex, Bag, BagMessage, MessageRef};
+pub use storage::StorageConfig;
 pub use writer::{BagWriter, McapFileWriter, TopicId, TopicSpec, WriterOptions};

@@ -3,8 +3,9 @@
 //!
 //! The MCAP layout follows rosbag2's storage plugin: profile `ros2`, one schema per type
 //! (`ros2msg`, full definition text), channels with encoding `cdr` and the metadata
-//! `offered_qos_profiles` and `topic_type_hash`, no chunk compression, no chunk CRCs, and a
-//! `rosbag2` metadata record holding the serialized bag metadata.
+//! `offered_qos_profiles` and `topic_type_hash`, by default no chunk compression and no chunk
+//! CRCs (a [`StorageConfig`] sets them), and a `rosbag2` metadata record holding the
+//! serialized bag metadata.
 //!
 //! Crash safety: a chunk is closed and handed to the operating system whenever the log time
 //! has moved on by `flush_interval_ns` since the last one ([`McapFileWriter::tick`] lets a
@@ -21,6 +22,7 @@ use crate::error::{Error, Result};
 use crate::metadata::{BagMetadata, FileInformation, TopicInformation, TopicMetadata};
 use crate::msgdef;
 use crate::qos::QosProfile;
+use crate::storage::StorageConfig;
 
 /// The library string convoy writes into the MCAP header.
 pub const LIBRARY: &str = concat!("convoy-bag ", env!("CARGO_PKG_VERSION"));
@@ -69,6 +71,8 @@ pub struct WriterOptions {
     pub custom_data: BTreeMap<String, String>,
     /// Further MCAP metadata records (name, map), written at the start of every file.
     pub extra_metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// How the MCAP files are laid out: chunks, compression, CRCs.
+    pub storage: StorageConfig,
 }
 
 impl Default for WriterOptions {
@@ -80,6 +84,7 @@ impl Default for WriterOptions {
             ros_distro: String::new(),
             custom_data: BTreeMap::new(),
             extra_metadata: Vec::new(),
+            storage: StorageConfig::default(),
         }
     }
 }
@@ -138,11 +143,9 @@ impl<W: Write + Seek> McapFileWriter<W> {
     pub fn new(w: W, label: impl Into<PathBuf>, options: &WriterOptions) -> Result<Self> {
         let label = label.into();
         let written_bytes = Arc::new(AtomicU64::new(0));
-        let inner = mcap::WriteOptions::new()
-            .profile("ros2")
-            .library(LIBRARY)
-            .compression(None)
-            .calculate_chunk_crcs(false)
+        let inner = options
+            .storage
+            .apply(mcap::WriteOptions::new().profile("ros2").library(LIBRARY))
             .create(Counting { inner: w, pos: 0, end: Arc::clone(&written_bytes) })
             .map_err(|source| Error::Write { path: label.clone(), source })?;
         let mut file = McapFileWriter {
