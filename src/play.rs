@@ -1,6 +1,9 @@
 //! `convoy play DIR`: republishes a bag's messages on their topics with the
 //! recorded timing (scaled by `--rate`), once or in a loop, as `ros2 bag play`
-//! does. Messages are published in log-time order.
+//! does. Messages are published in log-time order; `--start-offset` and
+//! `--playback-duration` cut the bag's time, `--remap` renames topics, and
+//! `--clock` publishes `/clock` from the bag's time, so that nodes on
+//! simulated time follow the replay.
 
 use crate::bag_topics::Recordable;
 use crate::nodes::{publisher_with, shutdown_signal, start_node};
@@ -41,6 +44,63 @@ pub struct PlayArgs {
     /// to nobody.
     #[arg(long, value_name = "SECS")]
     pub wait_for_subscribers: Option<f64>,
+    /// Start this far into the bag (from its first message), seconds.
+    #[arg(long, default_value_t = 0.0, value_name = "SECS")]
+    pub start_offset: f64,
+    /// Play only this much of the bag's time, from the start offset, seconds [default: to the end].
+    #[arg(long, value_name = "SECS")]
+    pub playback_duration: Option<f64>,
+    /// Publish a topic under another name, FROM:=TO (repeatable), as ros2 bag play --remap.
+    #[arg(long, short = 'm', value_name = "FROM:=TO")]
+    pub remap: Vec<String>,
+    /// Publish /clock (rosgraph_msgs/Clock) from the bag's time at this rate, Hz
+    /// [40 when given without a rate, as ros2 bag play --clock].
+    #[arg(long, num_args = 0..=1, default_missing_value = "40", value_name = "HZ")]
+    pub clock: Option<f64>,
+}
+
+/// The topic each bag topic is published on: `FROM:=TO` rules over the
+/// topics played; an error naming the rule that is wrong.
+fn remapping(rules: &[String], played: &[&str]) -> Result<BTreeMap<String, String>> {
+    let mut to: BTreeMap<String, String> = played.iter().map(|t| (t.to_string(), t.to_string())).collect();
+    for rule in rules {
+        let Some((from, target)) = rule.split_once(":=") else {
+            anyhow::bail!("--remap {rule:?}: give FROM:=TO (/robot1/odom:=/replay/odom)");
+        };
+        anyhow::ensure!(
+            to.contains_key(from),
+            "--remap {rule:?}: {from} is not a topic played (played: {})",
+            played.join(", ")
+        );
+        let valid = target.starts_with('/')
+            && target.len() > 1
+            && !target.ends_with('/')
+            && !target.contains("//")
+            && target.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
+        anyhow::ensure!(valid, "--remap {rule:?}: {target:?} is not an absolute ROS topic name");
+        to.insert(from.to_string(), target.to_string());
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(dup) = to.values().find(|t| !seen.insert(t.as_str())) {
+        anyhow::bail!("--remap: two topics would be published on {dup}");
+    }
+    Ok(to)
+}
+
+/// Checks the time options: a start offset ≥ 0, a duration > 0, a clock rate in (0, 1000] Hz.
+fn check_times(args: &PlayArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.start_offset.is_finite() && args.start_offset >= 0.0,
+        "--start-offset = {} is out of range: allowed ≥ 0 s",
+        args.start_offset
+    );
+    if let Some(d) = args.playback_duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--playback-duration = {d} is out of range: allowed > 0 s");
+    }
+    if let Some(hz) = args.clock {
+        anyhow::ensure!(hz.is_finite() && hz > 0.0 && hz <= 1000.0, "--clock = {hz} is out of range: allowed (0, 1000] Hz");
+    }
+    Ok(())
 }
 
 enum Pub {
@@ -97,6 +157,7 @@ pub async fn run(args: PlayArgs) -> Result<()> {
             "--wait-for-subscribers = {w} is out of range: allowed 0 to 3600 s"
         );
     }
+    check_times(&args)?;
     let bag = Bag::open(&args.bag)?;
     let in_bag: Vec<&str> =
         bag.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
@@ -105,7 +166,13 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     }
     let wanted = |name: &str| args.topics.is_empty() || args.topics.iter().any(|t| t == name);
     let mut messages = bag.read_messages(|_, _| {})?;
-    messages.retain(|m| wanted(&m.topic.name));
+    // The bag's time starts at its first message, whatever is played.
+    let bag_start_ns = messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
+    let from_ns = bag_start_ns.saturating_add((args.start_offset * 1e9) as u64);
+    let until_ns = args.playback_duration.map_or(u64::MAX, |d| from_ns.saturating_add((d * 1e9) as u64));
+    messages.retain(|m| wanted(&m.topic.name) && (from_ns..until_ns).contains(&m.log_time_ns));
+    let played: Vec<&str> = in_bag.iter().copied().filter(|t| wanted(t)).collect();
+    let names = remapping(&args.remap, &played)?;
     let mut ros = start_node("convoy_play", NodeOptions::new().start_parameter_services(false))?;
     let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
     for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&t.topic_metadata.name)) {
@@ -123,16 +190,22 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         };
         let (pkg, ty) = kind.parts();
         let node = &mut ros.node;
+        let name = names.get(&m.name).unwrap_or(&m.name);
         let p = match kind {
-            Recordable::Odometry => Pub::Odometry(publisher_with(node, &m.name, pkg, ty, qos)?),
-            Recordable::Twist => Pub::Twist(publisher_with(node, &m.name, pkg, ty, qos)?),
-            Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, &m.name, pkg, ty, qos)?),
-            Recordable::Clock => Pub::Clock(publisher_with(node, &m.name, pkg, ty, qos)?),
-            Recordable::Tf => Pub::Tf(publisher_with(node, &m.name, pkg, ty, qos)?),
-            Recordable::Diagnostics => Pub::Diagnostics(publisher_with(node, &m.name, pkg, ty, qos)?),
+            Recordable::Odometry => Pub::Odometry(publisher_with(node, name, pkg, ty, qos)?),
+            Recordable::Twist => Pub::Twist(publisher_with(node, name, pkg, ty, qos)?),
+            Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, name, pkg, ty, qos)?),
+            Recordable::Clock => Pub::Clock(publisher_with(node, name, pkg, ty, qos)?),
+            Recordable::Tf => Pub::Tf(publisher_with(node, name, pkg, ty, qos)?),
+            Recordable::Diagnostics => Pub::Diagnostics(publisher_with(node, name, pkg, ty, qos)?),
         };
         pubs.insert(m.name.clone(), p);
     }
+    // /clock at the asked rate of wall time, carrying the bag's time.
+    let clock = match args.clock {
+        Some(hz) => Some((crate::nodes::clock_publisher(&mut ros.node)?, Duration::from_secs_f64(1.0 / hz))),
+        None => None,
+    };
     info!(
         "playing {} messages on {} topics from {} at rate {}{}",
         messages.len(),
@@ -165,10 +238,23 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
         loop {
             let start = tokio::time::Instant::now();
-            let first = messages.first().map_or(0, |m| m.log_time_ns);
+            // The bag's time at the start offset (its first message's, or later), played
+            // from `start` at `args.rate`, as ros2 bag play does.
+            let first = from_ns;
+            let mut next_tick = start;
             for m in &messages {
                 let offset = Duration::from_secs_f64((m.log_time_ns - first) as f64 * 1e-9 / args.rate);
-                tokio::time::sleep_until(start + offset).await;
+                let due = start + offset;
+                // /clock ticks due before this message go first.
+                if let Some((clock, period)) = &clock {
+                    while next_tick <= due {
+                        tokio::time::sleep_until(next_tick).await;
+                        let bag_ns = first as f64 + (next_tick - start).as_secs_f64() * args.rate * 1e9;
+                        let _ = clock.publish(Clock { clock: convoy_ros::msg::Time::from_nanos(bag_ns as i64) });
+                        next_tick += *period;
+                    }
+                }
+                tokio::time::sleep_until(due).await;
                 if let Some(p) = pubs.get(&m.topic.name) {
                     p.publish(&m.data)?;
                 }
@@ -187,4 +273,27 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     drop(pubs);
     ros.stop().await;
     outcome
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn remapping_renames_played_topics_and_refuses_what_would_collide() {
+        let played = ["/robot1/odom", "/robot1/cmd_vel"];
+        let rules = |r: &[&str]| remapping(&r.iter().map(|s| s.to_string()).collect::<Vec<_>>(), &played);
+        let m = rules(&["/robot1/odom:=/replay/odom"]).expect("valid");
+        assert_eq!(m["/robot1/odom"], "/replay/odom");
+        assert_eq!(m["/robot1/cmd_vel"], "/robot1/cmd_vel");
+        for (bad, says) in [
+            ("/robot1/odom=/x", "give FROM:=TO"),
+            ("/robot9/odom:=/x", "/robot9/odom is not a topic played"),
+            ("/robot1/odom:=relative", "not an absolute ROS topic name"),
+            ("/robot1/odom:=/robot1/cmd_vel", "two topics would be published on /robot1/cmd_vel"),
+        ] {
+            let e = rules(&[bad]).expect_err(bad).to_string();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
 }

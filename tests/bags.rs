@@ -212,3 +212,60 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
     let received: Vec<f64> = got["values"].as_array().expect("values").iter().map(|v| v.as_f64().expect("x")).collect();
     assert_eq!(received, values, "rclpy received a different sequence from convoy play");
 }
+
+/// `convoy play` of 3 s from 2 s into an offline bag, one topic remapped,
+/// `/clock` from the bag's time at 50 Hz, to an rclpy peer: it hears the
+/// remapped topic only, the samples of [2, 5) s of the bag, and a clock that
+/// runs from 2 s to 5 s.
+#[test]
+fn play_cuts_the_bags_time_remaps_a_topic_and_drives_clock_from_the_bag() {
+    let _serial = serial();
+    let ros = Ros::new(43);
+    let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
+    let bag = ros.path("eight-seconds");
+    let out = convoy(
+        ros.dir.path(),
+        &["sim", cfg.to_str().expect("utf8"), "-q", "--duration", "8", "--bag", bag.to_str().expect("utf8")],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let watch = ros.peer_start(
+        "kilted",
+        &["replay-watch", "--topic", "/replay/odom", "--unmapped", "/robot1/odom", "--secs", "60"],
+    );
+    assert!(log_contains(&watch, "subscribed", 20.0), "{}", watch.log_text());
+    let mut player = ros.convoy(
+        "play",
+        &[
+            "play",
+            bag.to_str().expect("utf8"),
+            "--topics",
+            "/robot1/odom",
+            "--remap",
+            "/robot1/odom:=/replay/odom",
+            "--start-offset",
+            "2",
+            "--playback-duration",
+            "3",
+            "--clock",
+            "50",
+            "--wait-for-subscribers",
+            "20",
+            "--delay",
+            "1",
+        ],
+    );
+    let seen = ros.peer_finish(watch, 90.0);
+    assert!(player.wait_for(30.0).expect("play ends").success(), "{}", player.log_text());
+    let numbers = |key: &str| -> Vec<f64> {
+        seen[key].as_array().expect(key).iter().map(|v| v.as_f64().expect("number")).collect()
+    };
+    let (stamps, clock) = (numbers("stamps"), numbers("clock"));
+    assert_eq!(seen["unmapped"], 0, "the bag's own topic name was published: {seen}");
+    // 100 Hz in the bag: 300 samples in [2, 5) s; best effort may lose a few.
+    assert!(stamps.len() >= 270 && stamps.len() <= 300, "{} samples", stamps.len());
+    assert!(stamps.iter().all(|t| (2.0 - 1e-9..5.0).contains(t)), "stamps outside [2, 5): {stamps:?}");
+    // 150 clock messages over 3 s; a keep-last-1 reader keeps at least a third.
+    assert!(clock.len() >= 50, "{} /clock messages", clock.len());
+    assert!(clock.windows(2).all(|w| w[1] > w[0]), "/clock does not increase: {clock:?}");
+    assert!(clock[0] >= 2.0 - 1e-9 && clock[0] < 2.5 && *clock.last().expect("one") <= 5.0, "{clock:?}");
+}

@@ -522,6 +522,31 @@ def count_sub(node, a):
     print(json.dumps({"ok": True, "values": got}))
 
 
+def replay_watch(node, a):
+    """Watches a replay: /clock, and Odometry on --topic and on --unmapped (which should stay
+    silent), from the first message until --idle seconds pass without one, or --secs in all;
+    prints the clock values and the odometry stamps received, in order."""
+    from rosgraph_msgs.msg import Clock
+
+    clocks, stamps, unmapped = [], [], []
+    best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    last = [None]
+
+    def heard(store, value):
+        store.append(value)
+        last[0] = time.monotonic()
+
+    node.create_subscription(Clock, "/clock", lambda m: heard(clocks, m.clock.sec + m.clock.nanosec * 1e-9), clock_qos)
+    node.create_subscription(Odometry, a.topic, lambda m: heard(stamps, stamp_s(m)), best_effort)
+    node.create_subscription(Odometry, a.unmapped, lambda m: heard(unmapped, stamp_s(m)), best_effort)
+    print("subscribed", file=sys.stderr, flush=True)
+    end = time.monotonic() + a.secs
+    while time.monotonic() < end and (last[0] is None or time.monotonic() - last[0] < a.idle):
+        rclpy.spin_once(node, timeout_sec=0.01)
+    print(json.dumps({"ok": True, "clock": clocks, "stamps": stamps, "unmapped": len(unmapped)}))
+
+
 def intrude(node, a):
     """Publishes Twist(v = 0, omega = --omega) on /robot{--robot}/cmd_vel at --rate for
     --secs, without waiting for anyone, and counts the odometry of that robot it
@@ -597,6 +622,11 @@ def main():
     p.add_argument("--topic", required=True)
     p.add_argument("--expect", type=int, required=True)
     p.add_argument("--secs", type=float, required=True)
+    p = sub.add_parser("replay-watch")
+    p.add_argument("--topic", required=True)
+    p.add_argument("--unmapped", required=True)
+    p.add_argument("--secs", type=float, required=True)
+    p.add_argument("--idle", type=float, default=2.0)
     p = sub.add_parser("intrude")
     p.add_argument("--robot", type=int, required=True)
     p.add_argument("--omega", type=float, default=2.0)
@@ -609,7 +639,7 @@ def main():
         {"observe": observe, "teleop": teleop, "params": params, "fake-plant": fake_plant,
          "nan-cmd": nan_cmd, "clock": clock, "record": record,
          "diagnostics": diagnostics, "reset": reset, "count-pub": count_pub, "count-sub": count_sub,
-         "intrude": intrude}[a.cmd](node, a)
+         "intrude": intrude, "replay-watch": replay_watch}[a.cmd](node, a)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
