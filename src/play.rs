@@ -98,7 +98,10 @@ fn check_times(args: &PlayArgs) -> Result<()> {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--playback-duration = {d} is out of range: allowed > 0 s");
     }
     if let Some(hz) = args.clock {
-        anyhow::ensure!(hz.is_finite() && hz > 0.0 && hz <= 1000.0, "--clock = {hz} is out of range: allowed (0, 1000] Hz");
+        anyhow::ensure!(
+            hz.is_finite() && hz > 0.0 && hz <= 1000.0,
+            "--clock = {hz} is out of range: allowed (0, 1000] Hz"
+        );
     }
     Ok(())
 }
