@@ -176,6 +176,14 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     messages.retain(|m| wanted(&m.topic.name) && (from_ns..until_ns).contains(&m.log_time_ns));
     let played: Vec<&str> = in_bag.iter().copied().filter(|t| wanted(t)).collect();
     let names = remapping(&args.remap, &played)?;
+    if args.clock.is_some() {
+        if let Some((from, _)) = names.iter().find(|(_, to)| to.as_str() == convoy_ros::names::CLOCK_TOPIC) {
+            anyhow::bail!(
+                "--clock: the bag's {from} would be published on /clock beside the player's own; \
+                 leave it out with --topics, or remap it"
+            );
+        }
+    }
     let mut ros = start_node("convoy_play", NodeOptions::new().start_parameter_services(false))?;
     let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
     for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&t.topic_metadata.name)) {
