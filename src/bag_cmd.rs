@@ -1,8 +1,12 @@
-//! `convoy bag info DIR` and `convoy bag reindex DIR`, as `ros2 bag info` and
-//! `ros2 bag reindex` do.
+//! `convoy bag info DIR`, `convoy bag reindex DIR` and `convoy bag convert`,
+//! as `ros2 bag info`, `ros2 bag reindex` and `ros2 bag convert` do.
 
-use anyhow::Result;
-use convoy_bag::Bag;
+use crate::bag_topics::{CONFIG_RECORD, WRITERS_RECORD};
+use crate::storage_args::StorageArgs;
+use crate::topic_filter::{FilterArgs, TopicFilter};
+use anyhow::{Context as _, Result};
+use convoy_bag::{Bag, BagMessage, BagWriter, TopicSpec, WriterOptions};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// `convoy bag …`.
@@ -18,6 +22,154 @@ pub enum BagCommand {
         /// The bag directory.
         bag: PathBuf,
     },
+    /// Merge bags into one, keeping the topics and the stretch of time asked for, in the
+    /// storage layout asked for (recompressing them).
+    Convert(Box<ConvertArgs>),
+}
+
+/// `convoy bag convert`.
+#[derive(Debug, clap::Args)]
+pub struct ConvertArgs {
+    /// A bag to read (repeatable: their messages are merged in log-time order).
+    #[arg(short = 'i', long = "input", required = true, value_name = "BAG")]
+    pub inputs: Vec<PathBuf>,
+    /// The bag directory to write (must not exist).
+    #[arg(short = 'o', long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Keep only these topics [default: every topic, unless --regex or --topic-types choose].
+    #[arg(long, num_args = 1.., value_name = "TOPIC")]
+    pub topics: Vec<String>,
+    /// Keep the topics whose whole name matches this regular expression.
+    #[arg(long, short = 'e', value_name = "REGEX")]
+    pub regex: Option<String>,
+    /// Keep the topics of these types.
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub topic_types: Vec<String>,
+    /// Leave out the topics whose whole name matches this regular expression.
+    #[arg(long, value_name = "REGEX")]
+    pub exclude_regex: Option<String>,
+    /// Leave out these topics.
+    #[arg(long, num_args = 1.., value_name = "TOPIC")]
+    pub exclude_topics: Vec<String>,
+    /// Leave out the topics of these types.
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub exclude_topic_types: Vec<String>,
+    /// Keep messages from this far after the earliest message of the inputs, seconds.
+    #[arg(long, default_value_t = 0.0, value_name = "SECS")]
+    pub start_offset: f64,
+    /// Keep this much time from the start offset, seconds [default: to the end].
+    #[arg(long, value_name = "SECS")]
+    pub duration: Option<f64>,
+    /// The output's MCAP layout: chunks, compression, CRCs.
+    #[command(flatten)]
+    pub storage: StorageArgs,
+}
+
+/// Merges, filters and rewrites `args.inputs` into `args.output`.
+fn convert(args: &ConvertArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.start_offset.is_finite() && args.start_offset >= 0.0,
+        "--start-offset = {} is out of range: allowed ≥ 0 s",
+        args.start_offset
+    );
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration = {d} is out of range: allowed > 0 s");
+    }
+    let chooses = !args.topics.is_empty() || !args.topic_types.is_empty() || args.regex.is_some();
+    let filter = TopicFilter::new(&FilterArgs {
+        all: !chooses,
+        topics: &args.topics,
+        types: &args.topic_types,
+        regex: args.regex.as_deref(),
+        exclude_topics: &args.exclude_topics,
+        exclude_types: &args.exclude_topic_types,
+        exclude_regex: args.exclude_regex.as_deref(),
+    })?;
+    let bags = args.inputs.iter().map(Bag::open).collect::<convoy_bag::Result<Vec<_>>>()?;
+    // One type per topic across the inputs.
+    let mut types: BTreeMap<&str, (&str, &Bag)> = BTreeMap::new();
+    for bag in &bags {
+        for t in &bag.metadata().topics_with_message_count {
+            let m = &t.topic_metadata;
+            match types.get(m.name.as_str()) {
+                Some((ty, other)) if *ty != m.type_name => anyhow::bail!(
+                    "{}: topic {} has type {}, but {} in {}",
+                    bag.dir().display(),
+                    m.name,
+                    m.type_name,
+                    ty,
+                    other.dir().display()
+                ),
+                _ => {
+                    types.insert(&m.name, (&m.type_name, bag));
+                }
+            }
+        }
+    }
+    let mut messages: Vec<BagMessage> = Vec::new();
+    for bag in &bags {
+        messages.extend(bag.read_messages(|_, _| {})?);
+    }
+    // Stable: messages of one instant keep the inputs' order.
+    messages.sort_by_key(|m| m.log_time_ns);
+    let start_ns = messages.first().map_or(0, |m| m.log_time_ns).saturating_add((args.start_offset * 1e9) as u64);
+    let end_ns = args.duration.map_or(u64::MAX, |d| start_ns.saturating_add((d * 1e9) as u64));
+    messages.retain(|m| (start_ns..end_ns).contains(&m.log_time_ns) && filter.takes(&m.topic.name, &m.topic.type_name));
+
+    let first = &bags[0];
+    let mut options = WriterOptions {
+        ros_distro: first.metadata().ros_distro.clone(),
+        storage: args.storage.config()?,
+        ..WriterOptions::default()
+    };
+    // The launch file of the first input that has one, for convoy analyze.
+    for bag in &bags {
+        if let Some(config) = bag.metadata_record(CONFIG_RECORD)? {
+            options.extra_metadata.push((CONFIG_RECORD.to_owned(), config));
+            break;
+        }
+    }
+    let mut out = BagWriter::create(&args.output, options)?;
+    let mut ids = BTreeMap::new();
+    for m in &messages {
+        if !ids.contains_key(&m.topic.name) {
+            let spec = TopicSpec {
+                name: m.topic.name.clone(),
+                type_name: m.topic.type_name.clone(),
+                offered_qos_profiles: m.topic.offered_qos_profiles.clone(),
+            };
+            ids.insert(m.topic.name.clone(), out.add_topic(&spec)?);
+        }
+    }
+    // Each kept topic's writers, from every input, in order and once.
+    let mut writers: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for bag in &bags {
+        for (topic, list) in bag.last_metadata_record(WRITERS_RECORD)?.unwrap_or_default() {
+            if ids.contains_key(&topic) {
+                let kept = writers.entry(topic).or_default();
+                for w in list.split(',').filter(|w| !w.is_empty()) {
+                    if !kept.iter().any(|k| k == w) {
+                        kept.push(w.to_owned());
+                    }
+                }
+            }
+        }
+    }
+    if !writers.is_empty() {
+        out.update_metadata(WRITERS_RECORD, writers.into_iter().map(|(t, w)| (t, w.join(","))).collect())?;
+    }
+    for m in &messages {
+        out.write(ids[&m.topic.name], m.log_time_ns, m.publish_time_ns, &m.data)?;
+    }
+    let metadata = out.finish().with_context(|| format!("finishing {}", args.output.display()))?;
+    println!(
+        "wrote {}: {} messages on {} topics from {} bags",
+        args.output.display(),
+        metadata.message_count,
+        metadata.topics_with_message_count.len(),
+        bags.len()
+    );
+    Ok(())
 }
 
 pub fn run(command: &BagCommand) -> Result<()> {
@@ -43,6 +195,7 @@ pub fn run(command: &BagCommand) -> Result<()> {
                 metadata.topics_with_message_count.len()
             );
         }
+        BagCommand::Convert(args) => convert(args)?,
     }
     Ok(())
 }

@@ -269,3 +269,100 @@ fn play_cuts_the_bags_time_remaps_a_topic_and_drives_clock_from_the_bag() {
     assert!(clock.windows(2).all(|w| w[1] > w[0]), "/clock does not increase: {clock:?}");
     assert!(clock[0] >= 2.0 - 1e-9 && clock[0] < 2.5 && *clock.last().expect("one") <= 5.0, "{clock:?}");
 }
+
+/// `convoy bag convert` merges two offline bags, keeps the odometry of a
+/// stretch of their time, and recompresses it: the output holds exactly the
+/// inputs' messages of that stretch on those topics, which both independent
+/// readers decode, in zstd chunks, with the first input's launch file.
+#[test]
+fn bag_convert_merges_filters_by_topic_and_time_and_recompresses() {
+    let tmp = common::workdir();
+    for (bag, file) in [("a", "example1-circle-velocity-pursuit.yaml"), ("b", "example4-proportional-navigation.yaml")]
+    {
+        let cfg = common::launch_config(file);
+        let out = convoy(
+            tmp.path(),
+            &[
+                "sim",
+                cfg.to_str().expect("utf8"),
+                "-q",
+                "--duration",
+                "5",
+                "--out",
+                bag,
+                "--bag",
+                &format!("{bag}-bag"),
+            ],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let args = [
+        "bag",
+        "convert",
+        "-i",
+        "a-bag",
+        "-i",
+        "b-bag",
+        "-o",
+        "merged",
+        "--exclude-regex",
+        ".*/cmd_vel",
+        "--start-offset",
+        "1",
+        "--duration",
+        "2",
+        "--storage-preset-profile",
+        "zstd_fast",
+    ];
+    let out = convoy(tmp.path(), &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // What the inputs hold of [1, 3) s on the odometry topics, per topic.
+    let mut expected: std::collections::BTreeMap<String, u64> = std::collections::BTreeMap::new();
+    for bag in ["a-bag", "b-bag"] {
+        let bag = convoy_bag::Bag::open(tmp.path().join(bag)).expect("input");
+        for m in bag.read_messages(|_, _| {}).expect("read") {
+            if m.topic.name.ends_with("/odom") && (1_000_000_000..3_000_000_000).contains(&m.log_time_ns) {
+                *expected.entry(m.topic.name.to_string()).or_default() += 1;
+            }
+        }
+    }
+    let merged = tmp.path().join("merged");
+    let meta = metadata(&merged);
+    let got: std::collections::BTreeMap<String, u64> =
+        meta.topics_with_message_count.iter().map(|t| (t.topic_metadata.name.clone(), t.message_count)).collect();
+    assert_eq!(got, expected);
+    assert!(expected.values().all(|&n| n == 200 || n == 400), "{expected:?}");
+    let read = read_with_python(&merged);
+    for reader in ["rosbags", "mcap"] {
+        for (topic, n) in &expected {
+            assert_eq!(read[reader][topic]["count"].as_u64(), Some(*n), "{reader}: {topic}");
+        }
+    }
+    let bag = convoy_bag::Bag::open(&merged).expect("merged");
+    let config = bag.metadata_record("convoy").expect("records").expect("the launch file");
+    assert!(config.values().any(|v| v.contains("example1")), "{config:?}");
+    let mcap = std::fs::read(merged.join("merged_0.mcap")).expect("read");
+    let zstd = mcap::read::LinearReader::new(&mcap).expect("mcap").any(
+        |r| matches!(r.expect("a record"), mcap::records::Record::Chunk { header, .. } if header.compression == "zstd"),
+    );
+    assert!(zstd, "no zstd chunk");
+    // A topic whose type differs between inputs is refused, naming both bags.
+    let mut odd =
+        convoy_bag::BagWriter::create(tmp.path().join("odd"), convoy_bag::WriterOptions::default()).expect("a bag");
+    let spec = convoy_bag::TopicSpec {
+        name: "/robot0/odom".into(),
+        type_name: "geometry_msgs/msg/Twist".into(),
+        offered_qos_profiles: Vec::new(),
+    };
+    let id = odd.add_topic(&spec).expect("topic");
+    odd.write(id, 1, 1, &[0, 1, 0, 0]).expect("a message");
+    odd.finish().expect("finished");
+    let out = convoy(tmp.path(), &["bag", "convert", "-i", "a-bag", "-i", "odd", "-o", "again"]);
+    let err = stderr(&out);
+    assert!(!out.status.success(), "merged two types on one topic");
+    assert!(
+        err.contains("odd: topic /robot0/odom has type geometry_msgs/msg/Twist, but nav_msgs/msg/Odometry in"),
+        "{err}"
+    );
+    assert!(err.contains("a-bag"), "{err}");
+}
