@@ -3,7 +3,7 @@
 
 use crate::bag_topics::{CONFIG_RECORD, WRITERS_RECORD};
 use crate::storage_args::StorageArgs;
-use crate::topic_filter::{FilterArgs, TopicFilter};
+use crate::topic_filter::FilterFlags;
 use anyhow::{Context as _, Result};
 use convoy_bag::{Bag, BagMessage, BagWriter, TopicSpec, WriterOptions};
 use std::collections::BTreeMap;
@@ -39,21 +39,9 @@ pub struct ConvertArgs {
     /// Keep only these topics [default: every topic, unless --regex or --topic-types choose].
     #[arg(long, num_args = 1.., value_name = "TOPIC")]
     pub topics: Vec<String>,
-    /// Keep the topics whose whole name matches this regular expression.
-    #[arg(long, short = 'e', value_name = "REGEX")]
-    pub regex: Option<String>,
-    /// Keep the topics of these types.
-    #[arg(long, num_args = 1.., value_name = "TYPE")]
-    pub topic_types: Vec<String>,
-    /// Leave out the topics whose whole name matches this regular expression.
-    #[arg(long, value_name = "REGEX")]
-    pub exclude_regex: Option<String>,
-    /// Leave out these topics.
-    #[arg(long, num_args = 1.., value_name = "TOPIC")]
-    pub exclude_topics: Vec<String>,
-    /// Leave out the topics of these types.
-    #[arg(long, num_args = 1.., value_name = "TYPE")]
-    pub exclude_topic_types: Vec<String>,
+    /// Choose topics by name or type, or leave some out (as `convoy record`'s).
+    #[command(flatten)]
+    pub filter: FilterFlags,
     /// Keep messages from this far after the earliest message of the inputs, seconds.
     #[arg(long, default_value_t = 0.0, value_name = "SECS")]
     pub start_offset: f64,
@@ -75,16 +63,9 @@ fn convert(args: &ConvertArgs) -> Result<()> {
     if let Some(d) = args.duration {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration = {d} is out of range: allowed > 0 s");
     }
-    let chooses = !args.topics.is_empty() || !args.topic_types.is_empty() || args.regex.is_some();
-    let filter = TopicFilter::new(&FilterArgs {
-        all: !chooses,
-        topics: &args.topics,
-        types: &args.topic_types,
-        regex: args.regex.as_deref(),
-        exclude_topics: &args.exclude_topics,
-        exclude_types: &args.exclude_topic_types,
-        exclude_regex: args.exclude_regex.as_deref(),
-    })?;
+    // Every topic, unless the topics are named or chosen by regex or type.
+    let all = args.topics.is_empty() && !args.filter.choose();
+    let filter = args.filter.filter(all, &args.topics)?;
     let bags = args.inputs.iter().map(Bag::open).collect::<convoy_bag::Result<Vec<_>>>()?;
     // One type per topic across the inputs.
     let mut types: BTreeMap<&str, (&str, &Bag)> = BTreeMap::new();

@@ -249,18 +249,17 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
         loop {
             let start = tokio::time::Instant::now();
-            // The bag's time at the start offset (its first message's, or later), played
-            // from `start` at `args.rate`, as ros2 bag play does.
-            let first = from_ns;
+            // The bag's time from the start offset (its first message's, or later) is
+            // played from `start` at `args.rate`, as ros2 bag play does.
             let mut next_tick = start;
             for m in &messages {
-                let offset = Duration::from_secs_f64((m.log_time_ns - first) as f64 * 1e-9 / args.rate);
+                let offset = Duration::from_secs_f64((m.log_time_ns - from_ns) as f64 * 1e-9 / args.rate);
                 let due = start + offset;
                 // /clock ticks due before this message go first.
                 if let Some((clock, period)) = &clock {
                     while next_tick <= due {
                         tokio::time::sleep_until(next_tick).await;
-                        let bag_ns = first as f64 + (next_tick - start).as_secs_f64() * args.rate * 1e9;
+                        let bag_ns = from_ns as f64 + (next_tick - start).as_secs_f64() * args.rate * 1e9;
                         let _ = clock.publish(Clock { clock: convoy_ros::msg::Time::from_nanos(bag_ns as i64) });
                         next_tick += *period;
                     }

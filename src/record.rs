@@ -14,7 +14,7 @@
 
 use crate::bag_topics::{self, Recordable};
 use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
-use crate::topic_filter::{FilterArgs, TopicFilter};
+use crate::topic_filter::TopicFilter;
 use anyhow::{Context as _, Result};
 use convoy_bag::{BagWriter, TopicId, WriterOptions};
 use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
@@ -35,21 +35,9 @@ pub struct RecordArgs {
     /// Record every topic whose type convoy knows, as it is discovered.
     #[arg(long, short)]
     pub all: bool,
-    /// Also record every discovered topic whose whole name matches this regular expression.
-    #[arg(long, short = 'e', value_name = "REGEX")]
-    pub regex: Option<String>,
-    /// Also record every discovered topic of these types (nav_msgs/msg/Odometry).
-    #[arg(long, num_args = 1.., value_name = "TYPE")]
-    pub topic_types: Vec<String>,
-    /// Leave out the topics whose whole name matches this regular expression (even named ones).
-    #[arg(long, value_name = "REGEX")]
-    pub exclude_regex: Option<String>,
-    /// Leave out these topics.
-    #[arg(long, num_args = 1.., value_name = "TOPIC")]
-    pub exclude_topics: Vec<String>,
-    /// Leave out the topics of these types.
-    #[arg(long, num_args = 1.., value_name = "TYPE")]
-    pub exclude_topic_types: Vec<String>,
+    /// Choose more topics as they are discovered, or leave some out.
+    #[command(flatten)]
+    pub filter: crate::topic_filter::FilterFlags,
     /// The bag directory to create; default rosbag2_YYYY_MM_DD-HH_MM_SS.
     #[arg(long, short)]
     pub output: Option<PathBuf>,
@@ -154,15 +142,7 @@ fn default_output() -> PathBuf {
 }
 
 fn check(args: &RecordArgs) -> Result<TopicFilter> {
-    let filter = TopicFilter::new(&FilterArgs {
-        all: args.all,
-        topics: &args.topics,
-        types: &args.topic_types,
-        regex: args.regex.as_deref(),
-        exclude_topics: &args.exclude_topics,
-        exclude_types: &args.exclude_topic_types,
-        exclude_regex: args.exclude_regex.as_deref(),
-    })?;
+    let filter = args.filter.filter(args.all, &args.topics)?;
     anyhow::ensure!(
         args.flush_interval.is_finite() && args.flush_interval > 0.0 && args.flush_interval <= 60.0,
         "--flush-interval = {} is out of range: allowed (0, 60] s",

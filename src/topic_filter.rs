@@ -40,6 +40,47 @@ pub struct FilterArgs<'a> {
     pub exclude_regex: Option<&'a str>,
 }
 
+/// The filter's flags as `convoy record` and `convoy bag convert` both take
+/// them (beside their own topic list and `--all`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct FilterFlags {
+    /// Also take every topic whose whole name matches this regular expression.
+    #[arg(long, short = 'e', value_name = "REGEX")]
+    pub regex: Option<String>,
+    /// Also take every topic of these types (nav_msgs/msg/Odometry).
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub topic_types: Vec<String>,
+    /// Leave out the topics whose whole name matches this regular expression (even named ones).
+    #[arg(long, value_name = "REGEX")]
+    pub exclude_regex: Option<String>,
+    /// Leave out these topics.
+    #[arg(long, num_args = 1.., value_name = "TOPIC")]
+    pub exclude_topics: Vec<String>,
+    /// Leave out the topics of these types.
+    #[arg(long, num_args = 1.., value_name = "TYPE")]
+    pub exclude_topic_types: Vec<String>,
+}
+
+impl FilterFlags {
+    /// Whether these flags choose topics themselves (a regex or types).
+    pub fn choose(&self) -> bool {
+        self.regex.is_some() || !self.topic_types.is_empty()
+    }
+
+    /// The filter of these flags with `all` and the `topics` named.
+    pub fn filter(&self, all: bool, topics: &[String]) -> Result<TopicFilter> {
+        TopicFilter::new(&FilterArgs {
+            all,
+            topics,
+            types: &self.topic_types,
+            regex: self.regex.as_deref(),
+            exclude_topics: &self.exclude_topics,
+            exclude_types: &self.exclude_topic_types,
+            exclude_regex: self.exclude_regex.as_deref(),
+        })
+    }
+}
+
 /// A regular expression that must match a whole topic name, as rosbag2's
 /// `std::regex_match` does (`/robot1` does not match `/robot1/odom`).
 fn whole(flag: &str, pattern: &str) -> Result<Regex> {
