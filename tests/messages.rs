@@ -36,6 +36,13 @@ fn definition(text: &str) -> Vec<String> {
 /// against the definitions the `rosbags` reader carries for each distro.
 const NOT_ON_PYPI: &str = "tf2_msgs";
 
+/// rosbag2_interfaces is neither on PyPI nor in `rosbags`' stores: its
+/// `.srv` files are the text of rosbag2's jazzy branch, which nothing here
+/// can check; their hashes come from the algorithm that
+/// [`service_type_hashes_equal_the_installed_interfaces_of_both_distros`]
+/// checks on std_srvs, and the Rust types from their fields.
+const NO_INSTALLED_COPY: &str = "rosbag2_interfaces";
+
 /// What `rosbags` knows of a type in a distro's store: its definition (the
 /// first part of the full text rosbag2 writes) and its RIHS01 hash.
 fn rosbags_type(distro: &str, type_name: &str) -> (String, String) {
@@ -64,6 +71,11 @@ fn every_msgs_file_matches_the_installed_definition_of_both_distros() {
         let share = venv_python(distro).parent().and_then(Path::parent).expect("venv").join("share");
         for f in &files {
             let rel = f.strip_prefix(root().join("msgs")).expect("under msgs/");
+            if rel.starts_with(NO_INSTALLED_COPY) {
+                let text = std::fs::read_to_string(f).expect("srv");
+                assert_eq!(text.lines().filter(|l| l.trim() == "---").count(), 1, "msgs/{}", rel.display());
+                continue;
+            }
             if rel.starts_with(NOT_ON_PYPI) {
                 let name = rel.with_extension("").display().to_string();
                 let (_, theirs) = rosbags_type(distro, &name);
@@ -133,6 +145,49 @@ fn rust_types_mirror_the_definitions_field_by_field() {
     let srv = std::fs::read_to_string(root().join("msgs/std_srvs/srv/Empty.srv")).expect("srv");
     assert_eq!(srv.trim(), "---");
     assert_eq!(rust_fields(msg::EmptyRequest::default()), vec!["structure_needs_at_least_one_member"]);
+    // The recorder's and the player's answers: rosbag2_interfaces' responses.
+    let response = |srv: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(root().join("msgs/rosbag2_interfaces/srv").join(srv)).expect("srv");
+        let after = text.split("---").nth(1).expect("a response part").to_owned();
+        after
+            .lines()
+            .map(|l| l.split('#').next().unwrap_or("").trim())
+            .filter(|l| !l.is_empty() && !l.contains('='))
+            .map(|l| l.split_whitespace().nth(1).expect("name").to_string())
+            .collect()
+    };
+    assert_eq!(rust_fields(msg::IsPausedResponse::default()), response("IsPaused.srv"));
+    assert_eq!(rust_fields(msg::SuccessResponse::default()), response("Snapshot.srv"));
+    assert_eq!(rust_fields(msg::SuccessResponse::default()), response("PlayNext.srv"));
+    for empty in ["Pause.srv", "Resume.srv", "TogglePaused.srv", "SplitBagfile.srv"] {
+        assert!(response(empty).is_empty(), "{empty}");
+    }
+}
+
+/// A service's RIHS01 hash covers the service, its request, response and
+/// event types and what they reference. convoy computes them for
+/// std_srvs/srv/Empty equal, digit for digit, to every hash the installed
+/// `share/std_srvs/srv/Empty.json` of both distros lists; the same code gives
+/// rosbag2_interfaces' hashes, which no package here ships.
+#[test]
+fn service_type_hashes_equal_the_installed_interfaces_of_both_distros() {
+    for distro in DISTROS {
+        let share = venv_python(distro).parent().and_then(Path::parent).expect("venv").join("share");
+        let json = share.join("std_srvs/srv/Empty.json");
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
+        let listed = doc["type_hashes"].as_array().expect("type_hashes");
+        assert!(listed.len() >= 6, "{distro}: {} lists {} hashes", json.display(), listed.len());
+        for h in listed {
+            let name = h["type_name"].as_str().expect("type_name");
+            let ours = convoy_bag::msgdef::type_hash(name).unwrap_or_else(|e| panic!("{distro}: {name}: {e}"));
+            assert_eq!(ours, h["hash_string"].as_str().expect("hash"), "{distro}: {name}");
+        }
+    }
+    for name in convoy_bag::msgdef::known_services() {
+        let hash = convoy_bag::msgdef::type_hash(name).expect("hash");
+        assert!(hash.starts_with("RIHS01_") && hash.len() == 71, "{name}: {hash}");
+    }
 }
 
 /// The RIHS01 type hashes convoy writes into bags (rosbag2's

@@ -5,7 +5,8 @@
 //! - [`reader`]: a damage-tolerant scan of MCAP files, [`Bag`] for reading, [`reindex`];
 //! - [`metadata`]: `metadata.yaml` (version 9) and the `rosbag2` MCAP metadata record;
 //! - [`msgdef`]: the message definitions convoy carries, their full text and type hashes;
-//! - [`qos`]: offered QoS profiles; [`info`]: what `ros2 bag info` prints.
+//! - [`qos`]: offered QoS profiles; [`info`]: what `ros2 bag info` prints;
+//! - [`cache`]: the snapshot buffer of `convoy record --snapshot-mode`.
 //!
 //! The crate moves bytes: messages are CDR payloads that the caller serializes.
 //!
@@ -29,6 +30,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod cache;
 pub mod error;
 pub mod info;
 pub mod metadata;

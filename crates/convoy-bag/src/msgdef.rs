@@ -30,9 +30,68 @@ const DEFINITIONS: &[(&str, &str)] = &[
     ("geometry_msgs/msg/Vector3", include_str!("../../../msgs/geometry_msgs/msg/Vector3.msg")),
     ("nav_msgs/msg/Odometry", include_str!("../../../msgs/nav_msgs/msg/Odometry.msg")),
     ("rosgraph_msgs/msg/Clock", include_str!("../../../msgs/rosgraph_msgs/msg/Clock.msg")),
+    ("service_msgs/msg/ServiceEventInfo", include_str!("../../../msgs/service_msgs/msg/ServiceEventInfo.msg")),
     ("std_msgs/msg/Header", include_str!("../../../msgs/std_msgs/msg/Header.msg")),
     ("tf2_msgs/msg/TFMessage", include_str!("../../../msgs/tf2_msgs/msg/TFMessage.msg")),
 ];
+
+/// `(type name, .srv text)` for every service type convoy serves or calls.
+const SERVICES: &[(&str, &str)] = &[
+    ("rosbag2_interfaces/srv/IsPaused", include_str!("../../../msgs/rosbag2_interfaces/srv/IsPaused.srv")),
+    ("rosbag2_interfaces/srv/Pause", include_str!("../../../msgs/rosbag2_interfaces/srv/Pause.srv")),
+    ("rosbag2_interfaces/srv/PlayNext", include_str!("../../../msgs/rosbag2_interfaces/srv/PlayNext.srv")),
+    ("rosbag2_interfaces/srv/Resume", include_str!("../../../msgs/rosbag2_interfaces/srv/Resume.srv")),
+    ("rosbag2_interfaces/srv/Snapshot", include_str!("../../../msgs/rosbag2_interfaces/srv/Snapshot.srv")),
+    ("rosbag2_interfaces/srv/SplitBagfile", include_str!("../../../msgs/rosbag2_interfaces/srv/SplitBagfile.srv")),
+    ("rosbag2_interfaces/srv/TogglePaused", include_str!("../../../msgs/rosbag2_interfaces/srv/TogglePaused.srv")),
+    ("std_srvs/srv/Empty", include_str!("../../../msgs/std_srvs/srv/Empty.srv")),
+];
+
+/// The service types convoy carries, as `pkg/srv/Type`.
+pub fn known_services() -> impl Iterator<Item = &'static str> {
+    SERVICES.iter().map(|(name, _)| *name)
+}
+
+/// A `.srv` text's request and response parts, either side of its `---` line.
+fn srv_parts(text: &'static str) -> (&'static str, &'static str) {
+    let mut at = 0;
+    for line in text.split_inclusive('\n') {
+        if line.trim() == "---" {
+            return (&text[..at], &text[at + line.len()..]);
+        }
+        at += line.len();
+    }
+    (text, "")
+}
+
+/// The text of a type for its type description: a message's `.msg`; a
+/// service's request or response part of its `.srv`; and for the service
+/// itself and its `_Event`, the fields rosidl gives them (REP 2011).
+fn description_text(type_name: &str) -> Result<std::borrow::Cow<'static, str>> {
+    use std::borrow::Cow;
+    if let Ok(text) = definition(type_name) {
+        return Ok(Cow::Borrowed(text));
+    }
+    let srv = |name: &str| SERVICES.iter().find(|(n, _)| *n == name).map(|(_, t)| *t);
+    let part = |suffix: &str| type_name.strip_suffix(suffix).and_then(|base| srv(base).map(|t| (base, t)));
+    if let Some((_, text)) = part("_Request") {
+        return Ok(Cow::Borrowed(srv_parts(text).0));
+    }
+    if let Some((_, text)) = part("_Response") {
+        return Ok(Cow::Borrowed(srv_parts(text).1));
+    }
+    if let Some((base, _)) = part("_Event") {
+        return Ok(Cow::Owned(format!(
+            "service_msgs/ServiceEventInfo info\n{base}_Request[<=1] request\n{base}_Response[<=1] response\n"
+        )));
+    }
+    if srv(type_name).is_some() {
+        return Ok(Cow::Owned(format!(
+            "{type_name}_Request request_message\n{type_name}_Response response_message\n{type_name}_Event event_message\n"
+        )));
+    }
+    definition(type_name).map(Cow::Borrowed)
+}
 
 const PRIMITIVES: &[&str] = &[
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
@@ -125,7 +184,8 @@ struct Field {
 fn primitive_id(base: &str) -> Option<u8> {
     Some(match base {
         "int8" => 2,
-        "uint8" => 3,
+        // ROS 2 reads a .msg `char` as uint8 (rosidl's msg → IDL).
+        "uint8" | "char" => 3,
         "int16" => 4,
         "uint16" => 5,
         "int32" => 6,
@@ -134,7 +194,6 @@ fn primitive_id(base: &str) -> Option<u8> {
         "uint64" => 9,
         "float32" => 10,
         "float64" => 11,
-        "char" => 13,
         "bool" => 15,
         "byte" => 16,
         "string" => 17,
@@ -144,7 +203,7 @@ fn primitive_id(base: &str) -> Option<u8> {
 }
 
 fn fields(type_name: &str) -> Result<Vec<Field>> {
-    let text = definition(type_name)?;
+    let text = description_text(type_name)?;
     let package = package_of(type_name);
     let bad = |line: &str| Error::BadDefinition { type_name: type_name.to_owned(), line: line.to_owned() };
     let mut out = Vec::new();
@@ -186,6 +245,16 @@ fn fields(type_name: &str) -> Result<Vec<Field>> {
             }
         }
         out.push(Field { name: name.to_owned(), type_id, capacity, string_capacity, nested });
+    }
+    if out.is_empty() {
+        // rosidl gives every empty structure one member.
+        out.push(Field {
+            name: "structure_needs_at_least_one_member".to_owned(),
+            type_id: 3,
+            capacity: 0,
+            string_capacity: 0,
+            nested: String::new(),
+        });
     }
     Ok(out)
 }

@@ -382,6 +382,15 @@ impl BagWriter {
         Ok(())
     }
 
+    /// Writes the MCAP metadata record `name` into the open file only (what
+    /// holds for this file alone: when its snapshot was taken).
+    pub fn write_file_metadata(&mut self, name: &str, map: BTreeMap<String, String>) -> Result<()> {
+        match self.current.as_mut() {
+            Some((_, w)) => w.write_metadata(name, map),
+            None => Ok(()),
+        }
+    }
+
     /// Adds a topic to the bag.
     pub fn add_topic(&mut self, spec: &TopicSpec) -> Result<TopicId> {
         if let Some(i) = self.topics.iter().position(|t| t.name == spec.name) {
@@ -434,6 +443,23 @@ impl BagWriter {
         Ok(())
     }
 
+    /// Finishes the open file and opens the next one now (rosbag2's
+    /// `~/split_bagfile`), unless the open file holds no message yet: a split
+    /// never leaves an empty file behind. True if it split.
+    pub fn split(&mut self) -> Result<bool> {
+        let has_messages = self.current.as_ref().is_some_and(|(_, w)| w.information("").message_count > 0);
+        if has_messages {
+            self.finish_current()?;
+            self.open_next()?;
+        }
+        Ok(has_messages)
+    }
+
+    /// The files finished so far and the open one, as `metadata.yaml` lists them.
+    pub fn files(&self) -> Vec<FileInformation> {
+        self.metadata().files
+    }
+
     /// Flushes the open chunk if it is older than the flush interval.
     pub fn tick(&mut self, now_ns: u64) -> Result<()> {
         match self.current.as_mut() {
@@ -473,8 +499,19 @@ impl BagWriter {
         Ok(())
     }
 
-    /// Finishes the open file and writes `metadata.yaml`.
+    /// Finishes the open file and writes `metadata.yaml`. An open file that
+    /// holds nothing after a split (the bag ended just after it) is removed
+    /// rather than listed.
     pub fn finish(mut self) -> Result<BagMetadata> {
+        let empty_after_split = !self.done_files.is_empty()
+            && self.current.as_ref().is_some_and(|(_, w)| w.information("").message_count == 0);
+        if empty_after_split {
+            if let Some((name, w)) = self.current.take() {
+                drop(w);
+                let path = self.dir.join(&name);
+                std::fs::remove_file(&path).map_err(Error::io(&path))?;
+            }
+        }
         self.finish_current()?;
         let bag = self.metadata();
         write_metadata_yaml(&self.dir, &bag)?;

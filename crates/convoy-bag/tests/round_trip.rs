@@ -89,6 +89,30 @@ fn a_bag_splits_by_duration_and_by_size() {
     }
 }
 
+/// `~/split_bagfile` and snapshots split on demand; a split of an empty file
+/// does nothing, and a bag that ends right after a split lists no empty file.
+#[test]
+fn a_bag_splits_on_demand_and_never_ends_in_an_empty_file() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let path = dir.path().join("asked");
+    let mut bag = BagWriter::create(&path, WriterOptions::default()).expect("create");
+    let t = bag.add_topic(&spec("/clock", "rosgraph_msgs/msg/Clock")).expect("topic");
+    assert!(!bag.split().expect("split"), "nothing written yet: no split");
+    for i in 0..30 {
+        bag.write(t, T0 + i * MS, T0 + i * MS, &payload(i)).expect("write");
+        if i % 10 == 9 {
+            assert!(bag.split().expect("split"));
+        }
+    }
+    assert_eq!(bag.files().len(), 4, "three full files and the open one");
+    let m = bag.finish().expect("finish");
+    assert_eq!(m.relative_file_paths, ["asked_0.mcap", "asked_1.mcap", "asked_2.mcap"]);
+    assert_eq!(m.files.iter().map(|f| f.message_count).collect::<Vec<_>>(), [10, 10, 10]);
+    assert!(!path.join("asked_3.mcap").exists());
+    let all = Bag::open(&path).expect("open").read_messages(|_, _| {}).expect("read");
+    assert_eq!(all.iter().map(|m| index_of(&m.data)).collect::<Vec<_>>(), (0..30).collect::<Vec<_>>());
+}
+
 #[test]
 fn a_killed_recording_is_reindexed_to_a_prefix_of_what_was_written() {
     let dir = tempfile::tempdir().expect("tmp");

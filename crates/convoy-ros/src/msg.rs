@@ -430,6 +430,24 @@ pub struct EmptyResponse {
 
 impl Message for EmptyResponse {}
 
+/// The response of rosbag2_interfaces' `IsPaused`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct IsPausedResponse {
+    /// Whether recording (or playback) is paused.
+    pub paused: bool,
+}
+
+impl Message for IsPausedResponse {}
+
+/// The response of rosbag2_interfaces' `Snapshot` and `PlayNext`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuccessResponse {
+    /// Whether it was done (a snapshot needs snapshot mode; play-next a paused player).
+    pub success: bool,
+}
+
+impl Message for SuccessResponse {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
