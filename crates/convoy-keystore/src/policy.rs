@@ -11,6 +11,7 @@
 //! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel`, `/diagnostics` |
 //! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` (or those it was created for) |
 //! | `/convoy/convoy_play` | what it replays: the recorder's topics but the robots' `cmd_vel` (or those it was created for) | nothing of the convoy's |
+//! | `/convoy/convoy_bag_control` | the recorder's and the player's services' requests | their replies |
 //! | `/convoy/convoy_operator` | `/reset`'s requests, the followers' parameter services' requests | their replies |
 //! | `/convoy/convoy_bench_probe` | nothing of the convoy's | `/tf` and every `/robotI/cmd_vel_stamped` |
 //!
@@ -19,7 +20,8 @@
 //! subscribes to `/clock` (ros2-client's spinner reads it, for simulated
 //! time), as every ROS 2 node does; nodes that serve parameters (plant, leader,
 //! followers) answer their own parameter services, `rq/<node>/…` and
-//! `rr/<node>/…`, and nothing else's.
+//! `rr/<node>/…`, and nothing else's; so do the recorder and the player, for
+//! their rosbag2 services.
 
 use convoy_names as names;
 use convoy_names::dds_topic;
@@ -136,6 +138,25 @@ fn operator(robots: usize) -> Grant {
     node(OPERATOR_NODE, false, requests, replies)
 }
 
+/// The services of the recorder and the player, rosbag2's (`convoy bag snapshot` …).
+pub const BAG_SERVICES: [(&str, &[&str]); 2] = [
+    (RECORDER_NODE, &["pause", "resume", "is_paused", "split_bagfile", "snapshot"]),
+    (PLAYER_NODE, &["pause", "resume", "toggle_paused", "is_paused", "play_next"]),
+];
+
+/// `convoy bag snapshot|pause|…`: may call the recorder's and the player's
+/// services, and nothing else (it reads and drives no robot).
+fn bag_control() -> Grant {
+    let (mut requests, mut replies) = (Vec::new(), Vec::new());
+    for (node_name, services) in BAG_SERVICES {
+        for service in services {
+            requests.push(format!("rq/{node_name}/{service}Request"));
+            replies.push(format!("rr/{node_name}/{service}Reply"));
+        }
+    }
+    node(BAG_CONTROL_NODE, false, requests, replies)
+}
+
 /// Every topic a recording of the convoy takes (and a replay sends).
 fn recorded(robots: usize) -> Vec<String> {
     let mut topics = Vec::new();
@@ -187,20 +208,20 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize], bags: &BagAccess) -> 
     out.push(node(names::MONITOR_NODE, false, Vec::new(), monitored));
     let dds = |topics: &[String]| topics.iter().map(|t| dds_topic(t)).collect::<Vec<_>>();
     let record = bags.record.as_deref().map_or_else(|| recorded(robots), dds);
-    out.push(node(RECORDER_NODE, false, Vec::new(), record));
+    // The recorder and the player answer their own services (`~/pause`, `~/snapshot`, …).
+    out.push(node(RECORDER_NODE, true, Vec::new(), record));
     let drives = |t: &String| (0..robots).any(|i| *t == dds_topic(&names::cmd_vel_topic(i)));
     let play = bags.play.as_deref().map_or_else(|| recorded(robots).into_iter().filter(|t| !drives(t)).collect(), dds);
-    out.push(node(PLAYER_NODE, false, play, Vec::new()));
+    out.push(node(PLAYER_NODE, true, play, Vec::new()));
     out.push(operator(robots));
+    out.push(bag_control());
     let mut probe = vec![dds_topic(names::TF_TOPIC)];
     probe.extend((1..robots).map(|i| dds_topic(&names::cmd_vel_stamped_topic(i))));
     out.push(node(PROBE_NODE, false, Vec::new(), probe));
     out
 }
 
-pub use convoy_names::RECORDER_NODE;
-/// The player's node name (`convoy play`).
-pub const PLAYER_NODE: &str = "convoy_play";
+pub use convoy_names::{BAG_CONTROL_NODE, PLAYER_NODE, RECORDER_NODE};
 /// The operator's node name: resets the plant and sets followers' parameters.
 pub const OPERATOR_NODE: &str = "convoy_operator";
 /// The benchmark's probe node name (`convoy bench`).
@@ -240,7 +261,7 @@ mod tests {
     #[test]
     fn the_plant_the_leader_and_the_readers_get_what_the_table_says() {
         let all = grants(3, &[], &BagAccess::default());
-        assert_eq!(all.len(), 1 + 3 + 1 + 2 + 5);
+        assert_eq!(all.len(), 1 + 3 + 1 + 2 + 6);
         let plant = grant(&all, "/convoy/plant");
         for i in 0..3 {
             assert!(plant.publish.contains(&format!("rt/robot{i}/odom")));
@@ -319,5 +340,21 @@ mod tests {
                 && f2.publish.contains(&"rr/follower_2/*".to_string())
         );
         assert!(grant(&all, "/convoy/plant").subscribe.contains(&"rq/resetRequest".to_string()));
+    }
+
+    #[test]
+    fn bag_control_calls_the_recorders_and_the_players_services_and_nothing_else() {
+        let all = grants(3, &[], &BagAccess::default());
+        let ctl = grant(&all, "/convoy/convoy_bag_control");
+        let own: Vec<&String> =
+            ctl.publish.iter().chain(&ctl.subscribe).filter(|t| !t.starts_with("rt/") && *t != GRAPH_TOPIC).collect();
+        assert!(own.iter().all(|t| t.contains("/convoy_record/") || t.contains("/convoy_play/")), "{own:?}");
+        assert!(ctl.publish.contains(&"rq/convoy_record/snapshotRequest".to_string()));
+        assert!(ctl.subscribe.contains(&"rr/convoy_play/play_nextReply".to_string()));
+        assert!(!ctl.publish.iter().chain(&ctl.subscribe).any(|t| t.contains("robot") || t.contains("reset")));
+        // The recorder and the player answer them: their own services.
+        let rec = grant(&all, "/convoy/convoy_record");
+        assert!(rec.subscribe.contains(&"rq/convoy_record/*".to_string()));
+        assert!(grant(&all, "/convoy/convoy_play").publish.contains(&"rr/convoy_play/*".to_string()));
     }
 }

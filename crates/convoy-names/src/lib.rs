@@ -13,6 +13,11 @@ pub const LEADER_NODE: &str = "leader";
 pub const MONITOR_NODE: &str = "convoy_launch";
 /// The recorder's node name (`convoy record`, and `convoy launch --record`).
 pub const RECORDER_NODE: &str = "convoy_record";
+/// The player's node name (`convoy play`).
+pub const PLAYER_NODE: &str = "convoy_play";
+/// The node of `convoy bag snapshot|pause|resume|…`, the client of the
+/// recorder's and the player's services.
+pub const BAG_CONTROL_NODE: &str = "convoy_bag_control";
 /// The odometry frame every pose is in.
 pub const ODOM_FRAME: &str = "odom";
 /// Simulated time, when the plant runs on it.
