@@ -1,5 +1,7 @@
 //! `convoy bag info DIR`, `convoy bag reindex DIR` and `convoy bag convert`,
-//! as `ros2 bag info`, `ros2 bag reindex` and `ros2 bag convert` do.
+//! as `ros2 bag info`, `ros2 bag reindex` and `ros2 bag convert` do; `convoy
+//! bag snapshot|pause|…` call the recorder's and the player's services
+//! ([`crate::bag_control`]).
 
 use crate::bag_topics::{CONFIG_RECORD, WRITERS_RECORD};
 use crate::storage_args::StorageArgs;
@@ -25,6 +27,9 @@ pub enum BagCommand {
     /// Merge bags into one, keeping the topics and the stretch of time asked for, in the
     /// storage layout asked for (recompressing them).
     Convert(Box<ConvertArgs>),
+    /// The recorder's and the player's services.
+    #[command(flatten)]
+    Control(crate::bag_control::ControlCommand),
 }
 
 /// `convoy bag convert`.
@@ -177,6 +182,8 @@ pub fn run(command: &BagCommand) -> Result<()> {
             );
         }
         BagCommand::Convert(args) => convert(args)?,
+        // A ROS node, run by main as one.
+        BagCommand::Control(_) => anyhow::bail!("the bag's services are called from a node of their own"),
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 
 mod analyze;
 mod bag_cmd;
+mod bag_control;
 mod bag_topics;
 mod bench;
 mod keystore_cmd;
@@ -86,6 +87,10 @@ fn main() -> ExitCode {
             launch::check(&configs, &launch::HostShare { nodes, plant_per_robot, record })
         }
         Command::Bench(args) => bench::run(&args),
+        Command::Bag(bag_cmd::BagCommand::Control(command)) => {
+            let (control, args) = command.parts();
+            ros_node(&ros_args, bag_control::call(control, args))
+        }
         Command::Bag(command) => bag_cmd::run(&command),
         Command::Keystore(command) => keystore_cmd::run(&command),
         Command::Analyze(args) => analyze::run(&args),

@@ -3,19 +3,24 @@
 //! does. Messages are published in log-time order; `--start-offset` and
 //! `--playback-duration` cut the bag's time, `--remap` renames topics, and
 //! `--clock` publishes `/clock` from the bag's time, so that nodes on
-//! simulated time follow the replay.
+//! simulated time follow the replay. Its services are rosbag2's player's
+//! ([`crate::bag_control`]): `~/pause`, `~/resume`, `~/toggle_paused`,
+//! `~/is_paused` and `~/play_next`; `--start-paused` waits for them.
 
+use crate::bag_control::{Answer, Control, ControlServers};
 use crate::bag_topics::Recordable;
 use crate::nodes::{publisher_with, shutdown_signal, start_node};
 use anyhow::{Context as _, Result};
 use convoy_bag::{Bag, Reliability};
-use convoy_ros::cdr;
 use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
+use convoy_ros::{cdr, names};
+use futures::StreamExt;
 use ros2_client::qos::{History, WhenFull};
 use ros2_client::{NodeOptions, Publisher};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
+use tokio::time::Instant;
 use tracing::info;
 
 /// Arguments of `convoy play`.
@@ -57,6 +62,62 @@ pub struct PlayArgs {
     /// [40 when given without a rate, as ros2 bag play --clock].
     #[arg(long, num_args = 0..=1, default_missing_value = "40", value_name = "HZ")]
     pub clock: Option<f64>,
+    /// Start paused: nothing is played until `~/resume` (`convoy bag resume
+    /// convoy_play`) or `~/play_next` (`convoy bag play-next`).
+    #[arg(long)]
+    pub start_paused: bool,
+}
+
+/// Where playback is in the bag's time: it runs at `rate` from `start`, and
+/// stands still while paused.
+#[derive(Debug, Clone, Copy)]
+struct Playhead {
+    start: Instant,
+    paused_at: Option<Instant>,
+    rate: f64,
+}
+
+impl Playhead {
+    fn new(now: Instant, rate: f64, paused: bool) -> Self {
+        Playhead { start: now, paused_at: paused.then_some(now), rate }
+    }
+
+    /// The bag time reached at `now`, ns after the start offset.
+    fn offset_ns(&self, now: Instant) -> f64 {
+        let at = self.paused_at.unwrap_or(now);
+        at.saturating_duration_since(self.start).as_secs_f64() * self.rate * 1e9
+    }
+
+    /// When a message `offset_ns` into the played stretch is due; never while paused.
+    fn due(&self, offset_ns: u64) -> Option<Instant> {
+        match self.paused_at {
+            Some(_) => None,
+            None => Some(self.start + Duration::from_secs_f64(offset_ns as f64 * 1e-9 / self.rate)),
+        }
+    }
+
+    fn paused(&self) -> bool {
+        self.paused_at.is_some()
+    }
+
+    fn pause(&mut self, now: Instant) {
+        self.paused_at.get_or_insert(now);
+    }
+
+    /// Goes on from where it was paused.
+    fn resume(&mut self, now: Instant) {
+        if let Some(at) = self.paused_at.take() {
+            self.start += now.saturating_duration_since(at);
+        }
+    }
+
+    /// While paused, moves to `offset_ns` (the message play-next published).
+    fn move_to(&mut self, offset_ns: u64) {
+        if let Some(at) = self.paused_at {
+            let back = Duration::from_secs_f64(offset_ns as f64 * 1e-9 / self.rate);
+            self.start = at.checked_sub(back).unwrap_or(self.start);
+        }
+    }
 }
 
 /// The topic each bag topic is published on: `FROM:=TO` rules over the
@@ -177,14 +238,14 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     let played: Vec<&str> = in_bag.iter().copied().filter(|t| wanted(t)).collect();
     let names = remapping(&args.remap, &played)?;
     if args.clock.is_some() {
-        if let Some((from, _)) = names.iter().find(|(_, to)| to.as_str() == convoy_ros::names::CLOCK_TOPIC) {
+        if let Some((from, _)) = names.iter().find(|(_, to)| to.as_str() == names::CLOCK_TOPIC) {
             anyhow::bail!(
                 "--clock: the bag's {from} would be published on /clock beside the player's own; \
                  leave it out with --topics, or remap it"
             );
         }
     }
-    let mut ros = start_node("convoy_play", NodeOptions::new().start_parameter_services(false))?;
+    let mut ros = start_node(names::PLAYER_NODE, NodeOptions::new().start_parameter_services(false))?;
     let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
     for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&t.topic_metadata.name)) {
         let m = &t.topic_metadata;
@@ -225,6 +286,7 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         args.rate,
         if args.repeat { ", looping" } else { "" }
     );
+    let controls = ControlServers::create(&mut ros, names::PLAYER_NODE, &Control::PLAYER)?;
     let shutdown = shutdown_signal();
     futures::pin_mut!(shutdown);
     let play = async {
@@ -247,34 +309,68 @@ pub async fn run(args: PlayArgs) -> Result<()> {
             }
         }
         tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
+        if args.start_paused {
+            info!("paused until ~/resume or ~/play_next");
+        }
+        let requests = controls.requests();
+        futures::pin_mut!(requests);
+        let publish = |k: usize| match pubs.get(&messages[k].topic.name) {
+            Some(p) => p.publish(&messages[k].data),
+            None => Ok(()),
+        };
+        // The bag's time from the start offset (its first message's, or later)
+        // is played from now at `args.rate`, as ros2 bag play does; pausing
+        // stops it, and /clock then stands at the paused time.
+        let mut head = Playhead::new(Instant::now(), args.rate, args.start_paused);
+        let mut next_tick = Instant::now();
+        let mut k = 0;
         loop {
-            let start = tokio::time::Instant::now();
-            // The bag's time from the start offset (its first message's, or later) is
-            // played from `start` at `args.rate`, as ros2 bag play does.
-            let mut next_tick = start;
-            for m in &messages {
-                let offset = Duration::from_secs_f64((m.log_time_ns - from_ns) as f64 * 1e-9 / args.rate);
-                let due = start + offset;
-                // /clock ticks due before this message go first.
-                if let Some((clock, period)) = &clock {
-                    while next_tick <= due {
-                        tokio::time::sleep_until(next_tick).await;
-                        let bag_ns = from_ns as f64 + (next_tick - start).as_secs_f64() * args.rate * 1e9;
+            if k == messages.len() {
+                if !args.repeat {
+                    break;
+                }
+                k = 0;
+                head = Playhead { start: Instant::now(), ..head };
+            }
+            let offset_ns = messages.get(k).map_or(0, |m| m.log_time_ns - from_ns);
+            let due = head.due(offset_ns);
+            let tick_first = due.is_none_or(|d| next_tick <= d);
+            tokio::select! {
+                biased;
+                Some((control, id)) = requests.next() => {
+                    let now = Instant::now();
+                    let answer = match control {
+                        Control::Pause => { head.pause(now); Answer::Done }
+                        Control::Resume => { head.resume(now); Answer::Done }
+                        Control::TogglePaused if head.paused() => { head.resume(now); Answer::Done }
+                        Control::TogglePaused => { head.pause(now); Answer::Done }
+                        Control::IsPaused => Answer::Paused(head.paused()),
+                        Control::PlayNext if head.paused() && k < messages.len() => {
+                            publish(k)?;
+                            head.move_to(offset_ns);
+                            k += 1;
+                            Answer::Success(true)
+                        }
+                        _ => Answer::Success(false),
+                    };
+                    controls.answer(control, id, answer).await;
+                }
+                _ = tokio::time::sleep_until(next_tick), if tick_first && clock.is_some() => {
+                    if let Some((clock, period)) = &clock {
+                        let bag_ns = from_ns as f64 + head.offset_ns(next_tick);
                         let _ = clock.publish(Clock { clock: convoy_ros::msg::Time::from_nanos(bag_ns as i64) });
                         next_tick += *period;
                     }
                 }
-                tokio::time::sleep_until(due).await;
-                if let Some(p) = pubs.get(&m.topic.name) {
-                    p.publish(&m.data)?;
+                _ = tokio::time::sleep_until(due.unwrap_or(next_tick)), if due.is_some() => {
+                    publish(k)?;
+                    k += 1;
                 }
             }
-            if !args.repeat {
-                // Let reliable writers deliver the last samples before the node goes.
-                tokio::time::sleep(Duration::from_millis(500)).await;
-                return Ok::<_, anyhow::Error>(());
-            }
         }
+        // Let reliable writers deliver the last samples before the node goes.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        Ok::<_, anyhow::Error>(())
     };
     let outcome = tokio::select! {
         why = &mut shutdown => { info!("stopped ({})", why?); Ok(()) }
@@ -288,6 +384,28 @@ pub async fn run(args: PlayArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_playhead_stands_still_while_paused_and_play_next_moves_it() {
+        let t0 = Instant::now();
+        let s = Duration::from_secs;
+        let mut head = Playhead::new(t0, 2.0, false);
+        assert_eq!(head.due(4_000_000_000), Some(t0 + s(2)), "at rate 2, 4 s of bag in 2 s");
+        head.pause(t0 + s(1));
+        assert_eq!(head.due(4_000_000_000), None);
+        assert_eq!(head.offset_ns(t0 + s(9)), 2e9, "paused at 2 s of bag");
+        head.resume(t0 + s(11));
+        assert_eq!(head.offset_ns(t0 + s(12)), 4e9, "10 s paused do not count");
+        assert_eq!(head.due(4_000_000_000), Some(t0 + s(12)));
+        // Paused, play-next publishes the message at 7 s and the head stands there.
+        head.pause(t0 + s(12));
+        head.move_to(7_000_000_000);
+        assert_eq!(head.offset_ns(t0 + s(20)), 7e9);
+        head.resume(t0 + s(20));
+        assert_eq!(head.due(8_000_000_000), Some(t0 + s(20) + Duration::from_millis(500)));
+        let started_paused = Playhead::new(t0, 1.0, true);
+        assert!(started_paused.paused() && started_paused.due(0).is_none());
+    }
 
     #[test]
     fn remapping_renames_played_topics_and_refuses_what_would_collide() {

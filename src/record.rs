@@ -11,11 +11,19 @@
 //! finishes the bag and says how long samples waited in this node; after
 //! SIGKILL, `convoy bag reindex` recovers everything up to the last chunk, and
 //! chunks close at least once a second.
+//!
+//! Its services are rosbag2's ([`crate::bag_control`]): `~/pause`,
+//! `~/resume`, `~/is_paused`, `~/split_bagfile`, and in `--snapshot-mode`
+//! `~/snapshot`, which writes the in-memory buffer of the newest messages
+//! (bounded by `--max-cache-size` and `--max-cache-duration`) into a file of
+//! its own.
 
+use crate::bag_control::{Answer, Control, ControlServers};
 use crate::bag_topics::{self, Recordable};
 use crate::nodes::{shutdown_signal, start_node, subscription_with, RosNode};
 use crate::topic_filter::TopicFilter;
 use anyhow::{Context as _, Result};
+use convoy_bag::cache::{CachedMessage, SnapshotCache};
 use convoy_bag::{BagWriter, TopicId, WriterOptions};
 use convoy_ros::msg::{Clock, DiagnosticArray, Odometry, TfMessage, Twist, TwistStamped};
 use futures::StreamExt;
@@ -56,7 +64,123 @@ pub struct RecordArgs {
     /// The MCAP files' layout: chunks, compression, CRCs.
     #[command(flatten)]
     pub storage: crate::storage_args::StorageArgs,
+    /// Keep the newest messages in memory only, and write them to the bag
+    /// when `~/snapshot` is called (`convoy bag snapshot`); each snapshot is a
+    /// file of its own.
+    #[arg(long)]
+    pub snapshot_mode: bool,
+    /// The snapshot buffer's bound in payload bytes; 0: no size bound.
+    #[arg(long, value_name = "BYTES", requires = "snapshot_mode", default_value_t = DEFAULT_CACHE_BYTES)]
+    pub max_cache_size: u64,
+    /// The snapshot buffer's bound in time: a snapshot holds what was received
+    /// at most this long before it was asked for, seconds; 0: no time bound.
+    #[arg(long, value_name = "SECS", requires = "snapshot_mode", default_value_t = 0.0)]
+    pub max_cache_duration: f64,
+    /// Start paused: nothing is recorded until `~/resume` (`convoy bag resume`).
+    #[arg(long)]
+    pub start_paused: bool,
 }
+
+/// rosbag2's default `--max-cache-size`, 100 MiB.
+const DEFAULT_CACHE_BYTES: u64 = 100 * 1024 * 1024;
+
+/// What is done with the samples: written, held for a snapshot, or (paused) dropped.
+struct Recording {
+    bag: BagWriter,
+    writers: Writers,
+    waits: Waits,
+    paused: bool,
+    /// Snapshot mode's buffer.
+    cache: Option<SnapshotCache>,
+    /// Samples dropped while paused.
+    dropped_paused: u64,
+    snapshots: u32,
+}
+
+impl Recording {
+    /// Takes one sample; a topic's first sample from a participant updates
+    /// the bag's record of writers first.
+    fn take(&mut self, s: Sample) -> Result<()> {
+        if self.paused {
+            self.dropped_paused += 1;
+            return Ok(());
+        }
+        if self.writers.note(s.topic, self.bag.topic_name(s.topic)?, s.writer) {
+            self.bag.update_metadata(bag_topics::WRITERS_RECORD, self.writers.record())?;
+        }
+        self.waits.take(s.waited_ns);
+        match &mut self.cache {
+            Some(cache) => {
+                let Sample { topic, log_time_ns, publish_time_ns, data, .. } = s;
+                cache.push(CachedMessage { topic, log_time_ns, publish_time_ns, data });
+                Ok(())
+            }
+            None => Ok(self.bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?),
+        }
+    }
+
+    /// Writes the snapshot buffer as it is at `now_ns` into a file of its own
+    /// (its `convoy_snapshot` record says when); false if not in snapshot mode.
+    fn snapshot(&mut self, now_ns: u64, max_duration_ns: u64) -> Result<bool> {
+        let Some(cache) = &mut self.cache else { return Ok(false) };
+        let messages = cache.take(now_ns);
+        let record = [
+            ("trigger_time_ns".to_owned(), now_ns.to_string()),
+            ("max_cache_duration_ns".to_owned(), max_duration_ns.to_string()),
+            ("messages".to_owned(), messages.len().to_string()),
+        ];
+        self.bag.write_file_metadata(SNAPSHOT_RECORD, record.into_iter().collect())?;
+        for m in &messages {
+            self.bag.write(m.topic, m.log_time_ns, m.publish_time_ns, &m.data)?;
+        }
+        self.snapshots += 1;
+        let span = match (messages.first(), messages.last()) {
+            (Some(a), Some(b)) => format!(
+                "received {:.3} s to {:.3} s before it",
+                now_ns.saturating_sub(a.log_time_ns) as f64 * 1e-9,
+                now_ns.saturating_sub(b.log_time_ns) as f64 * 1e-9
+            ),
+            _ => "nothing held".to_owned(),
+        };
+        info!("snapshot {} at {now_ns} ns: {} messages, {span}", self.snapshots, messages.len());
+        self.bag.split()?;
+        Ok(true)
+    }
+
+    /// Answers one of the recorder's services.
+    fn control(&mut self, control: Control, max_duration_ns: u64) -> Result<Answer> {
+        Ok(match control {
+            Control::Pause => {
+                if !self.paused {
+                    info!("paused: samples are dropped until ~/resume");
+                }
+                self.paused = true;
+                Answer::Done
+            }
+            Control::Resume => {
+                if self.paused {
+                    info!("resumed ({} samples dropped while paused so far)", self.dropped_paused);
+                }
+                self.paused = false;
+                Answer::Done
+            }
+            Control::IsPaused => Answer::Paused(self.paused),
+            Control::SplitBagfile => {
+                if self.bag.split()? {
+                    info!("split: going on in file {}", self.bag.files().len() - 1);
+                }
+                Answer::Done
+            }
+            Control::Snapshot => Answer::Success(self.snapshot(wall_ns(), max_duration_ns)?),
+            Control::TogglePaused | Control::PlayNext => Answer::Done,
+        })
+    }
+}
+
+/// The MCAP metadata record of a file a snapshot wrote: `trigger_time_ns`
+/// (when `~/snapshot` was answered, on this host's clock, as log times are),
+/// `max_cache_duration_ns`, `messages`.
+pub const SNAPSHOT_RECORD: &str = "convoy_snapshot";
 
 /// One received sample, on its way to the bag writer.
 struct Sample {
@@ -154,7 +278,19 @@ fn check(args: &RecordArgs) -> Result<TopicFilter> {
     if let Some(b) = args.max_bag_size {
         anyhow::ensure!(b >= 1024, "--max-bag-size = {b} is out of range: allowed ≥ 1024 bytes (rosbag2's minimum)");
     }
+    anyhow::ensure!(
+        args.max_cache_duration.is_finite() && (0.0..=86_400.0).contains(&args.max_cache_duration),
+        "--max-cache-duration = {} is out of range: allowed 0 (no bound) to 86400 s",
+        args.max_cache_duration
+    );
+    if args.snapshot_mode {
+        SnapshotCache::new(args.max_cache_size, cache_duration_ns(args))?;
+    }
     Ok(filter)
+}
+
+fn cache_duration_ns(args: &RecordArgs) -> u64 {
+    (args.max_cache_duration * 1e9).round() as u64
 }
 
 pub async fn run(args: RecordArgs) -> Result<()> {
@@ -174,24 +310,48 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         options.extra_metadata.push(bag_topics::config_record(&text, path));
     }
     let output = args.output.clone().unwrap_or_else(default_output);
-    let mut bag = BagWriter::create(&output, options)?;
+    let bag = BagWriter::create(&output, options)?;
     let mut ros = start_node(convoy_ros::names::RECORDER_NODE, NodeOptions::new().start_parameter_services(false))?;
     ros.warn_unless_announced("the nodes it records");
 
+    let cache = if args.snapshot_mode {
+        Some(SnapshotCache::new(args.max_cache_size, cache_duration_ns(&args))?)
+    } else {
+        None
+    };
+    let controls: Vec<Control> =
+        Control::RECORDER.into_iter().filter(|c| args.snapshot_mode || *c != Control::Snapshot).collect();
+    let servers = ControlServers::create(&mut ros, convoy_ros::names::RECORDER_NODE, &controls)?;
+    let requests = servers.requests();
+    futures::pin_mut!(requests);
     let (tx, mut rx) = mpsc::unbounded_channel::<Sample>();
-    let mut writers = Writers::default();
-    let mut waits = Waits::default();
+    let mut rec = Recording {
+        bag,
+        writers: Writers::default(),
+        waits: Waits::default(),
+        paused: args.start_paused,
+        cache,
+        dropped_paused: 0,
+        snapshots: 0,
+    };
+    let bag = &mut rec.bag;
     let mut subscribed: BTreeSet<String> = BTreeSet::new();
     let mut skipped: BTreeSet<String> = BTreeSet::new();
     // Named topics of a known type are subscribed at once, so that nothing
     // their publishers send after start-up is missed.
     for name in filter.named() {
         if let Some(kind) = Recordable::by_convention(name).filter(|k| filter.takes(name, &k.type_name())) {
-            subscribe(&mut ros, &mut bag, name, kind, &tx)?;
+            subscribe(&mut ros, bag, name, kind, &tx)?;
             subscribed.insert(name.clone());
         }
     }
-    info!("recording to {} ({} topics so far)", output.display(), subscribed.len());
+    info!(
+        "{} to {} ({} topics so far){}",
+        if args.snapshot_mode { "holding snapshots for" } else { "recording" },
+        output.display(),
+        subscribed.len(),
+        if args.start_paused { "; paused until ~/resume" } else { "" }
+    );
 
     let shutdown = shutdown_signal();
     futures::pin_mut!(shutdown);
@@ -199,8 +359,21 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     let reason = loop {
         tokio::select! {
             why = &mut shutdown => break why?,
-            Some(s) = rx.recv() => write(&mut bag, &mut writers, &mut waits, s)?,
+            Some(s) = rx.recv() => rec.take(s)?,
+            Some((control, id)) = requests.next() => {
+                if control == Control::Snapshot {
+                    // What DDS received before the request goes in: the
+                    // forwarding tasks run first, and their samples are taken.
+                    tokio::task::yield_now().await;
+                    while let Ok(s) = rx.try_recv() {
+                        rec.take(s)?;
+                    }
+                }
+                let answer = rec.control(control, cache_duration_ns(&args))?;
+                servers.answer(control, id, answer).await;
+            }
             _ = poll.tick() => {
+                let bag = &mut rec.bag;
                 bag.tick(wall_ns())?;
                 for t in ros.context().discovered_topics() {
                     // DDS names ROS topics "rt/robot0/odom"; services (rq/, rr/) are not recorded.
@@ -214,7 +387,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
                     }
                     match Recordable::from_dds_name(&t.type_name) {
                         Some(kind) if !filter.takes(&name, &kind.type_name()) => {}
-                        Some(kind) => match subscribe(&mut ros, &mut bag, &name, kind, &tx) {
+                        Some(kind) => match subscribe(&mut ros, bag, &name, kind, &tx) {
                             Ok(()) => {
                                 info!("recording {name} ({})", kind.type_name());
                                 subscribed.insert(name);
@@ -232,29 +405,25 @@ pub async fn run(args: RecordArgs) -> Result<()> {
             },
         }
     };
-    // What arrived before the signal is written too.
+    // What arrived before the signal is taken too (a snapshot buffer is not written).
     while let Ok(s) = rx.try_recv() {
-        write(&mut bag, &mut writers, &mut waits, s)?;
+        rec.take(s)?;
     }
+    let Recording { bag, waits, dropped_paused, snapshots, .. } = rec;
     let metadata = bag.finish()?;
+    let modes = match (args.snapshot_mode, dropped_paused) {
+        (true, _) => format!("; {snapshots} snapshots"),
+        (false, 0) => String::new(),
+        (false, n) => format!("; {n} samples dropped while paused"),
+    };
     info!(
-        "stopped ({reason}); wrote {} messages on {} topics to {}; {waits}",
+        "stopped ({reason}); wrote {} messages on {} topics to {}{modes}; {waits}",
         metadata.message_count,
         metadata.topics_with_message_count.len(),
         output.display()
     );
     ros.stop().await;
     Ok(())
-}
-
-/// Writes one sample; a topic's first sample from a participant updates the
-/// bag's record of writers first.
-fn write(bag: &mut BagWriter, writers: &mut Writers, waits: &mut Waits, s: Sample) -> Result<()> {
-    if writers.note(s.topic, bag.topic_name(s.topic)?, s.writer) {
-        bag.update_metadata(bag_topics::WRITERS_RECORD, writers.record())?;
-    }
-    waits.take(s.waited_ns);
-    Ok(bag.write(s.topic, s.log_time_ns, s.publish_time_ns, &s.data)?)
 }
 
 fn subscribe(

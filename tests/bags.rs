@@ -213,6 +213,29 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
     assert_eq!(received, values, "rclpy received a different sequence from convoy play");
 }
 
+/// Example 1 run offline for `secs` seconds into the bag `name` of this test's directory.
+fn simulated_bag(ros: &Ros, name: &str, secs: u32) -> std::path::PathBuf {
+    let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
+    let bag = ros.path(name);
+    let secs = secs.to_string();
+    let out = convoy(
+        ros.dir.path(),
+        &["sim", cfg.to_str().expect("utf8"), "-q", "--duration", &secs, "--bag", bag.to_str().expect("utf8")],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    bag
+}
+
+/// The rclpy peer watching a replay of robot 1's odometry on /replay/odom
+/// (and /robot1/odom, which should stay silent), once it has subscribed.
+fn watch_replay(ros: &Ros, args: &[&str]) -> common::Proc {
+    let mut all = vec!["replay-watch", "--topic", "/replay/odom", "--unmapped", "/robot1/odom"];
+    all.extend_from_slice(args);
+    let watch = ros.peer_start("kilted", &all);
+    assert!(log_contains(&watch, "subscribed", 20.0), "{}", watch.log_text());
+    watch
+}
+
 /// `convoy play` of 3 s from 2 s into an offline bag, one topic remapped,
 /// `/clock` from the bag's time at 50 Hz, to an rclpy peer: it hears the
 /// remapped topic only, the samples of [2, 5) s of the bag, and a clock that
@@ -221,18 +244,8 @@ fn a_recorder_killed_mid_run_is_reindexed_to_an_exact_prefix_which_plays_back_to
 fn play_cuts_the_bags_time_remaps_a_topic_and_drives_clock_from_the_bag() {
     let _serial = serial();
     let ros = Ros::new(43);
-    let cfg = common::launch_config("example1-circle-velocity-pursuit.yaml");
-    let bag = ros.path("eight-seconds");
-    let out = convoy(
-        ros.dir.path(),
-        &["sim", cfg.to_str().expect("utf8"), "-q", "--duration", "8", "--bag", bag.to_str().expect("utf8")],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    let watch = ros.peer_start(
-        "kilted",
-        &["replay-watch", "--topic", "/replay/odom", "--unmapped", "/robot1/odom", "--secs", "60"],
-    );
-    assert!(log_contains(&watch, "subscribed", 20.0), "{}", watch.log_text());
+    let bag = simulated_bag(&ros, "eight-seconds", 8);
+    let watch = watch_replay(&ros, &["--secs", "60"]);
     let mut player = ros.convoy(
         "play",
         &[
@@ -365,4 +378,165 @@ fn bag_convert_merges_filters_by_topic_and_time_and_recompresses() {
         "{err}"
     );
     assert!(err.contains("a-bag"), "{err}");
+}
+
+/// `convoy bag …` against this test's domain: the output, whatever the exit.
+fn bag_call(ros: &Ros, args: &[&str]) -> std::process::Output {
+    let mut all = vec!["bag"];
+    all.extend_from_slice(args);
+    ros.run(&all, &[])
+}
+
+/// A recorder in snapshot mode beside a running convoy, started paused:
+/// `is-paused` says so and `resume` starts it; each of two `snapshot`s
+/// writes a file of its own that holds exactly the messages received in the
+/// `--max-cache-duration` seconds before it was asked for (the file's
+/// `convoy_snapshot` record says when), within one period of the odometry at
+/// either end, which both independent readers decode. A recorder not in
+/// snapshot mode has no `~/snapshot`, and one that is not there is named.
+#[test]
+fn a_snapshot_recorder_holds_the_last_seconds_before_each_trigger_and_answers_its_services() {
+    let _serial = serial();
+    let ros = Ros::new(44);
+    let cfg = ros.example_with_robots("example1-circle-velocity-pursuit.yaml", 3);
+    let bag = ros.path("snap");
+    let mut recorder = ros.convoy_instrument(
+        "record",
+        &[
+            "record",
+            "/robot1/odom",
+            "/robot2/cmd_vel",
+            "-o",
+            bag.to_str().expect("utf8"),
+            "--snapshot-mode",
+            "--max-cache-duration",
+            "2",
+            "--start-paused",
+        ],
+        &[],
+    );
+    assert!(log_contains(&recorder, "paused until ~/resume", 15.0), "{}", recorder.log_text());
+    let out = ros.path("out");
+    let mut launch = ros.convoy(
+        "launch",
+        &["launch", cfg.to_str().expect("utf8"), "--duration", "14", "--out", out.to_str().expect("utf8")],
+    );
+    let said = |o: &std::process::Output| format!("{}{}", stdout(o), stderr(o));
+    let paused = bag_call(&ros, &["is-paused"]);
+    assert!(stdout(&paused).contains("/convoy_record/is_paused: paused = true"), "{}", said(&paused));
+    let resumed = bag_call(&ros, &["resume"]);
+    assert!(resumed.status.success() && stdout(&resumed).contains("done"), "{}", said(&resumed));
+    let playing = bag_call(&ros, &["is-paused"]);
+    assert!(stdout(&playing).contains("paused = false"), "{}", said(&playing));
+    assert!(log_contains(&launch, "every follower follows", 60.0), "{}", launch.log_text());
+    let mut brackets = Vec::new();
+    for _ in 0..2 {
+        std::thread::sleep(std::time::Duration::from_secs(4));
+        let before = common::epoch_secs();
+        let snap = bag_call(&ros, &["snapshot"]);
+        brackets.push((before, common::epoch_secs()));
+        assert!(snap.status.success() && stdout(&snap).contains("success = true"), "{}", said(&snap));
+    }
+    let absent = bag_call(&ros, &["snapshot", "nobody", "--timeout", "2"]);
+    assert_eq!(absent.status.code(), Some(2), "{}", said(&absent));
+    assert!(stderr(&absent).contains("no snapshot service after 2 s"), "{}", stderr(&absent));
+    assert!(launch.wait_for(60.0).expect("the launch ends").success(), "{}", launch.log_text());
+    assert!(recorder.interrupt(20.0).expect("the recorder stops").success(), "{}", recorder.log_text());
+
+    let meta = metadata(&bag);
+    assert_eq!(meta.relative_file_paths, ["snap_0.mcap", "snap_1.mcap"], "{}", recorder.log_text());
+    let (period_ns, window_ns) = (10_000_000u64, 2_000_000_000u64);
+    for (k, file) in meta.relative_file_paths.iter().enumerate() {
+        let contents = convoy_bag::reader::scan_file(&bag.join(file)).expect("scan");
+        let record = &contents.metadata_records["convoy_snapshot"];
+        let trigger: u64 = record["trigger_time_ns"].parse().expect("ns");
+        let (asked, answered) = brackets[k];
+        let t = trigger as f64 * 1e-9;
+        assert!(t >= asked - 0.1 && t <= answered + 0.1, "snapshot {k} at {t}, asked in [{asked}, {answered}]");
+        assert_eq!(record["messages"], contents.messages.len().to_string());
+        for topic in ["/robot1/odom", "/robot2/cmd_vel"] {
+            let times: Vec<u64> =
+                contents.messages.iter().filter(|m| m.topic.name == topic).map(|m| m.log_time_ns).collect();
+            let (first, last) = (times[0], *times.last().expect("messages"));
+            assert!(first >= trigger - window_ns && last <= trigger, "{file} {topic}: outside the window");
+            // Either end within one period of the window's, give or take the
+            // jitter of delivery (half a period allowed).
+            let (head, tail) = (first - (trigger - window_ns), trigger - last);
+            common::figure(&format!("{file} {topic}: first message into the window, ms"), head as f64 * 1e-6, 15.0);
+            common::figure(&format!("{file} {topic}: last message before the trigger, ms"), tail as f64 * 1e-6, 15.0);
+            assert!(head <= period_ns * 3 / 2, "{file} {topic}: the first message is {head} ns into the window");
+            assert!(tail <= period_ns * 3 / 2, "{file} {topic}: the last message is {tail} ns before the trigger");
+            assert!((180..=201).contains(&times.len()), "{file} {topic}: {} messages", times.len());
+        }
+        // Reliable odometry: every step of the plant in the window, none missing.
+        let steps: Vec<f64> = contents
+            .messages
+            .iter()
+            .filter(|m| m.topic.name == "/robot1/odom")
+            .map(|m| convoy_ros::cdr::decode::<convoy_ros::msg::Odometry>(&m.data).expect("odometry").header.stamp)
+            .map(|t| t.sec as f64 + t.nanosec as f64 * 1e-9)
+            .collect();
+        assert!(steps.windows(2).all(|w| (w[1] - w[0] - 0.01).abs() < 1e-6), "{file}: a step is missing");
+    }
+    let read = read_with_python(&bag);
+    for reader in ["rosbags", "mcap"] {
+        let n = read[reader]["/robot1/odom"]["count"].as_u64().expect("count");
+        assert_eq!(n, meta.topic("/robot1/odom").expect("topic").message_count, "{reader}");
+    }
+}
+
+/// `convoy play --start-paused` plays nothing until asked: `play-next`
+/// publishes one message at a time, `is-paused` and `toggle-paused` answer,
+/// and after `toggle-paused` the rest of the bag follows in order; a player
+/// that plays refuses `play-next`.
+#[test]
+fn a_paused_player_plays_one_message_at_a_time_then_resumes() {
+    let _serial = serial();
+    let ros = Ros::new(49);
+    let bag = simulated_bag(&ros, "two-seconds", 2);
+    let watch = watch_replay(&ros, &["--secs", "90", "--idle", "10"]);
+    let mut player = ros.convoy(
+        "play",
+        &[
+            "play",
+            bag.to_str().expect("utf8"),
+            "--topics",
+            "/robot1/odom",
+            "--remap",
+            "/robot1/odom:=/replay/odom",
+            "--wait-for-subscribers",
+            "20",
+            "--rate",
+            "0.5",
+            "--start-paused",
+        ],
+    );
+    assert!(log_contains(&player, "paused until", 30.0), "{}", player.log_text());
+    let said = |o: &std::process::Output| format!("{}{}", stdout(o), stderr(o));
+    let paused = bag_call(&ros, &["is-paused", "convoy_play"]);
+    assert!(stdout(&paused).contains("/convoy_play/is_paused: paused = true"), "{}", said(&paused));
+    for _ in 0..3 {
+        let next = bag_call(&ros, &["play-next"]);
+        assert!(next.status.success() && stdout(&next).contains("success = true"), "{}", said(&next));
+    }
+    // Paused for longer than the bag lasts at rate 0.5: had it played on, it would have ended.
+    std::thread::sleep(std::time::Duration::from_secs(5));
+    assert!(player.wait_for(0.1).is_none(), "the player went on while paused: {}", player.log_text());
+    let toggled = bag_call(&ros, &["toggle-paused"]);
+    assert!(toggled.status.success(), "{}", said(&toggled));
+    let refused = bag_call(&ros, &["play-next"]);
+    assert_eq!(refused.status.code(), Some(2), "{}", said(&refused));
+    assert!(stderr(&refused).contains("success = false"), "{}", stderr(&refused));
+    assert!(player.wait_for(30.0).expect("play ends").success(), "{}", player.log_text());
+    let seen = ros.peer_finish(watch, 90.0);
+    let stamps: Vec<f64> =
+        seen["stamps"].as_array().expect("stamps").iter().map(|v| v.as_f64().expect("number")).collect();
+    // The three played one by one are the bag's first three, 10 ms apart.
+    assert!(stamps.len() >= 3, "{stamps:?}");
+    for (k, s) in stamps.iter().take(3).enumerate() {
+        assert!((s - 0.01 * k as f64).abs() < 1e-6, "message {k} at {s}: {stamps:?}");
+    }
+    // Then the rest, in order; best effort may lose a few.
+    assert!(stamps.windows(2).all(|w| w[1] > w[0]), "{stamps:?}");
+    assert!(stamps.len() >= 180 && stamps.len() <= 201, "{} samples", stamps.len());
 }

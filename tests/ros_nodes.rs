@@ -121,10 +121,18 @@ fn a_mixed_law_convoy_runs() {
         "launch",
         &["launch", cfg.to_str().expect("utf8"), "--duration", "20", "--out", out.to_str().expect("utf8")],
     );
+    // Mid-run, its ~/split_bagfile: the bag goes on in a second file.
+    assert!(common::log_contains(&launch, "every follower follows", 60.0), "{}", launch.log_text());
+    std::thread::sleep(std::time::Duration::from_secs(5));
+    let split = ros.run(&["bag", "split-bagfile"], &[]);
+    assert!(split.status.success(), "{}{}", common::stdout(&split), common::stderr(&split));
     let status = launch.wait_for(60.0).expect("ends");
     assert!(status.success(), "{}", launch.log_text());
     assert!(recorder.interrupt(20.0).expect("the recorder stops").success(), "{}", recorder.log_text());
     let recorded = convoy_bag::Bag::open(&bag).expect("the filtered bag");
+    let files = &recorded.metadata().files;
+    assert_eq!(files.len(), 2, "{}", recorder.log_text());
+    assert!(files.iter().all(|f| f.message_count > 1000), "{files:?}");
     let mut topics: Vec<&str> =
         recorded.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
     topics.sort();

@@ -203,6 +203,16 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
     // Recorder and player measure each other here: both at the nodes' priority (common::instrument).
     let mut rec = ros.convoy_instrument("record", &args, &enforce);
     std::thread::sleep(std::time::Duration::from_secs(3));
+    // Its services, secured: the bag-control enclave may call them; the
+    // operator's, which may reset and tune the convoy, may not.
+    let asked = ros.run(&["bag", "is-paused"], &enforce);
+    assert!(common::stdout(&asked).contains("paused = false"), "{}", common::stderr(&asked));
+    let mut as_operator = vec![("ROS_SECURITY_ENCLAVE_OVERRIDE".to_string(), "/convoy/convoy_operator".to_string())];
+    as_operator.extend(enforce.iter().cloned());
+    let refused = ros.run(&["bag", "is-paused", "--timeout", "5"], &as_operator);
+    let said = common::stderr(&refused);
+    assert!(!refused.status.success(), "{said}");
+    assert!(said.contains("convoy_record/is_paused") && said.contains("not allowed by security"), "{said}");
     // Once, on a loaded machine, /robot0/odom alone lost its first 1.9 s of
     // play (11.9 %) behind a fixed 2 s delay: the player now waits for every
     // topic's match, then 1 s for the recorder's side of it. It plays the
