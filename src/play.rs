@@ -326,7 +326,8 @@ pub async fn run(args: PlayArgs) -> Result<()> {
         let mut k = 0;
         loop {
             if k == messages.len() {
-                if !args.repeat {
+                // A bag (or a cut of it) with nothing to play ends, looping or not.
+                if !args.repeat || messages.is_empty() {
                     break;
                 }
                 k = 0;
