@@ -24,6 +24,10 @@ leader on a 50 m circle at 1 m/s, velocity pursuit under a time headway of
   holds N samples of each `/robotI/odom` and N of `/tf`. Commands and
   /diagnostics have no such count and are reported as recorded.
 - Analyze is the wall time of `convoy analyze BAG --out REPORT`.
+- UDP drops: datagrams the kernel dropped because a socket's receive buffer was
+  full, over the whole host while the launch ran (/proc/net/snmp RcvbufErrors),
+  and on the recorder's and the plant's own sockets (/proc/net/udp `drops`,
+  the plant's read a second before its end).
 
 Prints one row per preset; exits 0 when every run recorded something.
 """
@@ -55,6 +59,36 @@ def peak_rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def udp_rcvbuf_errors() -> int:
+    """The host's count of UDP datagrams dropped because a socket's receive buffer was full."""
+    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines() if line.startswith("Udp:")]
+    return int(rows[1][rows[0].index("RcvbufErrors")])
+
+
+def socket_drops(pid: int) -> int:
+    """Datagrams dropped on the UDP sockets `pid` holds (/proc/net/udp's `drops`, by inode)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    drops = 0
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                drops += int(f[-1])
+    return drops
+
+
+def plant_pid(launch_pid: int):
+    found = subprocess.run(["pgrep", "-P", str(launch_pid), "-f", "convoy(-node)? plant "], capture_output=True, text=True)
+    return int(found.stdout.split()[0]) if found.stdout.split() else None
+
+
 def wait_for(path: Path, needle: str, secs: float) -> bool:
     end = time.monotonic() + secs
     while time.monotonic() < end:
@@ -83,6 +117,7 @@ def one_preset(args, k: int, preset: str) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_base + k), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     bag = out / "bag"
     rec_log = out / "record.log"
+    launch = None
     with rec_log.open("w") as log:
         rec = subprocess.Popen(["nice", "-n", "-10", args.convoy, "record", "--all", "-o", str(bag),
                                 "--storage-preset-profile", preset, "--config", str(cfg)],
@@ -90,14 +125,28 @@ def one_preset(args, k: int, preset: str) -> dict:
     try:
         if not wait_for(rec_log, "recording to", 30.0):
             raise RuntimeError(f"{preset}: the recorder did not start: {rec_log}")
-        cpu0, t0 = cpu_secs(rec.pid), time.monotonic()
+        cpu0, t0, host_drops0 = cpu_secs(rec.pid), time.monotonic(), udp_rcvbuf_errors()
+        plant_drops = None
         with (out / "launch.log").open("w") as log:
-            launch = subprocess.run([args.convoy, "launch", str(cfg), "--quiet"], env=env, stdout=log,
-                                    stderr=subprocess.STDOUT, timeout=args.duration + 600)
-        cpu1, t1 = cpu_secs(rec.pid), time.monotonic()
+            launch = subprocess.Popen([args.convoy, "launch", str(cfg), "--quiet"], env=env, stdout=log,
+                                      stderr=subprocess.STDOUT)
+            # The plant's socket drops, read shortly before the launch ends it.
+            while launch.poll() is None:
+                time.sleep(1.0)
+                pid = plant_pid(launch.pid)
+                if pid is not None:
+                    try:
+                        plant_drops = socket_drops(pid)
+                    except OSError:
+                        pass
+        cpu1, t1, host_drops1 = cpu_secs(rec.pid), time.monotonic(), udp_rcvbuf_errors()
+        recorder_drops = socket_drops(rec.pid)
         time.sleep(2.0)
         rss = peak_rss_mb(rec.pid)
     finally:
+        if launch is not None and launch.poll() is None:
+            launch.send_signal(signal.SIGINT)
+            launch.wait(timeout=60)
         rec.send_signal(signal.SIGINT)
         try:
             rec.wait(timeout=120)
@@ -114,6 +163,9 @@ def one_preset(args, k: int, preset: str) -> dict:
     return {
         "preset": preset,
         "launch_exit": launch.returncode,
+        "host_rcvbuf_errors": host_drops1 - host_drops0,
+        "recorder_drops": recorder_drops,
+        "plant_drops": plant_drops,
         "steps": steps[0] if steps else None,
         "odom_lost": None if not steps else sum(max(0, steps[0] - c) for c in odom),
         "odom_min": min(odom),
@@ -144,9 +196,12 @@ def main() -> int:
     if not 0 <= args.domain_base <= 232 - len(presets):
         ap.error(f"--domain-base must leave room for {len(presets)} domains below 233")
     print(f"`{' '.join(sys.argv)}`: {args.robots} robots at {args.rate:g} Hz, {args.duration:g} s each\n")
+    rmem = [Path(f"/proc/sys/net/core/{k}").read_text().strip() for k in ("rmem_default", "rmem_max")]
+    print(f"UDP receive buffers: rmem_default {rmem[0]} B, rmem_max {rmem[1]} B\n")
     print("| preset | bag (MB) | messages | plant steps | odometry per robot (least / most) | /tf | lost | "
-          "recorder CPU (% of a core) | recorder peak RSS (MB) | `convoy analyze` (s) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "recorder CPU (% of a core) | recorder peak RSS (MB) | `convoy analyze` (s) | "
+          "UDP drops: host / recorder / plant |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows, failed = [], False
     for k, preset in enumerate(presets):
         r = one_preset(args, k, preset)
@@ -157,7 +212,7 @@ def main() -> int:
         analyze = "failed" if r["analyze_s"] is None else f"{r['analyze_s']:.1f}"
         print(f"| {preset} | {r['size_mb']:.0f} | {r['messages']:,} | {steps} | {r['odom_min']:,} / "
               f"{r['odom_max']:,} | {r['tf']:,} | {lost} | {100 * r['cpu_share']:.0f} | {r['rss_mb']:.0f} | "
-              f"{analyze} |", flush=True)
+              f"{analyze} | {r['host_rcvbuf_errors']:,} / {r['recorder_drops']:,} / {r['plant_drops']} |", flush=True)
     return 1 if failed else 0
 
 
