@@ -54,6 +54,12 @@ RustDDS's 120 participants (`convoy check --nodes` says so before the run).
     python3 benches/launch_repeat.py --robots 150 --rate 50 --hosts 2 --runs 3 \\
         --policy time_headway --omega 0.02 --duration 120 --out out/launch150-2hosts
 
+Each run also counts UDP datagrams the kernel dropped because a socket's
+receive buffer was full (on one host): the host's count while the launch ran
+(/proc/net/snmp RcvbufErrors, each second in DIR/runK/drops.json), and each
+node's own sockets (/proc/net/udp `drops`), for the launcher's monitor, the
+plant, all followers and the worst follower. They are reported, not judged.
+
 Prints one row per run and a summary; exits 0 when every run held.
 `--reread` judges the runs already in `--out` again without running them.
 """
@@ -102,6 +108,54 @@ def path_lengths(trajectory: Path, robots: int, since: float = 0.0):
     return length, peak, t_last
 
 
+def udp_rcvbuf_errors() -> int:
+    """The host's count of UDP datagrams dropped because a socket's receive buffer was full."""
+    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines() if line.startswith("Udp:")]
+    return int(rows[1][rows[0].index("RcvbufErrors")])
+
+
+def socket_drops(pid: int) -> int:
+    """Datagrams dropped on the UDP sockets `pid` holds (/proc/net/udp's `drops`, by inode)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    drops = 0
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                drops += int(f[-1])
+    return drops
+
+
+def sample_drops(proc: subprocess.Popen, out: Path, stop: threading.Event):
+    """Every second until `stop`, the host's UDP receive-buffer drops since
+    the start, and each node's own (the launcher's children, by name), kept
+    in out/drops.json: where datagrams were lost, and when."""
+    host0, started = udp_rcvbuf_errors(), time.monotonic()
+    timeline, per_node = [], {}
+    while not stop.wait(1.0):
+        timeline.append([round(time.monotonic() - started, 1), udp_rcvbuf_errors() - host0])
+        listed = subprocess.run(["pgrep", "-a", "-P", str(proc.pid)], capture_output=True, text=True).stdout
+        # The launcher itself runs the monitor's node.
+        for line in [f"{proc.pid} convoy monitor"] + listed.splitlines():
+            pid, _, command = line.partition(" ")
+            words = command.split()
+            name = words[1] if len(words) > 1 else command
+            if name == "follower" and "--robot" in words:
+                name = f"follower_{words[words.index('--robot') + 1]}"
+            try:
+                per_node[name] = max(per_node.get(name, 0), socket_drops(int(pid)))
+            except (OSError, ValueError):
+                pass
+    (out / "drops.json").write_text(json.dumps({"host_timeline": timeline, "per_node": per_node}) + "\n")
+
+
 def one_run(args, k: int) -> dict:
     out = args.out / f"run{k}"
     out.mkdir(parents=True, exist_ok=True)
@@ -131,6 +185,10 @@ def run_launch(args, out: Path, cmd: list, prefix: list, env: dict):
     after the run's time and 300 s more)."""
     with (out / "launch.log").open("w") as log:
         proc = subprocess.Popen(prefix + cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        stop_sampling = threading.Event()
+        sampler = threading.Thread(target=sample_drops, args=(proc, out, stop_sampling), daemon=True)
+        if not prefix:
+            sampler.start()
         stopper = None
         if args.sigstop is not None:
             stopper = threading.Thread(target=freeze_follower, args=(args, out, proc), daemon=True)
@@ -142,6 +200,9 @@ def run_launch(args, out: Path, cmd: list, prefix: list, env: dict):
             rc = None
         if stopper is not None:
             stopper.join(timeout=5.0)
+        stop_sampling.set()
+        if sampler.is_alive():
+            sampler.join(timeout=10.0)
     return rc
 
 
@@ -278,6 +339,18 @@ def judge(k: int, out: Path) -> dict:
         row["covered_s"] = t_last
     except (OSError, KeyError, IndexError, ValueError, TypeError) as e:
         row["error"] = f"{out}: {type(e).__name__}: {e}"
+    drops = out / "drops.json"
+    if drops.exists():
+        d = json.loads(drops.read_text())
+        nodes = d["per_node"]
+        followers = [v for n, v in nodes.items() if n.startswith("follower_")]
+        row["udp_drops"] = {
+            "host": d["host_timeline"][-1][1] if d["host_timeline"] else 0,
+            "plant": nodes.get("plant", 0),
+            "followers": sum(followers),
+            "worst_follower": max(followers, default=0),
+            "monitor": nodes.get("monitor", 0),
+        }
     stopped = (out / "sigstop.json").exists()
     row["held"] = (
         "error" not in row
@@ -291,6 +364,13 @@ def judge(k: int, out: Path) -> dict:
         and (row["headway"] or row["last_rms_m"] < 0.01)
     )
     return row
+
+
+def drops_cell(r: dict) -> str:
+    d = r.get("udp_drops")
+    if d is None:
+        return "not read"
+    return f"{d['host']:,} / {d.get('monitor', 0):,} / {d['plant']:,} / {d['followers']:,} ({d['worst_follower']:,})"
 
 
 def main() -> int:
@@ -333,20 +413,20 @@ def main() -> int:
           f"{args.policy}{', over 2 hosts' if args.hosts == 2 else ''}\n")
     print("| run | held | every follower drove (least, % of leader) | last follower travelled | "
           "sets cover (s) | last spacing RMS (mm) | peak speed, first / last follower (m/s) | stale warnings | "
-          "no-cmd_vel stops | clock alarms | clean shutdown | wall (s) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "no-cmd_vel stops | clock alarms | clean shutdown | wall (s) | UDP drops: host / monitor / plant / followers (worst) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for k in range(args.runs):
         r = judge(k, args.out / f"run{k}") if args.reread else one_run(args, k)
         rows.append(r)
         if "error" in r:
-            print(f"| {r['run']} | no | {r['error']} | | | | | {r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | exit {r['exit']} | {r['wall_s']:.0f} |")
+            print(f"| {r['run']} | no | {r['error']} | | | | | {r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | exit {r['exit']} | {r['wall_s']:.0f} | {drops_cell(r)} |")
         else:
             clean = "yes" if r["exit"] == 0 and not r["sigterm"] else f"no (exit {r['exit']}, SIGTERM {r['sigterm']})"
             print(f"| {r['run']} | {'yes' if r['held'] else 'no'} | {100 * r['min_fraction']:.0f} % | "
                   f"{100 * r['last_fraction']:.0f} % of {r['leader_m']:.1f} m | {r['covered_s']:.1f} | "
                   f"{1000 * r['last_rms_m']:.2f} | {r['peak_first_mps']:.2f} / {r['peak_last_mps']:.2f} | "
-                  f"{r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | {clean} | {r['wall_s']:.0f} |",
+                  f"{r['stale']} | {r['no_cmd']} | {r['clock_alarms']} | {clean} | {r['wall_s']:.0f} | {drops_cell(r)} |",
                   flush=True)
     held = sum(r["held"] for r in rows)
     print(f"\nheld {held} of {len(rows)}")

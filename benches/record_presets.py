@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from launch_repeat import CONFIG  # noqa: E402  (the generated launch file, shared)
+from launch_repeat import CONFIG, socket_drops, udp_rcvbuf_errors  # noqa: E402  (shared with the launch bench)
 
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -57,31 +57,6 @@ def peak_rss_mb(pid: int) -> float:
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024
     return float("nan")
-
-
-def udp_rcvbuf_errors() -> int:
-    """The host's count of UDP datagrams dropped because a socket's receive buffer was full."""
-    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines() if line.startswith("Udp:")]
-    return int(rows[1][rows[0].index("RcvbufErrors")])
-
-
-def socket_drops(pid: int) -> int:
-    """Datagrams dropped on the UDP sockets `pid` holds (/proc/net/udp's `drops`, by inode)."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    drops = 0
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        for line in Path(table).read_text().splitlines()[1:]:
-            f = line.split()
-            if f[9] in inodes:
-                drops += int(f[-1])
-    return drops
 
 
 def plant_pid(launch_pid: int):
