@@ -271,8 +271,7 @@ def freeze_follower(args, out: Path, launch: subprocess.Popen):
     log = out / "launch.log"
     deadline = time.monotonic() + args.duration + 240
     while time.monotonic() < deadline and launch.poll() is None:
-        # "plant is up; driving", or "told to go; driving" for a leader the launcher held.
-        if "; driving" in log.read_text(errors="replace"):
+        if "plant is up; driving" in log.read_text(errors="replace"):
             break
         time.sleep(0.2)
     else:

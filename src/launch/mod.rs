@@ -1,7 +1,7 @@
-//! `convoy launch CONFIG`: starts the plant, one process per follower and
-//! the leader, from a launch file, and holds the leader until every follower
-//! follows its leader (the run's time starts with the leader's script, as in
-//! the offline simulator); prefixes their log lines with their node names, shows a live
+//! `convoy launch CONFIG`: starts the plant, one process per follower and,
+//! once every follower follows its leader, the leader, from a launch file
+//! (the run's time starts with the leader's script, as in the offline
+//! simulator); prefixes their log lines with their node names, shows a live
 //! status line, and shuts everything down cleanly, as
 //! `ros2 launch` does: SIGINT, then SIGTERM after 5 s, then SIGKILL after 5 s
 //! more. A node that dies ends the run with a non-zero exit, unless the file
@@ -100,9 +100,8 @@ struct NodeSpec {
     /// starts, and is up, before the nodes after it (see
     /// [`crate::nodes::LOOPBACK_ANNOUNCED_IDS`]).
     hub: Option<(String, Endpoint)>,
-    /// For the leader: started with the others but held (`--hold`), and told
-    /// to go on its standard input once every follower this launcher started
-    /// follows its leader (see [`wait_for_followers`]).
+    /// For the leader: started only once every follower this launcher
+    /// started follows its leader (see [`wait_for_followers`]).
     after_followers: bool,
 }
 
@@ -112,22 +111,6 @@ struct Running {
     spec: NodeSpec,
     pid: Option<u32>,
     done: bool,
-    /// A held node's standard input, where it is told to go.
-    stdin: Option<tokio::process::ChildStdin>,
-}
-
-/// Tells a held node (the leader) to go; a respawned one at once.
-async fn tell_to_go(node: &mut Running, console: &Console) {
-    use tokio::io::AsyncWriteExt;
-    let Some(stdin) = node.stdin.as_mut() else { return };
-    if let Err(e) = async {
-        stdin.write_all(b"go\n").await?;
-        stdin.flush().await
-    }
-    .await
-    {
-        console.line("launch", &format!("could not tell {} to go: {e}", node.spec.name), true);
-    }
 }
 
 /// A message from a node's watcher task.
@@ -214,15 +197,13 @@ fn node_specs(
             after_followers: false,
         });
     }
-    // Last, and held until the followers follow: a leader that drove off
-    // while they started would leave the first of them a gap to catch up,
-    // which velocity pursuit passes on, larger, down the chain
-    // (BENCHMARKS.md). It starts with them, so that its participant (and
-    // under SROS2 its handshakes, seconds of them) is ready when they are.
+    // Last, once the followers follow: a leader that drove off while they
+    // started would leave the first of them a gap to catch up, which
+    // velocity pursuit passes on, larger, down the chain (BENCHMARKS.md).
     if cfg.leader.is_some() {
         specs.push(NodeSpec {
             name: names::LEADER_NODE.into(),
-            args: with_sched(vec!["leader".into(), "--config".into(), config.into(), "--hold".into()]),
+            args: with_sched(vec!["leader".into(), "--config".into(), config.into()]),
             respawn: true,
             hub: None,
             after_followers: true,
@@ -520,12 +501,12 @@ fn spawn(
     generation: u32,
     console: &Arc<Console>,
     events: &mpsc::UnboundedSender<Event>,
-) -> Result<(u32, Option<tokio::process::ChildStdin>)> {
+) -> Result<u32> {
     let mut child = tokio::process::Command::new(program_for(&spec.args)?)
         .args(&spec.args)
         .envs(node_env())
         .env(PARENT_PID_ENV, std::process::id().to_string())
-        .stdin(if spec.after_followers { Stdio::piped() } else { Stdio::null() })
+        .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         // Its own process group: a terminal's Ctrl-C reaches the launcher,
@@ -534,7 +515,6 @@ fn spawn(
         .spawn()
         .with_context(|| format!("starting {}", spec.name))?;
     let pid = child.id().context("child has no pid")?;
-    let stdin = child.stdin.take();
     type Output = Box<dyn tokio::io::AsyncRead + Unpin + Send>;
     let outputs: [(Option<Output>, bool); 2] = [
         (child.stdout.take().map(|s| Box::new(s) as Output), false),
@@ -557,7 +537,7 @@ fn spawn(
         let status = child.wait().await;
         let _ = events.send(Event::Exited { index, generation, status });
     });
-    Ok((pid, stdin))
+    Ok(pid)
 }
 
 fn signal(pid: u32, sig: Signal) {
@@ -624,27 +604,23 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let followers: Vec<usize> =
         (1..cfg.robots()).filter(|&i| specs.iter().any(|s| s.name == names::follower_node(i))).collect();
     for (index, spec) in specs.iter().enumerate() {
-        let (pid, stdin) = spawn(spec, index, 0, &console, &tx)?;
-        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false, stdin });
+        if spec.after_followers {
+            let wait = wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await;
+            if let Some(why) = after_wait(wait, &tx) {
+                interrupted = Some(why);
+                break;
+            }
+            // The run, its duration and its sample sets start with the
+            // leader's script, as the offline simulator's do.
+            monitor.start_now();
+        }
+        let pid = spawn(spec, index, 0, &console, &tx)?;
+        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
         if let Some((topic, side)) = &spec.hub {
             let wait = wait_for_hub(&monitor.ros, &spec.name, topic, *side, &mut rx, &mut shutdown, &console).await;
             if let Some(why) = after_wait(wait, &tx) {
                 interrupted = Some(why);
                 break;
-            }
-        }
-    }
-    if waits_for_followers && interrupted.is_none() {
-        let wait = wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await;
-        match after_wait(wait, &tx) {
-            Some(why) => interrupted = Some(why),
-            None => {
-                for node in running.iter_mut().filter(|r| r.spec.after_followers) {
-                    tell_to_go(node, &console).await;
-                }
-                // The run, its duration and its sample sets start with the
-                // leader's script, as the offline simulator's do.
-                monitor.start_now();
             }
         }
     }
@@ -692,12 +668,9 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
                 respawns.retain(|(_, at)| *at > now);
                 for index in due {
                     generations[index] += 1;
-                    let (pid, stdin) = spawn(&running[index].spec, index, generations[index], &console, &tx)?;
+                    let pid = spawn(&running[index].spec, index, generations[index], &console, &tx)?;
                     running[index].pid = Some(pid);
                     running[index].done = false;
-                    running[index].stdin = stdin;
-                    // The run is on: a respawned leader goes at once.
-                    tell_to_go(&mut running[index], &console).await;
                     console.line("launch", &format!("respawned {}", running[index].spec.name), true);
                 }
             },
@@ -999,14 +972,14 @@ mod tests {
     }
 
     #[test]
-    fn the_leader_starts_last_and_is_held_until_the_followers_follow() {
+    fn the_leader_starts_last_once_the_followers_follow() {
         let file = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_configs/example1-circle-velocity-pursuit.yaml");
         let cfg = LaunchConfig::load(std::path::Path::new(file)).expect("example launch file");
         for plant_per_robot in [false, true] {
             let specs = node_specs(&cfg, file, false, plant_per_robot, Some("bag"), Sched::Batch, -10);
             let last = specs.last().expect("nodes");
             assert_eq!(last.name, names::LEADER_NODE);
-            assert!(last.after_followers && last.args.contains(&"--hold".to_string()), "{last:?}");
+            assert!(last.after_followers);
             assert!(specs.iter().filter(|s| s.after_followers).count() == 1, "{specs:?}");
             assert_eq!(specs.iter().filter(|s| s.args[0] == "follower").count(), cfg.robots() - 1);
         }

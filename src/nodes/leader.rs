@@ -1,9 +1,6 @@
 //! `convoy leader`: drives R₀ along the launch file's trajectory by
 //! publishing `/robot0/cmd_vel` at the plant's rate. Its script starts when
-//! the plant's first odometry of R₀ arrives, or with `--hold` once a line
-//! `go` arrives on its standard input too (the launcher's word that every
-//! follower follows: a leader started with the followers has its DDS
-//! participant, and under SROS2 its handshakes, done by then). Only the plant listens to it,
+//! the plant's first odometry of R₀ arrives. Only the plant listens to it,
 //! so on loopback its participant takes an id above the announced ones, as
 //! a follower's does.
 
@@ -27,24 +24,6 @@ pub struct LeaderArgs {
     pub config: PathBuf,
     #[command(flatten)]
     pub scheduling: super::sched::Scheduling,
-    /// Wait for a line `go` on standard input before driving (after the
-    /// plant's first odometry); stop if it closes first. `convoy launch` starts
-    /// its leader so, with the followers, and says go once they follow.
-    #[arg(long)]
-    pub hold: bool,
-}
-
-/// Waits for a line `go` on standard input; false if it ends first (the launcher is gone).
-async fn told_to_go() -> bool {
-    use tokio::io::AsyncBufReadExt;
-    let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
-    loop {
-        match lines.next_line().await {
-            Ok(Some(line)) if line.trim() == "go" => return true,
-            Ok(Some(_)) => continue,
-            Ok(None) | Err(_) => return false,
-        }
-    }
 }
 
 pub async fn run(args: LeaderArgs) -> Result<()> {
@@ -101,21 +80,7 @@ pub async fn run(args: LeaderArgs) -> Result<()> {
                 ros.stop().await;
                 continue 'rebuild;
             }
-            if args.hold {
-                info!("plant is up; holding until told to go");
-                let go = tokio::select! {
-                    why = &mut shutdown => { info!("stopping ({})", why?); ros.stop().await; return Ok(()); }
-                    go = told_to_go() => go,
-                };
-                if !go {
-                    info!("stopping: standard input closed before go");
-                    ros.stop().await;
-                    return Ok(());
-                }
-                info!("told to go; driving");
-            } else {
-                info!("plant is up; driving");
-            }
+            info!("plant is up; driving");
             driving = true;
         }
         let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
