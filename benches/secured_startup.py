@@ -4,7 +4,8 @@ Security (Enforce, a fresh keystore) with RustDDS's discovery and security
 logging on, and reads from the launcher's log when each node started, when
 each pair of participants began and finished its authentication handshake,
 how often handshake messages were resent, and when every follower followed
-(BENCHMARKS.md, "Secured start-up: where the time goes").
+and when the leader drove (BENCHMARKS.md, "Secured start-up: where the time
+goes").
 
     python3 benches/secured_startup.py --robots 6 --runs 3 --out out/secured-startup
 
@@ -43,7 +44,7 @@ def read(log: Path) -> dict:
     t0 = min(times, default=0.0)
     started, began, done = {}, {}, {}
     resends = 0
-    followed = None
+    followed = drives = None
     for line in lines:
         # The launcher's own count, from its start: "every follower follows (5 in 7.0 s)".
         m = re.search(r"every follower follows \(\d+ in ([0-9.]+) s\)", line)
@@ -62,6 +63,8 @@ def read(log: Path) -> dict:
             done.setdefault((node, peer.group(1)), t)
         elif "Resending" in line:
             resends += 1
+        if node == "leader" and "; driving" in line and drives is None:
+            drives = t - t0
     handshakes = sorted(done[k] - began[k] for k in done if k in began)
     return {
         "started": started,
@@ -69,6 +72,7 @@ def read(log: Path) -> dict:
         "handshake_s": handshakes,
         "resends": resends,
         "followed_s": followed,
+        "drives_s": drives,
         "last_auth_s": max(done.values()) - t0 if done else None,
     }
 
@@ -90,9 +94,9 @@ def main() -> int:
         ap.error("--robots must be 2 to 10 (secured nodes answer participants at ids 0-11 only), --runs at least 1")
     example = (ROOT / "launch_configs/example1-circle-velocity-pursuit.yaml").read_text()
     print(f"`{' '.join(sys.argv)}`: {args.robots} robots, secured (Enforce)\n")
-    print("| run | followers follow, unsecured / secured (s) | last handshake done (s) | pairs | handshake p50 / p90 / max (s) | "
+    print("| run | followers follow, unsecured / secured (s) | leader drives, unsecured / secured (s) | last handshake done (s) | pairs | handshake p50 / p90 / max (s) | "
           "handshake messages resent | nodes started (s after the launcher) |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     ok = True
     for k in range(args.runs):
         out = args.out / f"run{k}"
@@ -114,7 +118,8 @@ def main() -> int:
             with (out / name).open("w") as log:
                 subprocess.run([args.convoy, "launch", str(cfg), "--duration", str(args.duration)], env=e, stdout=log,
                                stderr=subprocess.STDOUT, timeout=args.duration + 300)
-        baseline = read(out / "unsecured.log")["followed_s"]
+        plain_run = read(out / "unsecured.log")
+        baseline = plain_run["followed_s"]
         r = read(out / "launch.log")
         ok &= r["followed_s"] is not None
         h = r["handshake_s"]
@@ -122,8 +127,9 @@ def main() -> int:
                            if n in ("plant", "leader", "follower_1"))
         shown = lambda t: "never" if t is None else f"{t:.2f}"  # noqa: E731
         followed = f"{shown(baseline)} / {shown(r['followed_s'])}"
+        drives = f"{shown(plain_run['drives_s'])} / {shown(r['drives_s'])}"
         last = "none" if r["last_auth_s"] is None else f"{r['last_auth_s']:.2f}"
-        print(f"| {k + 1} | {followed} | {last} | {r['pairs']} | {quantile(h, 0.5):.2f} / {quantile(h, 0.9):.2f} / "
+        print(f"| {k + 1} | {followed} | {drives} | {last} | {r['pairs']} | {quantile(h, 0.5):.2f} / {quantile(h, 0.9):.2f} / "
               f"{quantile(h, 1.0):.2f} | {r['resends']} | {starts} |", flush=True)
     return 0 if ok else 1
 
