@@ -90,13 +90,15 @@ impl SnapshotCache {
     }
 
     /// Empties the buffer into a snapshot taken at `now_ns`: what it holds,
-    /// less what is more than the duration bound older than `now_ns`.
+    /// less what is more than the duration bound older than `now_ns`
+    /// (wherever it sits: samples of different topics arrive a little out of
+    /// log-time order).
     pub fn take(&mut self, now_ns: u64) -> Vec<CachedMessage> {
-        while self.messages.front().is_some_and(|m| self.too_old(m.log_time_ns, now_ns)) {
-            self.drop_oldest();
-        }
         self.bytes = 0;
-        self.messages.drain(..).collect()
+        let held = std::mem::take(&mut self.messages);
+        let (kept, old): (Vec<_>, Vec<_>) = held.into_iter().partition(|m| !self.too_old(m.log_time_ns, now_ns));
+        self.dropped += old.len() as u64;
+        kept
     }
 
     /// Messages held.
@@ -166,6 +168,18 @@ mod tests {
         // The next snapshot starts afresh.
         c.push(msg(2500, 1));
         assert_eq!(c.take(2_500_000_000).len(), 1);
+    }
+
+    #[test]
+    fn a_snapshot_leaves_out_an_old_message_that_arrived_late() {
+        let mut c = SnapshotCache::new(0, 1_000_000_000).expect("bounded");
+        c.push(msg(1500, 1));
+        // Logged earlier on another topic, handed over after.
+        c.push(msg(900, 1));
+        c.push(msg(2000, 1));
+        let snap = c.take(2_000_000_000);
+        assert_eq!(snap.iter().map(|m| m.log_time_ns / 1_000_000).collect::<Vec<_>>(), [1500, 2000]);
+        assert_eq!(c.dropped(), 1);
     }
 
     #[test]
