@@ -15,8 +15,8 @@ fn f(v: &Value, key: &str) -> f64 {
 /// Tolerances: each launched radius within 2 % of sqrt(c0² − i d²) (the
 /// issue's bound) and within 0.5 % of the simulator's; spacing RMS under
 /// 5 mm; path and heading RMS within 10 % of the simulator's. The same holds
-/// between `convoy analyze` of the run's recording (`--record`) and of
-/// `convoy sim --bag` on the same file.
+/// between `convoy analyze` of the run's recording (`--record`, its chunks
+/// zstd as asked) and of `convoy sim --bag` on the same file.
 #[test]
 fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim() {
     let _serial = serial();
@@ -36,6 +36,8 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
             live.to_str().expect("utf8"),
             "--record",
             live_bag.to_str().expect("utf8"),
+            "--storage-preset-profile",
+            "zstd_fast",
         ],
     );
     let status = launch.wait_for(90.0).expect("the launcher ends after --duration");
@@ -52,6 +54,16 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
         let out = common::convoy(ros.dir.path(), &["analyze", bag.to_str().expect("utf8"), "--out", report, "-q"]);
         assert!(out.status.success(), "analyze {}: {}", bag.display(), common::stderr(&out));
     }
+    // The recording's layout is the one asked of the launcher: zstd chunks.
+    let mcap = std::fs::read(live_bag.join("live-bag_0.mcap")).expect("the recording's file");
+    let chunks: Vec<String> = mcap::read::LinearReader::new(&mcap)
+        .expect("mcap")
+        .filter_map(|r| match r.expect("record") {
+            mcap::records::Record::Chunk { header, .. } => Some(header.compression),
+            _ => None,
+        })
+        .collect();
+    assert!(!chunks.is_empty() && chunks.iter().all(|c| c == "zstd"), "{chunks:?}");
     // One plant wrote every robot's odometry, and the recording says so.
     let writers = common::odom_writers(&live_bag, 6);
     assert!(writers.iter().all(|w| w == &writers[0] && w.len() == 24), "{writers:?}");

@@ -43,6 +43,9 @@ pub struct LaunchArgs {
     /// odometry and command, and the launch file for `convoy analyze`.
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
+    /// The `--record` bag's MCAP layout (chunks, compression, CRCs), as `convoy record`'s.
+    #[command(flatten)]
+    pub record_storage: crate::storage_args::StorageArgs,
     /// Start only these nodes (comma separated: plant (or plant_I with
     /// --plant-per-robot), leader, follower_I, record), for a convoy spread
     /// over several machines or containers.
@@ -566,7 +569,18 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         }
         None => None,
     };
-    let all = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
+    // The recording's layout, checked before anything starts (a bad preset or file is named).
+    args.record_storage.config()?;
+    let storage = args.record_storage.to_args();
+    anyhow::ensure!(
+        record.is_some() || storage.is_empty(),
+        "{} applies to the recording: give --record DIR too",
+        storage.first().map_or("", String::as_str)
+    );
+    let mut all = node_specs(&cfg, &config, args.sim_time, args.plant_per_robot, record.as_deref(), args.sched, nice);
+    if let Some(recorder) = all.iter_mut().find(|s| s.name == "record") {
+        recorder.args.extend(storage);
+    }
     // The nodes named, and whether they fit on this host, before anything is
     // made: no directory, no participant (the monitor's included).
     let specs = share_specs(all, &cfg, &args.config, &args.nodes)?;
