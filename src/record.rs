@@ -119,6 +119,14 @@ impl Recording {
         }
     }
 
+    /// Takes every sample already waiting in the channel.
+    fn take_waiting(&mut self, rx: &mut mpsc::UnboundedReceiver<Sample>) -> Result<()> {
+        while let Ok(s) = rx.try_recv() {
+            self.take(s)?;
+        }
+        Ok(())
+    }
+
     /// Writes the snapshot buffer as it is at `now_ns` into a file of its own
     /// (its `convoy_snapshot` record says when); false if not in snapshot mode.
     fn snapshot(&mut self, now_ns: u64, max_duration_ns: u64) -> Result<bool> {
@@ -365,9 +373,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
                     // What DDS received before the request goes in: the
                     // forwarding tasks run first, and their samples are taken.
                     tokio::task::yield_now().await;
-                    while let Ok(s) = rx.try_recv() {
-                        rec.take(s)?;
-                    }
+                    rec.take_waiting(&mut rx)?;
                 }
                 let answer = rec.control(control, cache_duration_ns(&args))?;
                 servers.answer(control, id, answer).await;
@@ -406,9 +412,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         }
     };
     // What arrived before the signal is taken too (a snapshot buffer is not written).
-    while let Ok(s) = rx.try_recv() {
-        rec.take(s)?;
-    }
+    rec.take_waiting(&mut rx)?;
     let Recording { bag, waits, dropped_paused, snapshots, .. } = rec;
     let metadata = bag.finish()?;
     let modes = match (args.snapshot_mode, dropped_paused) {

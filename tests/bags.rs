@@ -112,14 +112,7 @@ fn every_storage_preset_writes_the_same_messages_that_independent_readers_decode
     ] {
         let (read, bytes, file) = sim(bag, storage);
         assert_eq!(read, plain, "{bag}: the readers decoded other messages");
-        let mcap = std::fs::read(&file).expect("read");
-        let chunks: Vec<String> = mcap::read::LinearReader::new(&mcap)
-            .expect("mcap")
-            .filter_map(|r| match r.expect("a record") {
-                mcap::records::Record::Chunk { header, .. } => Some(header.compression),
-                _ => None,
-            })
-            .collect();
+        let chunks = common::chunk_compressions(&file);
         match compression {
             None => assert!(chunks.is_empty(), "{bag}: {} chunks", chunks.len()),
             Some(c) => {
@@ -226,6 +219,16 @@ fn simulated_bag(ros: &Ros, name: &str, secs: u32) -> std::path::PathBuf {
     bag
 }
 
+/// `convoy play BAG` of robot 1's odometry alone, remapped to /replay/odom
+/// (what [`watch_replay`] hears), once the watcher has matched; `args` more.
+fn play_to_watcher(ros: &Ros, bag: &Path, args: &[&str]) -> common::Proc {
+    let bag = bag.to_str().expect("utf8");
+    let mut all = vec!["play", bag, "--topics", "/robot1/odom", "--remap", "/robot1/odom:=/replay/odom"];
+    all.extend_from_slice(&["--wait-for-subscribers", "20"]);
+    all.extend_from_slice(args);
+    ros.convoy("play", &all)
+}
+
 /// The rclpy peer watching a replay of robot 1's odometry on /replay/odom
 /// (and /robot1/odom, which should stay silent), once it has subscribed.
 fn watch_replay(ros: &Ros, args: &[&str]) -> common::Proc {
@@ -246,26 +249,10 @@ fn play_cuts_the_bags_time_remaps_a_topic_and_drives_clock_from_the_bag() {
     let ros = Ros::new(43);
     let bag = simulated_bag(&ros, "eight-seconds", 8);
     let watch = watch_replay(&ros, &["--secs", "60"]);
-    let mut player = ros.convoy(
-        "play",
-        &[
-            "play",
-            bag.to_str().expect("utf8"),
-            "--topics",
-            "/robot1/odom",
-            "--remap",
-            "/robot1/odom:=/replay/odom",
-            "--start-offset",
-            "2",
-            "--playback-duration",
-            "3",
-            "--clock",
-            "50",
-            "--wait-for-subscribers",
-            "20",
-            "--delay",
-            "1",
-        ],
+    let mut player = play_to_watcher(
+        &ros,
+        &bag,
+        &["--start-offset", "2", "--playback-duration", "3", "--clock", "50", "--delay", "1"],
     );
     let seen = ros.peer_finish(watch, 90.0);
     assert!(player.wait_for(30.0).expect("play ends").success(), "{}", player.log_text());
@@ -354,10 +341,7 @@ fn bag_convert_merges_filters_by_topic_and_time_and_recompresses() {
     let bag = convoy_bag::Bag::open(&merged).expect("merged");
     let config = bag.metadata_record("convoy").expect("records").expect("the launch file");
     assert!(config.values().any(|v| v.contains("example1")), "{config:?}");
-    let mcap = std::fs::read(merged.join("merged_0.mcap")).expect("read");
-    let zstd = mcap::read::LinearReader::new(&mcap).expect("mcap").any(
-        |r| matches!(r.expect("a record"), mcap::records::Record::Chunk { header, .. } if header.compression == "zstd"),
-    );
+    let zstd = common::chunk_compressions(&merged.join("merged_0.mcap")).iter().any(|c| c == "zstd");
     assert!(zstd, "no zstd chunk");
     // A topic whose type differs between inputs is refused, naming both bags.
     let mut odd =
@@ -495,22 +479,7 @@ fn a_paused_player_plays_one_message_at_a_time_then_resumes() {
     let ros = Ros::new(49);
     let bag = simulated_bag(&ros, "two-seconds", 2);
     let watch = watch_replay(&ros, &["--secs", "90", "--idle", "10"]);
-    let mut player = ros.convoy(
-        "play",
-        &[
-            "play",
-            bag.to_str().expect("utf8"),
-            "--topics",
-            "/robot1/odom",
-            "--remap",
-            "/robot1/odom:=/replay/odom",
-            "--wait-for-subscribers",
-            "20",
-            "--rate",
-            "0.5",
-            "--start-paused",
-        ],
-    );
+    let mut player = play_to_watcher(&ros, &bag, &["--rate", "0.5", "--start-paused"]);
     assert!(log_contains(&player, "paused until", 30.0), "{}", player.log_text());
     let said = |o: &std::process::Output| format!("{}{}", stdout(o), stderr(o));
     let paused = bag_call(&ros, &["is-paused", "convoy_play"]);

@@ -55,14 +55,7 @@ fn a_launched_circle_settles_on_the_closed_form_radii_and_agrees_with_convoy_sim
         assert!(out.status.success(), "analyze {}: {}", bag.display(), common::stderr(&out));
     }
     // The recording's layout is the one asked of the launcher: zstd chunks.
-    let mcap = std::fs::read(live_bag.join("live-bag_0.mcap")).expect("the recording's file");
-    let chunks: Vec<String> = mcap::read::LinearReader::new(&mcap)
-        .expect("mcap")
-        .filter_map(|r| match r.expect("record") {
-            mcap::records::Record::Chunk { header, .. } => Some(header.compression),
-            _ => None,
-        })
-        .collect();
+    let chunks = common::chunk_compressions(&live_bag.join("live-bag_0.mcap"));
     assert!(!chunks.is_empty() && chunks.iter().all(|c| c == "zstd"), "{chunks:?}");
     // One plant wrote every robot's odometry, and the recording says so.
     let writers = common::odom_writers(&live_bag, 6);

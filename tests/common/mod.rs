@@ -326,6 +326,20 @@ pub fn pids_matching(needle: &str) -> Vec<u32> {
     out
 }
 
+/// The compression of every chunk of an MCAP file, in order (none for an
+/// unchunked file), as the `mcap` crate reads it: an independent check of the
+/// layout a storage preset asked for.
+pub fn chunk_compressions(file: &Path) -> Vec<String> {
+    let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    mcap::read::LinearReader::new(&bytes)
+        .expect("mcap")
+        .filter_map(|r| match r.expect("a record") {
+            mcap::records::Record::Chunk { header, .. } => Some(header.compression),
+            _ => None,
+        })
+        .collect()
+}
+
 /// The writers a recording's `convoy_writers` record names for each robot's
 /// odometry, `/robot0/odom` first.
 pub fn odom_writers(bag: &Path, robots: usize) -> Vec<String> {
