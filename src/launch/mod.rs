@@ -641,14 +641,13 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     if !args.quiet {
         console.status(format!("launched {} nodes from {} for {} s", running.len(), config, cfg.duration_secs));
     }
-    let subs = std::mem::take(&mut monitor.subs);
     let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
     let mut cmds = futures::stream::select_all(
         cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
     );
-    let mut odoms = futures::stream::select_all(
-        subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
-    );
+    let tf_sub = monitor.tf.take().context("the monitor's /tf subscription, taken once")?;
+    let frames = tf_sub.async_stream();
+    futures::pin_mut!(frames);
     // Counted from the last node's start (the leader's, where there is one).
     let deadline = tokio::time::sleep(Duration::from_secs_f64(cfg.duration_secs));
     futures::pin_mut!(deadline);
@@ -664,8 +663,8 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         tokio::select! {
             why = &mut shutdown => break why?.to_string(),
             () = &mut deadline => break format!("{} s elapsed", cfg.duration_secs),
-            Some((i, msg)) = odoms.next() => if let Ok((odom, info)) = msg {
-                monitor.take(i, &odom, &info)?;
+            Some(msg) = frames.next() => if let Ok((tf, info)) = msg {
+                monitor.take_tf(&tf, &info)?;
                 if let Some(news) = monitor.news() {
                     console.line("monitor", &news, false);
                 }
@@ -709,8 +708,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     console.finish();
     console.line("launch", &format!("shutting down: {reason}"), true);
     shutdown_children(&mut running, &mut rx, &generations, &console).await;
-    drop(odoms);
-    drop(subs);
     drop(cmds);
     drop(cmd_subs);
     let result = monitor.finish()?;

@@ -1,23 +1,46 @@
-//! The launcher's monitor: a ROS node that subscribes to every robot's
-//! odometry and cmd_vel and feeds them to the core's [`Pipeline`] (the one
-//! `convoy analyze` runs): sample sets by stamp (or, for plants on clocks
-//! that disagree, on the monitor's own clock), metrics with saturated
-//! commands and gaps, the live status line and, with `--out`, a
-//! trajectory.csv in the offline simulator's format.
+//! The launcher's monitor: a ROS node that takes every robot's pose from
+//! the plant's `/tf` and every robot's cmd_vel, and feeds them to the core's
+//! [`Pipeline`] (the one `convoy analyze` runs): sample sets by stamp (or,
+//! for plants on clocks that disagree, on the monitor's own clock), metrics
+//! with saturated commands and gaps, the live status line and, with `--out`,
+//! a trajectory.csv in the offline simulator's format.
+//!
+//! **Why `/tf` and not odometry.** The plant writes, each step, every robot's
+//! odometry (one sample per robot) and `/tf` (one message with every robot's
+//! frame). At 100 robots and 100 Hz a monitor on odometry takes 10,000
+//! samples a second and makes the plant send 10,000 more; on `/tf` it takes
+//! 100 messages, whatever the number of robots. A frame carries no velocity:
+//! the monitor recovers the one the plant applied over the step from the
+//! robot's pose before and after it ([`command_between`], the exact inverse
+//! of the plant's integration), which is what that step's odometry carries.
+//! A robot's pose whose step before was lost, or that no constant command
+//! explains (a reset), gives no sample: its set is incomplete, as for a lost
+//! odometry sample.
 
 use crate::nodes::{start_node, subscription, subscription_with, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
-use convoy_core::{spacing_error_m, Pipeline, PipelineResult, RobotSample};
-use convoy_ros::msg::{DiagnosticArray, Odometry, Twist};
+use convoy_core::{command_between, spacing_error_m, Pipeline, PipelineResult, Pose, RobotSample};
+use convoy_ros::msg::{DiagnosticArray, TfMessage, TransformStamped, Twist};
 use convoy_ros::names;
 use ros2_client::{MessageInfo, NodeOptions, Subscription};
 use std::io::Write;
 
+/// How far a robot's pose may be from where a constant command over one
+/// step would put it, metres (the plant's exact integration is exact to
+/// rounding, some 1e-13 m; a reset moves a robot metres).
+const ONE_STEP_TOLERANCE_M: f64 = 1e-6;
+
+/// How far apart two stamps one step apart may be from the period, ns
+/// (the plant stamps on a grid rounded to the nanosecond).
+const ONE_STEP_STAMP_TOLERANCE_NANOS: i64 = 1_000;
+
 /// The monitor's state.
 pub struct Monitor {
     pub ros: RosNode,
-    pub subs: Vec<Subscription<Odometry>>,
+    /// `/tf`, where the plant writes every robot's frame each step (taken
+    /// by the launcher's loop, which hands each message to [`Monitor::take_tf`]).
+    pub tf: Option<Subscription<TfMessage>>,
     pub cmd_subs: Vec<Subscription<Twist>>,
     /// `/diagnostics`, until the launcher has heard every follower follow
     /// (made with the others, before any node starts, so that every node
@@ -28,8 +51,12 @@ pub struct Monitor {
     /// Each follower's h, seconds (0 at constant distance).
     headways_secs: Vec<f64>,
     pipeline: Pipeline,
-    odom_topics: Vec<String>,
+    /// What a robot's silence on `/tf` is called among the gaps: `/tf robotI/base_link`.
+    frame_topics: Vec<String>,
     cmd_topics: Vec<String>,
+    /// Each robot's last pose on `/tf` and its stamp (ns): where its next step starts.
+    last_pose: Vec<Option<(i64, Pose)>>,
+    period_nanos: i64,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     /// The last complete sample: time since the first, and each follower's
     /// spacing error r − (d + h·v).
@@ -48,10 +75,18 @@ impl Monitor {
         let n = cfg.robots();
         let mut ros = start_node(name, NodeOptions::new().start_parameter_services(false))?;
         ros.warn_unless_announced("the nodes it monitors");
-        let mut subs = Vec::with_capacity(n);
+        // Best effort, as the control path's readers: a lost step is a lost
+        // sample set, and a reader that never acknowledges costs the plant
+        // no heartbeats and acknowledgements.
+        let tf = subscription_with::<TfMessage>(
+            &mut ros.node,
+            names::TF_TOPIC,
+            "tf2_msgs",
+            "TFMessage",
+            convoy_ros::qos::control_subscription(),
+        )?;
         let mut cmd_subs = Vec::with_capacity(n);
         for i in 0..n {
-            subs.push(subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
             cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
         }
         let diagnostics = match diagnostics.then(|| {
@@ -83,15 +118,17 @@ impl Monitor {
         let limits = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
         Ok(Self {
             ros,
-            subs,
+            tf: Some(tf),
             cmd_subs,
             diagnostics,
             spacing_m: cfg.spacing_m,
             headways_secs: mc.headways_secs.clone(),
             // A set whose last sample is 50 stamps late was lost.
             pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
-            odom_topics: (0..n).map(names::odom_topic).collect(),
+            frame_topics: (0..n).map(|i| format!("{} {}", names::TF_TOPIC, names::base_frame(i))).collect(),
             cmd_topics: (0..n).map(names::cmd_vel_topic).collect(),
+            last_pose: vec![None; n],
+            period_nanos: (1e9 / cfg.rate_hz).round() as i64,
             csv,
             latest: None,
             said_moved: false,
@@ -114,21 +151,54 @@ impl Monitor {
         info.received_timestamp().map_or_else(crate::nodes::wall_nanos, |t| t.to_nanos())
     }
 
-    /// Takes robot `i`'s odometry; emits every sample set that is complete.
-    pub fn take(&mut self, i: usize, odom: &Odometry, info: &MessageInfo) -> Result<()> {
-        let at = Self::received_nanos(info);
-        if at < self.from_nanos {
-            return Ok(());
+    /// The robot a frame of `/tf` is the pose of: `odom` → `robotI/base_link`, I a robot of the convoy.
+    fn robot_of(&self, t: &TransformStamped) -> Option<usize> {
+        if t.header.frame_id != names::ODOM_FRAME {
+            return None;
         }
-        self.pipeline.heard(&self.odom_topics[i], at);
-        // Robots whose odometry one DDS participant writes (one plant) are
+        let i = t.child_frame_id.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()?;
+        (i < self.last_pose.len()).then_some(i)
+    }
+
+    /// Takes a `/tf` message: each robot frame in it whose step before is
+    /// known gives that robot's sample (its pose, and the velocity that
+    /// moved it there); emits every sample set that is complete.
+    pub fn take_tf(&mut self, tf: &TfMessage, info: &MessageInfo) -> Result<()> {
+        let at = Self::received_nanos(info);
+        // Robots whose frames one DDS participant writes (one plant) are
         // stamped on one clock.
-        self.pipeline.source(i, convoy_ros::writer_participant(info));
-        let Ok(state) = odom.to_state() else { return Ok(()) };
-        let sample = RobotSample { pose: state.pose, command: state.twist, saturated: false };
+        let source = convoy_ros::writer_participant(info);
+        for t in &tf.transforms {
+            let Some(i) = self.robot_of(t) else { continue };
+            let stamp = t.header.stamp.to_nanos();
+            let (p, q) = (&t.transform.translation, &t.transform.rotation);
+            let pose = Pose::new(p.x, p.y, q.yaw_rad());
+            // Kept before the run starts too: its first step needs the pose before it.
+            let before = self.last_pose[i].replace((stamp, pose));
+            if at < self.from_nanos {
+                continue;
+            }
+            self.pipeline.heard(&self.frame_topics[i], at);
+            self.pipeline.source(i, source);
+            let one_step =
+                |&(s, _): &(i64, Pose)| (stamp - s - self.period_nanos).abs() <= ONE_STEP_STAMP_TOLERANCE_NANOS;
+            let dt_secs = self.period_nanos as f64 * 1e-9;
+            let Some(command) = before
+                .filter(one_step)
+                .and_then(|(_, from)| command_between(&from, &pose, dt_secs, ONE_STEP_TOLERANCE_M))
+            else {
+                continue;
+            };
+            self.sample(i, stamp, at, RobotSample { pose, command, saturated: false })?;
+        }
+        Ok(())
+    }
+
+    /// Hands robot `i`'s sample to the pipeline; writes and shows every set it completes.
+    fn sample(&mut self, i: usize, stamp_nanos: i64, at: i64, sample: RobotSample) -> Result<()> {
         let (csv, latest, spacing_m, headways) = (&mut self.csv, &mut self.latest, self.spacing_m, &self.headways_secs);
         let mut written = Ok(());
-        self.pipeline.odometry_received(i, state.stamp_nanos, at, sample, |t, set| {
+        self.pipeline.odometry_received(i, stamp_nanos, at, sample, |t, set| {
             if let Some(w) = csv {
                 for (i, s) in set.iter().enumerate() {
                     if written.is_ok() {

@@ -78,4 +78,4 @@ pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
 pub use sim::{initial_line, metrics_config, ConvoySpec, SimOptions, Simulation};
 pub use speed::{SpeedProfile, SpeedStep};
 pub use trajectory::{Segment, Trajectory};
-pub use unicycle::{exact_step, Command, Limits, Pose};
+pub use unicycle::{command_between, exact_step, Command, Limits, Pose};

@@ -442,9 +442,12 @@ fn drifted_apart(clocks: &[ClockOffset], own_clock: &[bool], period_nanos: i64) 
     })
 }
 
-/// The robot a topic such as `/robot3/odom` belongs to.
+/// The robot a topic such as `/robot3/odom` belongs to, or a robot's frame
+/// on `/tf`, as the launcher's monitor names its silences there
+/// (`/tf robot3/base_link`).
 pub fn topic_robot(topic: &str) -> Option<usize> {
-    topic.strip_prefix("/robot")?.split('/').next()?.parse().ok()
+    let name = topic.strip_prefix("/tf ").map_or(topic, |frame| frame.trim_start_matches('/'));
+    name.trim_start_matches('/').strip_prefix("robot")?.split('/').next()?.parse().ok()
 }
 
 #[cfg(test)]
@@ -468,6 +471,15 @@ mod tests {
 
     fn at(x_m: f64, theta_rad: f64) -> RobotSample {
         RobotSample { pose: Pose::new(x_m, 0.0, theta_rad), command: Command::new(1.0, 0.0), saturated: false }
+    }
+
+    #[test]
+    fn a_gap_names_its_robot_by_topic_or_by_frame_on_tf() {
+        assert_eq!(topic_robot("/robot3/odom"), Some(3));
+        assert_eq!(topic_robot("/robot12/cmd_vel"), Some(12));
+        assert_eq!(topic_robot("/tf robot7/base_link"), Some(7));
+        assert_eq!(topic_robot("/tf"), None);
+        assert_eq!(topic_robot("/diagnostics"), None);
     }
 
     #[test]

@@ -82,6 +82,47 @@ pub fn exact_step(pose: &Pose, command: Command, dt_secs: f64) -> Pose {
     Pose { x_m: pose.x_m + dx, y_m: pose.y_m + dy, theta_rad: pose.theta_rad + dtheta }
 }
 
+/// The constant command that [`exact_step`] turns `from` into `to` over
+/// `dt_secs`, if one does: the inverse of one exact step. The heading's
+/// change is taken wrapped (a step turns less than half a revolution), so
+/// `from` and `to` may come from wrapped angles, as from a quaternion. When
+/// no command joins them to within `tolerance_m` (a pose that jumped, reset
+/// or teleported, or two poses more than one step apart), `None`.
+///
+/// A monitor that receives each robot's pose every step (`/tf`) recovers
+/// the velocity the plant applied over it, which the robot's odometry also
+/// carries, without taking every odometry sample:
+///
+/// ```
+/// use convoy_core::{command_between, exact_step, Command, Pose};
+/// let from = Pose::new(3.0, -1.0, 2.9);
+/// let to = exact_step(&from, Command::new(0.8, -0.4), 0.01);
+/// let c = command_between(&from, &to, 0.01, 1e-9).expect("one step");
+/// assert!((c.v_mps - 0.8).abs() < 1e-9 && (c.omega_radps + 0.4).abs() < 1e-9);
+/// // A pose that moved sideways was not moved by any command.
+/// assert_eq!(command_between(&from, &Pose::new(3.0, -1.0 + 0.01, 2.9), 0.01, 1e-6), None);
+/// ```
+pub fn command_between(from: &Pose, to: &Pose, dt_secs: f64, tolerance_m: f64) -> Option<Command> {
+    if !(dt_secs > 0.0 && from.is_finite() && to.is_finite()) {
+        return None;
+    }
+    let dtheta = crate::angle::wrap_to_pi(to.theta_rad - from.theta_rad);
+    let (dx, dy) = (to.x_m - from.x_m, to.y_m - from.y_m);
+    // The chord one metre of travel makes, in the shape exact_step gives it:
+    // the displacement is this direction times the distance travelled.
+    let (sin0, cos0) = from.theta_rad.sin_cos();
+    let (ux, uy) = if dtheta.abs() < STRAIGHT_LINE_TURN_RAD {
+        let half = 0.5 * dtheta;
+        (cos0 - half * sin0, sin0 + half * cos0)
+    } else {
+        let (sin1, cos1) = (from.theta_rad + dtheta).sin_cos();
+        ((sin1 - sin0) / dtheta, (cos0 - cos1) / dtheta)
+    };
+    let distance = (dx * ux + dy * uy) / (ux * ux + uy * uy);
+    let off_m = (dx - distance * ux).hypot(dy - distance * uy);
+    (off_m <= tolerance_m).then(|| Command::new(distance / dt_secs, dtheta / dt_secs))
+}
+
 /// What a robot can physically do. Infinite values mean "no limit".
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Limits {
@@ -143,6 +184,33 @@ fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn command_between_inverts_an_exact_step_for_any_command_and_heading() {
+        let dt = 0.01;
+        for &(v, w) in &[(1.0, 0.0), (-0.5, 0.0), (0.8, 1e-7), (1.2, -0.6), (-2.0, 3.0), (0.0, 1.5), (0.0, 0.0)] {
+            for k in 0..24 {
+                // Headings of several turns, as the plant's continuous θ;
+                // `to` read back wrapped, as from a quaternion.
+                let from = Pose::new(40.0 - k as f64, -25.0 + 2.0 * k as f64, -7.0 + 0.61 * k as f64);
+                let mut to = exact_step(&from, Command::new(v, w), dt);
+                to.theta_rad = crate::angle::wrap_to_pi(to.theta_rad);
+                let c = command_between(&from, &to, dt, 1e-9).expect("one step");
+                assert!((c.v_mps - v).abs() < 1e-9 && (c.omega_radps - w).abs() < 1e-9, "{v} {w} {k}: {c:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn command_between_refuses_poses_no_step_joins() {
+        let from = Pose::new(1.0, 2.0, 0.3);
+        // Two steps of a changing command, and a jump back to the start of a reset.
+        let two = exact_step(&exact_step(&from, Command::new(1.0, 0.0), 0.01), Command::new(1.0, 2.0), 0.01);
+        assert_eq!(command_between(&from, &two, 0.01, 1e-6), None);
+        assert_eq!(command_between(&Pose::new(9.0, 9.0, 1.0), &Pose::new(0.0, 0.0, 0.0), 0.01, 1e-6), None);
+        assert_eq!(command_between(&from, &Pose::new(f64::NAN, 0.0, 0.0), 0.01, 1e-6), None);
+        assert_eq!(command_between(&from, &from, 0.0, 1e-6), None);
+    }
 
     #[test]
     fn straight_line() {

@@ -8,7 +8,7 @@
 //! | `/convoy/plant_I` (robot I alone) | as the plant, for robot I only | as the plant, for robot I only |
 //! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
 //! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom`, and `/robot0/odom` under the leader–predecessor topology |
-//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | every `/robotI/odom` and `/robotI/cmd_vel`, `/diagnostics` |
+//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | `/tf`, every `/robotI/cmd_vel`, `/diagnostics` |
 //! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` (or those it was created for) |
 //! | `/convoy/convoy_play` | what it replays: the recorder's topics but the robots' `cmd_vel` (or those it was created for) | nothing of the convoy's |
 //! | `/convoy/convoy_bag_control` | the recorder's and the player's services' requests | their replies |
@@ -199,11 +199,12 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize], bags: &BagAccess) -> 
             reads,
         ));
     }
-    // The monitor also reads /diagnostics: the launcher starts the leader once every follower follows.
+    // The monitor takes every robot's pose from /tf, and reads /diagnostics
+    // too: the launcher starts the leader once every follower follows.
     let monitored = all
         .iter()
-        .flat_map(|&i| [dds_topic(&names::odom_topic(i)), dds_topic(&names::cmd_vel_topic(i))])
-        .chain([dds_topic(names::DIAGNOSTICS_TOPIC)])
+        .map(|&i| dds_topic(&names::cmd_vel_topic(i)))
+        .chain([dds_topic(names::TF_TOPIC), dds_topic(names::DIAGNOSTICS_TOPIC)])
         .collect();
     out.push(node(names::MONITOR_NODE, false, Vec::new(), monitored));
     let dds = |topics: &[String]| topics.iter().map(|t| dds_topic(t)).collect::<Vec<_>>();
