@@ -114,33 +114,41 @@ def udp_rcvbuf_errors() -> int:
     return int(rows[1][rows[0].index("RcvbufErrors")])
 
 
-def socket_drops(pid: int) -> int:
-    """Datagrams dropped on the UDP sockets `pid` holds (/proc/net/udp's `drops`, by inode)."""
-    inodes = set()
+def udp_socket_drops() -> dict:
+    """Each UDP socket's dropped datagrams (/proc/net/udp's `drops`), by inode."""
+    drops = {}
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            drops[f[9]] = int(f[-1])
+    return drops
+
+
+def socket_drops(pid: int, by_inode: dict) -> int:
+    """Datagrams dropped on the UDP sockets `pid` holds (`by_inode` from udp_socket_drops)."""
+    drops = 0
     for fd in Path(f"/proc/{pid}/fd").iterdir():
         try:
             target = os.readlink(fd)
         except OSError:
             continue
         if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    drops = 0
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        for line in Path(table).read_text().splitlines()[1:]:
-            f = line.split()
-            if f[9] in inodes:
-                drops += int(f[-1])
+            drops += by_inode.get(target[8:-1], 0)
     return drops
 
 
 def sample_drops(proc: subprocess.Popen, out: Path, stop: threading.Event):
     """Every second until `stop`, the host's UDP receive-buffer drops since
     the start, and each node's own (the launcher's children, by name), kept
-    in out/drops.json: where datagrams were lost, and when."""
+    in out/drops.json: where datagrams were lost, and when. The sockets'
+    table is read once a sample (it lists every node's sockets): read once
+    per node, it cost this script 13 % of a core at 100 robots, on a
+    machine the convoy keeps busy."""
     host0, started = udp_rcvbuf_errors(), time.monotonic()
     timeline, per_node = [], {}
     while not stop.wait(1.0):
         timeline.append([round(time.monotonic() - started, 1), udp_rcvbuf_errors() - host0])
+        by_inode = udp_socket_drops()
         listed = subprocess.run(["pgrep", "-a", "-P", str(proc.pid)], capture_output=True, text=True).stdout
         # The launcher itself runs the monitor's node.
         for line in [f"{proc.pid} convoy monitor"] + listed.splitlines():
@@ -150,7 +158,7 @@ def sample_drops(proc: subprocess.Popen, out: Path, stop: threading.Event):
             if name == "follower" and "--robot" in words:
                 name = f"follower_{words[words.index('--robot') + 1]}"
             try:
-                per_node[name] = max(per_node.get(name, 0), socket_drops(int(pid)))
+                per_node[name] = max(per_node.get(name, 0), socket_drops(int(pid), by_inode))
             except (OSError, ValueError):
                 pass
     (out / "drops.json").write_text(json.dumps({"host_timeline": timeline, "per_node": per_node}) + "\n")

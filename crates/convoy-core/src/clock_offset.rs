@@ -24,9 +24,14 @@
 //! for a while) lies above the line and does not move it. Before there is
 //! such a span, the estimate is the lowest minimum.
 //!
-//! A window's minimum that departs from the line by more than
-//! [`OffsetSettings::jump_secs`], or a sample that arrives that far below
-//! it, means the offset jumped (a clock was stepped); a slope beyond
+//! A sample that arrives more than [`OffsetSettings::jump_secs`] below the
+//! line means the offset jumped (a clock was stepped): no delay is negative.
+//! A window whose minimum lies that far above it may be a step too, or a
+//! second in which every sample came late (on a busy host, one follower's
+//! leader samples all came 50-100 ms late for a window, then on time again):
+//! it counts as a jump only once the next window confirms the new level.
+//! Until then it is left out of the line, and prediction goes on from the
+//! line, which predicts nothing for a sample that late. A slope beyond
 //! [`OffsetSettings::max_drift_ppm`], by more than what the minima's own
 //! spread over their span leaves uncertain, means a clock runs too fast or
 //! too slow to trust. Either way the estimate is unreliable: the follower
@@ -142,6 +147,9 @@ pub struct ClockOffset {
     minima: VecDeque<Minimum>,
     /// The line through them (see the module's notes); `None` before a window is complete.
     line: Option<Line>,
+    /// A window's minimum above the line by more than a jump, and by how
+    /// much: a step if the next window confirms it, late samples if not.
+    suspect: Option<(Minimum, i64)>,
     last_received: i64,
     status: OffsetStatus,
 }
@@ -214,6 +222,7 @@ impl ClockOffset {
             current: None,
             minima: VecDeque::with_capacity(WINDOWS + 1),
             line: None,
+            suspect: None,
             last_received: 0,
             status: OffsetStatus::Unknown,
         }
@@ -286,6 +295,7 @@ impl ClockOffset {
     fn restart(&mut self, d: i64, received_nanos: i64) {
         self.minima.clear();
         self.line = None;
+        self.suspect = None;
         self.current = Some(Minimum { d_nanos: d, at_nanos: received_nanos });
         self.window_start = Some(received_nanos);
     }
@@ -327,18 +337,26 @@ impl ClockOffset {
         let current = self.current.take().unwrap_or(sample);
         self.window_start = Some(received_nanos);
         let predicted = self.line.map(|l| l.at(current.at_nanos));
+        if let Some(change) = predicted.map(|p| current.d_nanos - p) {
+            if change.abs() > self.jump_nanos {
+                let Some((first, by)) = self.suspect.take() else {
+                    // One window off the line: a step, or a second of late samples; the next says which.
+                    self.suspect = Some((current, change));
+                    return None;
+                };
+                // Two windows in a row at the new level: the offset jumped.
+                // Only they count now: the old level no longer holds.
+                self.minima.clear();
+                self.minima.extend([first, current]);
+                self.line = Line::under(&self.minima, self.min_span_nanos());
+                return self.unreliable(OffsetChange::Jumped { by_secs: by as f64 * 1e-9 });
+            }
+        }
+        // Back on the line: a window before that was off it only came late.
+        self.suspect = None;
         self.minima.push_back(current);
         if self.minima.len() > WINDOWS {
             self.minima.pop_front();
-        }
-        if let Some(change) = predicted.map(|p| current.d_nanos - p) {
-            if change.abs() > self.jump_nanos {
-                // Only the new level: the old one no longer holds.
-                self.minima.clear();
-                self.minima.push_back(current);
-                self.line = Line::under(&self.minima, self.min_span_nanos());
-                return self.unreliable(OffsetChange::Jumped { by_secs: change as f64 * 1e-9 });
-            }
         }
         self.line = Line::under(&self.minima, self.min_span_nanos());
         predicted?;
@@ -421,8 +439,9 @@ mod tests {
         let mut c = ClockOffset::new(OffsetSettings::default());
         feed(&mut c, 0, 3000, 0, 0.0);
         // Our clock steps 1 s ahead: every sample now looks 1 s late, noticed
-        // at the end of the next window. (A step of more than two windows
-        // looks like a silence, after which the estimate starts again.)
+        // at the end of the second window at the new level (the first could
+        // have been a second of late samples). (A step of more than two
+        // windows looks like a silence, after which the estimate starts again.)
         let changes = feed_stepped(&mut c, 3000..7000, 0, 0.0, 1000 * MS);
         assert!(matches!(changes[0], OffsetChange::Jumped { by_secs } if (by_secs - 1.0).abs() < 0.01), "{changes:?}");
         assert!(matches!(changes[1], OffsetChange::Settled { .. }), "{changes:?}");
@@ -510,6 +529,26 @@ mod tests {
         }
         changes.extend(feed(&mut c, 6000, 9000, 0, 0.0));
         assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert_eq!(c.usable_nanos(), Some(MS));
+    }
+
+    /// A window in which every sample came 97 ms late, over the jump bound
+    /// (one follower's leader samples did so in a launch of 100 robots on
+    /// one host, then came on time again), is no jump: nothing is said, the
+    /// estimate stays at the minimum delay, and the late samples are not
+    /// predicted from meanwhile.
+    #[test]
+    fn one_window_of_samples_later_than_a_jump_is_no_jump() {
+        let mut c = ClockOffset::new(OffsetSettings::default());
+        let mut changes = feed(&mut c, 0, 5000, 0, 0.0);
+        for k in (5000..6000).step_by(10) {
+            changes.extend(c.observe(k * MS, (k + 97) * MS));
+            assert_eq!(c.excess_delay_nanos(k * MS, (k + 97) * MS), None, "{k}");
+        }
+        changes.extend(feed(&mut c, 6000, 9000, 0, 0.0));
+        assert!(changes.iter().all(|c| matches!(c, OffsetChange::Settled { .. })), "{changes:?}");
+        assert_eq!(changes.len(), 1, "{changes:?}");
+        assert_eq!(c.status(), OffsetStatus::Reliable);
         assert_eq!(c.usable_nanos(), Some(MS));
     }
 
