@@ -9,7 +9,8 @@
 //! odometry (one sample per robot) and `/tf` (one message with every robot's
 //! frame). At 100 robots and 100 Hz a monitor on odometry takes 10,000
 //! samples a second and makes the plant send 10,000 more; on `/tf` it takes
-//! 100 messages, whatever the number of robots. A frame carries no velocity:
+//! 100 messages, whatever the number of robots (with a plant per robot, one
+//! message per plant per step, as many as odometry). A frame carries no velocity:
 //! the monitor recovers the one the plant applied over the step from the
 //! robot's pose before and after it ([`command_between`], the exact inverse
 //! of the plant's integration), which is what that step's odometry carries.
