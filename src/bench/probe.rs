@@ -87,11 +87,6 @@ fn micros(nanos: i64) -> u32 {
     u32::try_from(nanos.max(0) / 1000).unwrap_or(u32::MAX)
 }
 
-/// Robot `i` of a `robotI/base_link` frame.
-fn frame_robot(frame: &str) -> Option<usize> {
-    frame.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()
-}
-
 fn distance(a: (f64, f64), b: (f64, f64)) -> f64 {
     (a.0 - b.0).hypot(a.1 - b.1)
 }
@@ -241,7 +236,7 @@ async fn listen(
                 }
                 poses.iter_mut().for_each(|p| *p = None);
                 for t in &frames.transforms {
-                    if let Some(p) = frame_robot(&t.child_frame_id).and_then(|i| poses.get_mut(i)) {
+                    if let Some(p) = names::base_frame_robot(&t.child_frame_id).and_then(|i| poses.get_mut(i)) {
                         *p = Some((t.transform.translation.x, t.transform.translation.y));
                     }
                 }

@@ -157,7 +157,7 @@ impl Monitor {
         if t.header.frame_id != names::ODOM_FRAME {
             return None;
         }
-        let i = t.child_frame_id.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()?;
+        let i = names::base_frame_robot(&t.child_frame_id)?;
         (i < self.last_pose.len()).then_some(i)
     }
 

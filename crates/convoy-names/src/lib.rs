@@ -65,6 +65,11 @@ pub fn base_frame(i: usize) -> String {
     format!("robot{i}/base_link")
 }
 
+/// The robot whose body frame `frame` is ([`base_frame`] read back).
+pub fn base_frame_robot(frame: &str) -> Option<usize> {
+    frame.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()
+}
+
 /// The DDS topic of the ROS topic `ros_topic` (`/robot1/odom` is
 /// `rt/robot1/odom`), as DDS Security permissions and discovery name it.
 pub fn dds_topic(ros_topic: &str) -> String {
@@ -96,6 +101,13 @@ pub fn split(topic: &str) -> (&str, &str) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_body_frame_names_its_robot() {
+        assert_eq!(base_frame_robot(&base_frame(42)), Some(42));
+        assert_eq!(base_frame_robot("robot3/odom"), None);
+        assert_eq!(base_frame_robot("odom"), None);
+    }
 
     #[test]
     fn names_follow_ros_conventions() {
