@@ -446,7 +446,7 @@ fn drifted_apart(clocks: &[ClockOffset], own_clock: &[bool], period_nanos: i64) 
 /// on `/tf`, as the launcher's monitor names its silences there
 /// (`/tf robot3/base_link`).
 pub fn topic_robot(topic: &str) -> Option<usize> {
-    let name = topic.strip_prefix("/tf ").map_or(topic, |frame| frame.trim_start_matches('/'));
+    let name = topic.strip_prefix("/tf ").unwrap_or(topic);
     name.trim_start_matches('/').strip_prefix("robot")?.split('/').next()?.parse().ok()
 }
 
