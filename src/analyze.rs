@@ -111,7 +111,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     } else {
         bail!("{}: neither a bag directory nor a .csv file", input.display());
     };
-    let limits: Vec<_> = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+    let limits = cfg.limits();
     let mc = cfg.metrics_config();
     let headways_secs = mc.headways_secs.clone();
     let mut pipeline = Pipeline::new(mc, limits, cfg.rate_hz, SET_WINDOW);
@@ -130,11 +130,10 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         cfg.robots()
     );
     if let Some(moved) = pipeline.moved_onto_receivers_clock().filter(|_| !args.quiet) {
-        eprintln!("convoy analyze: {}", crate::launch::monitor::moved_line(&moved, "the bag's log"));
+        eprintln!("convoy analyze: {}", moved.describe("the bag's log"));
     }
     let result = pipeline.finish();
-    let file =
-        crate::sim_cmd::metrics_file(&cfg, &source, result.span_secs, result.sets, result.followers, result.gaps);
+    let file = convoy_report::metrics_file(&cfg, &source, result.span_secs, result.sets, result.followers, result.gaps);
     let run = Run {
         name: cfg.name.clone(),
         source: source.clone(),
@@ -159,7 +158,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             run.gaps.len(),
             if rejected > 0 { format!(", {rejected} non-finite samples rejected") } else { String::new() }
         );
-        crate::sim_cmd::print_table(&followers);
+        print!("{}", convoy_report::metrics_table(&followers));
         println!("wrote {} files to {} (open {}/index.html)", files.len(), args.out.display(), args.out.display());
     }
     Ok(())
@@ -294,28 +293,25 @@ fn from_csv(path: &Path, cfg: &LaunchConfig, pipeline: &mut Pipeline, out: &mut 
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
+    let expected = convoy_report::trajectory_csv::HEADER;
     anyhow::ensure!(
-        header.trim() == "t,robot,x,y,theta,v,omega",
-        "{}: line 1 is {header:?}, expected the header t,robot,x,y,theta,v,omega",
+        header.trim() == expected,
+        "{}: line 1 is {header:?}, expected the header {expected}",
         path.display()
     );
     let n = cfg.robots();
     let mut rejected = 0;
     for (k, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        let parse = |j: usize| -> Result<f64> {
-            fields.get(j).and_then(|f| f.trim().parse::<f64>().ok()).with_context(|| {
-                format!("{}: line {}: field {} of {line:?} is not a number", path.display(), k + 2, j + 1)
-            })
-        };
-        let robot = parse(1)? as usize;
+        let v = convoy_report::trajectory_csv::parse_row(line).map_err(|j| {
+            anyhow::anyhow!("{}: line {}: field {j} of {line:?} is not a number", path.display(), k + 2)
+        })?;
+        let robot = v[1] as usize;
         anyhow::ensure!(
             robot < n,
             "{}: line {}: robot {robot}, but the launch file has {n} robots",
             path.display(),
             k + 2
         );
-        let v: Vec<f64> = (0..7).map(parse).collect::<Result<_>>()?;
         if v.iter().any(|x| !x.is_finite()) {
             rejected += 1;
             continue;

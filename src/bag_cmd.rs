@@ -7,7 +7,7 @@ use crate::bag_topics::{CONFIG_RECORD, WRITERS_RECORD};
 use crate::storage_args::StorageArgs;
 use crate::topic_filter::FilterFlags;
 use anyhow::{Context as _, Result};
-use convoy_bag::{Bag, BagMessage, BagWriter, TopicSpec, WriterOptions};
+use convoy_bag::{Bag, BagMessage, BagWriter, TopicId, TopicSpec, WriterOptions};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -58,23 +58,10 @@ pub struct ConvertArgs {
     pub storage: StorageArgs,
 }
 
-/// Merges, filters and rewrites `args.inputs` into `args.output`.
-fn convert(args: &ConvertArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.start_offset.is_finite() && args.start_offset >= 0.0,
-        "--start-offset = {} is out of range: allowed ≥ 0 s",
-        args.start_offset
-    );
-    if let Some(d) = args.duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration = {d} is out of range: allowed > 0 s");
-    }
-    // Every topic, unless the topics are named or chosen by regex or type.
-    let all = args.topics.is_empty() && !args.filter.choose();
-    let filter = args.filter.filter(all, &args.topics)?;
-    let bags = args.inputs.iter().map(Bag::open).collect::<convoy_bag::Result<Vec<_>>>()?;
-    // One type per topic across the inputs.
+/// Checks that each topic has one type across the input bags.
+fn check_types(bags: &[Bag]) -> Result<()> {
     let mut types: BTreeMap<&str, (&str, &Bag)> = BTreeMap::new();
-    for bag in &bags {
+    for bag in bags {
         for t in &bag.metadata().topics_with_message_count {
             let m = &t.topic_metadata;
             match types.get(m.name.as_str()) {
@@ -92,44 +79,14 @@ fn convert(args: &ConvertArgs) -> Result<()> {
             }
         }
     }
-    let mut messages: Vec<BagMessage> = Vec::new();
-    for bag in &bags {
-        messages.extend(bag.read_messages(|_, _| {})?);
-    }
-    // Stable: messages of one instant keep the inputs' order.
-    messages.sort_by_key(|m| m.log_time_ns);
-    let start_ns = messages.first().map_or(0, |m| m.log_time_ns).saturating_add((args.start_offset * 1e9) as u64);
-    let end_ns = args.duration.map_or(u64::MAX, |d| start_ns.saturating_add((d * 1e9) as u64));
-    messages.retain(|m| (start_ns..end_ns).contains(&m.log_time_ns) && filter.takes(&m.topic.name, &m.topic.type_name));
+    Ok(())
+}
 
-    let first = &bags[0];
-    let mut options = WriterOptions {
-        ros_distro: first.metadata().ros_distro.clone(),
-        storage: args.storage.config()?,
-        ..WriterOptions::default()
-    };
-    // The launch file of the first input that has one, for convoy analyze.
-    for bag in &bags {
-        if let Some(config) = bag.metadata_record(CONFIG_RECORD)? {
-            options.extra_metadata.push((CONFIG_RECORD.to_owned(), config));
-            break;
-        }
-    }
-    let mut out = BagWriter::create(&args.output, options)?;
-    let mut ids = BTreeMap::new();
-    for m in &messages {
-        if !ids.contains_key(&m.topic.name) {
-            let spec = TopicSpec {
-                name: m.topic.name.clone(),
-                type_name: m.topic.type_name.clone(),
-                offered_qos_profiles: m.topic.offered_qos_profiles.clone(),
-            };
-            ids.insert(m.topic.name.clone(), out.add_topic(&spec)?);
-        }
-    }
-    // Each kept topic's writers, from every input, in order and once.
+/// Each kept topic's writers (`ids` holds the kept topics), from every
+/// input, in order and once.
+fn merged_writers(bags: &[Bag], ids: &BTreeMap<String, TopicId>) -> Result<BTreeMap<String, String>> {
     let mut writers: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for bag in &bags {
+    for bag in bags {
         for (topic, list) in bag.last_metadata_record(WRITERS_RECORD)?.unwrap_or_default() {
             if ids.contains_key(&topic) {
                 let kept = writers.entry(topic).or_default();
@@ -141,8 +98,66 @@ fn convert(args: &ConvertArgs) -> Result<()> {
             }
         }
     }
+    Ok(writers.into_iter().map(|(t, w)| (t, w.join(","))).collect())
+}
+
+/// The output's options: the first input's distribution, the storage asked
+/// for, and the launch file of the first input that has one (for convoy analyze).
+fn output_options(bags: &[Bag], args: &ConvertArgs) -> Result<WriterOptions> {
+    let mut options = WriterOptions {
+        ros_distro: bags[0].metadata().ros_distro.clone(),
+        storage: args.storage.config()?,
+        ..WriterOptions::default()
+    };
+    for bag in bags {
+        if let Some(config) = bag.metadata_record(CONFIG_RECORD)? {
+            options.extra_metadata.push((CONFIG_RECORD.to_owned(), config));
+            break;
+        }
+    }
+    Ok(options)
+}
+
+/// Merges, filters and rewrites `args.inputs` into `args.output`.
+fn convert(args: &ConvertArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.start_offset.is_finite() && args.start_offset >= 0.0,
+        "--start-offset = {} is out of range: allowed ≥ 0 s",
+        args.start_offset
+    );
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration = {d} is out of range: allowed > 0 s");
+    }
+    // Every topic, unless the topics are named or chosen by regex or type.
+    let all = args.topics.is_empty() && !args.filter.choose();
+    let filter = args.filter.filter(all, &args.topics)?;
+    let bags = args.inputs.iter().map(Bag::open).collect::<convoy_bag::Result<Vec<_>>>()?;
+    check_types(&bags)?;
+    let mut messages: Vec<BagMessage> = Vec::new();
+    for bag in &bags {
+        messages.extend(bag.read_messages(|_, _| {})?);
+    }
+    // Stable: messages of one instant keep the inputs' order.
+    messages.sort_by_key(|m| m.log_time_ns);
+    let start_ns = messages.first().map_or(0, |m| m.log_time_ns).saturating_add((args.start_offset * 1e9) as u64);
+    let end_ns = args.duration.map_or(u64::MAX, |d| start_ns.saturating_add((d * 1e9) as u64));
+    messages.retain(|m| (start_ns..end_ns).contains(&m.log_time_ns) && filter.takes(&m.topic.name, &m.topic.type_name));
+
+    let mut out = BagWriter::create(&args.output, output_options(&bags, args)?)?;
+    let mut ids = BTreeMap::new();
+    for m in &messages {
+        if !ids.contains_key(&m.topic.name) {
+            let spec = TopicSpec {
+                name: m.topic.name.clone(),
+                type_name: m.topic.type_name.clone(),
+                offered_qos_profiles: m.topic.offered_qos_profiles.clone(),
+            };
+            ids.insert(m.topic.name.clone(), out.add_topic(&spec)?);
+        }
+    }
+    let writers = merged_writers(&bags, &ids)?;
     if !writers.is_empty() {
-        out.update_metadata(WRITERS_RECORD, writers.into_iter().map(|(t, w)| (t, w.join(","))).collect())?;
+        out.update_metadata(WRITERS_RECORD, writers)?;
     }
     for m in &messages {
         out.write(ids[&m.topic.name], m.log_time_ns, m.publish_time_ns, &m.data)?;

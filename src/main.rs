@@ -10,6 +10,8 @@ mod bag_topics;
 mod bench;
 mod keystore_cmd;
 mod launch;
+mod node_process;
+mod offline;
 mod play;
 mod progress;
 mod record;

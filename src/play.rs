@@ -204,7 +204,8 @@ impl Pub {
     }
 }
 
-pub async fn run(args: PlayArgs) -> Result<()> {
+/// Checks the rate, the delay and the wait before anything is opened.
+fn check_args(args: &PlayArgs) -> Result<()> {
     anyhow::ensure!(
         args.rate.is_finite() && args.rate > 0.0 && args.rate <= 1000.0,
         "--rate = {} is out of range: allowed (0, 1000]",
@@ -221,21 +222,32 @@ pub async fn run(args: PlayArgs) -> Result<()> {
             "--wait-for-subscribers = {w} is out of range: allowed 0 to 3600 s"
         );
     }
-    check_times(&args)?;
-    let bag = Bag::open(&args.bag)?;
+    check_times(args)
+}
+
+/// What a run plays: the bag's messages in the topics and stretch asked
+/// for, the bag time they count from, and the topic each is published on.
+struct Selection {
+    messages: Vec<convoy_bag::BagMessage>,
+    /// The start of the stretch played, bag time (ns).
+    from_ns: u64,
+    /// Each topic played, and the topic it is published on.
+    names: BTreeMap<String, String>,
+}
+
+fn select(args: &PlayArgs, bag: &Bag) -> Result<Selection> {
     let in_bag: Vec<&str> =
         bag.metadata().topics_with_message_count.iter().map(|t| t.topic_metadata.name.as_str()).collect();
     if let Some(t) = args.topics.iter().find(|t| !in_bag.contains(&t.as_str())) {
         anyhow::bail!("--topics {t}: {} has no such topic (it has {})", bag.dir().display(), in_bag.join(", "));
     }
-    let wanted = |name: &str| args.topics.is_empty() || args.topics.iter().any(|t| t == name);
     let mut messages = bag.read_messages(|_, _| {})?;
     // The bag's time starts at its first message, whatever is played.
     let bag_start_ns = messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
     let from_ns = bag_start_ns.saturating_add((args.start_offset * 1e9) as u64);
     let until_ns = args.playback_duration.map_or(u64::MAX, |d| from_ns.saturating_add((d * 1e9) as u64));
-    messages.retain(|m| wanted(&m.topic.name) && (from_ns..until_ns).contains(&m.log_time_ns));
-    let played: Vec<&str> = in_bag.iter().copied().filter(|t| wanted(t)).collect();
+    messages.retain(|m| wanted(args, &m.topic.name) && (from_ns..until_ns).contains(&m.log_time_ns));
+    let played: Vec<&str> = in_bag.iter().copied().filter(|t| wanted(args, t)).collect();
     let names = remapping(&args.remap, &played)?;
     if args.clock.is_some() {
         if let Some((from, _)) = names.iter().find(|(_, to)| to.as_str() == names::CLOCK_TOPIC) {
@@ -245,33 +257,168 @@ pub async fn run(args: PlayArgs) -> Result<()> {
             );
         }
     }
+    Ok(Selection { messages, from_ns, names })
+}
+
+/// Whether `--topics` plays the bag topic `name` (every topic without it).
+fn wanted(args: &PlayArgs, name: &str) -> bool {
+    args.topics.is_empty() || args.topics.iter().any(|t| t == name)
+}
+
+/// A writer on `name` for the bag topic `m`, with the QoS it was offered
+/// with (volatile: a late joiner gets no old samples).
+fn publisher_for(node: &mut ros2_client::Node, bag: &Bag, m: &convoy_bag::TopicMetadata, name: &str) -> Result<Pub> {
+    let kind = Recordable::from_type_name(&m.type_name).with_context(|| {
+        format!("{}: topic {} has type {}, which convoy cannot play", bag.dir().display(), m.name, m.type_name)
+    })?;
+    let offered = m.offered_qos_profiles.first().copied().unwrap_or_else(|| kind.offered_qos());
+    let base = ros2_client::QosProfile::publisher_default()
+        .durability(ros2_client::qos::Durability::Volatile)
+        .history(History::KeepLast { depth: offered.depth.max(1) as usize });
+    let qos = match offered.reliability {
+        Reliability::BestEffort => base.reliability_best_effort(),
+        _ => base.reliability_reliable(WhenFull::Wait(Duration::from_millis(100))),
+    };
+    let (pkg, ty) = kind.parts();
+    Ok(match kind {
+        Recordable::Odometry => Pub::Odometry(publisher_with(node, name, pkg, ty, qos)?),
+        Recordable::Twist => Pub::Twist(publisher_with(node, name, pkg, ty, qos)?),
+        Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, name, pkg, ty, qos)?),
+        Recordable::Clock => Pub::Clock(publisher_with(node, name, pkg, ty, qos)?),
+        Recordable::Tf => Pub::Tf(publisher_with(node, name, pkg, ty, qos)?),
+        Recordable::Diagnostics => Pub::Diagnostics(publisher_with(node, name, pkg, ty, qos)?),
+    })
+}
+
+/// Waits up to `secs` until every topic played has a subscriber; says which have none.
+async fn wait_for_subscribers(secs: f64, pubs: &BTreeMap<String, Pub>, node: &ros2_client::Node) {
+    let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
+    let unheard =
+        || -> Vec<&String> { pubs.iter().filter(|(_, p)| p.subscription_count(node) == 0).map(|(t, _)| t).collect() };
+    while !unheard().is_empty() && tokio::time::Instant::now() < until {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let unheard = unheard();
+    if unheard.is_empty() {
+        info!("every topic has a subscriber");
+    } else {
+        tracing::warn!(
+            "no subscriber after {secs} s on {}; playing anyway",
+            unheard.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
+        );
+    }
+}
+
+/// Playback under way: the messages, where it is in them, and /clock.
+struct Playback<'a> {
+    selection: &'a Selection,
+    pubs: &'a BTreeMap<String, Pub>,
+    /// /clock's writer and period, with `--clock`.
+    clock: Option<(Publisher<Clock>, Duration)>,
+    repeat: bool,
+    head: Playhead,
+    /// The next message to publish.
+    k: usize,
+}
+
+impl Playback<'_> {
+    fn publish(&self, k: usize) -> Result<()> {
+        let m = &self.selection.messages[k];
+        match self.pubs.get(&m.topic.name) {
+            Some(p) => p.publish(&m.data),
+            None => Ok(()),
+        }
+    }
+
+    /// How far into the stretch played message `k` is, ns.
+    fn offset_ns(&self, k: usize) -> u64 {
+        self.selection.messages.get(k).map_or(0, |m| m.log_time_ns - self.selection.from_ns)
+    }
+
+    /// What a request to the player's services does.
+    fn answer(&mut self, control: Control) -> Result<Answer> {
+        let now = Instant::now();
+        let head = &mut self.head;
+        Ok(match control {
+            Control::Pause => {
+                head.pause(now);
+                Answer::Done
+            }
+            Control::Resume => {
+                head.resume(now);
+                Answer::Done
+            }
+            Control::TogglePaused if head.paused() => {
+                head.resume(now);
+                Answer::Done
+            }
+            Control::TogglePaused => {
+                head.pause(now);
+                Answer::Done
+            }
+            Control::IsPaused => Answer::Paused(head.paused()),
+            Control::PlayNext if head.paused() && self.k < self.selection.messages.len() => {
+                self.publish(self.k)?;
+                self.head.move_to(self.offset_ns(self.k));
+                self.k += 1;
+                Answer::Success(true)
+            }
+            _ => Answer::Success(false),
+        })
+    }
+
+    /// Plays to the end (forever with `--loop`), answering the services
+    /// as it goes. The bag's time from the start offset (its first
+    /// message's, or later) is played from now at the rate, as ros2 bag
+    /// play does; pausing stops it, and /clock then stands at the paused time.
+    async fn play(&mut self, controls: &ControlServers) -> Result<()> {
+        let requests = controls.requests();
+        futures::pin_mut!(requests);
+        let mut next_tick = Instant::now();
+        let count = self.selection.messages.len();
+        loop {
+            if self.k == count {
+                // A bag (or a cut of it) with nothing to play ends, looping or not.
+                if !self.repeat || count == 0 {
+                    return Ok(());
+                }
+                self.k = 0;
+                self.head = Playhead { start: Instant::now(), ..self.head };
+            }
+            let due = self.head.due(self.offset_ns(self.k));
+            let tick_first = due.is_none_or(|d| next_tick <= d);
+            tokio::select! {
+                biased;
+                Some((control, id)) = requests.next() => {
+                    let answer = self.answer(control)?;
+                    controls.answer(control, id, answer).await;
+                }
+                _ = tokio::time::sleep_until(next_tick), if tick_first && self.clock.is_some() => {
+                    if let Some((clock, period)) = &self.clock {
+                        let bag_ns = self.selection.from_ns as f64 + self.head.offset_ns(next_tick);
+                        let _ = clock.publish(Clock { clock: convoy_ros::msg::Time::from_nanos(bag_ns as i64) });
+                        next_tick += *period;
+                    }
+                }
+                _ = tokio::time::sleep_until(due.unwrap_or(next_tick)), if due.is_some() => {
+                    self.publish(self.k)?;
+                    self.k += 1;
+                }
+            }
+        }
+    }
+}
+
+pub async fn run(args: PlayArgs) -> Result<()> {
+    check_args(&args)?;
+    let bag = Bag::open(&args.bag)?;
+    let selection = select(&args, &bag)?;
     let mut ros = start_node(names::PLAYER_NODE, NodeOptions::new().start_parameter_services(false))?;
     let mut pubs: BTreeMap<String, Pub> = BTreeMap::new();
-    for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&t.topic_metadata.name)) {
+    for t in bag.metadata().topics_with_message_count.iter().filter(|t| wanted(&args, &t.topic_metadata.name)) {
         let m = &t.topic_metadata;
-        let kind = Recordable::from_type_name(&m.type_name).with_context(|| {
-            format!("{}: topic {} has type {}, which convoy cannot play", bag.dir().display(), m.name, m.type_name)
-        })?;
-        let offered = m.offered_qos_profiles.first().copied().unwrap_or_else(|| kind.offered_qos());
-        let base = ros2_client::QosProfile::publisher_default()
-            .durability(ros2_client::qos::Durability::Volatile)
-            .history(History::KeepLast { depth: offered.depth.max(1) as usize });
-        let qos = match offered.reliability {
-            Reliability::BestEffort => base.reliability_best_effort(),
-            _ => base.reliability_reliable(WhenFull::Wait(Duration::from_millis(100))),
-        };
-        let (pkg, ty) = kind.parts();
-        let node = &mut ros.node;
-        let name = names.get(&m.name).unwrap_or(&m.name);
-        let p = match kind {
-            Recordable::Odometry => Pub::Odometry(publisher_with(node, name, pkg, ty, qos)?),
-            Recordable::Twist => Pub::Twist(publisher_with(node, name, pkg, ty, qos)?),
-            Recordable::TwistStamped => Pub::TwistStamped(publisher_with(node, name, pkg, ty, qos)?),
-            Recordable::Clock => Pub::Clock(publisher_with(node, name, pkg, ty, qos)?),
-            Recordable::Tf => Pub::Tf(publisher_with(node, name, pkg, ty, qos)?),
-            Recordable::Diagnostics => Pub::Diagnostics(publisher_with(node, name, pkg, ty, qos)?),
-        };
-        pubs.insert(m.name.clone(), p);
+        let name = selection.names.get(&m.name).unwrap_or(&m.name);
+        pubs.insert(m.name.clone(), publisher_for(&mut ros.node, &bag, m, name)?);
     }
     // /clock at the asked rate of wall time, carrying the bag's time.
     let clock = match args.clock {
@@ -280,7 +427,7 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     };
     info!(
         "playing {} messages on {} topics from {} at rate {}{}",
-        messages.len(),
+        selection.messages.len(),
         pubs.len(),
         bag.dir().display(),
         args.rate,
@@ -291,84 +438,15 @@ pub async fn run(args: PlayArgs) -> Result<()> {
     futures::pin_mut!(shutdown);
     let play = async {
         if let Some(secs) = args.wait_for_subscribers {
-            let until = tokio::time::Instant::now() + Duration::from_secs_f64(secs);
-            let unheard = || -> Vec<&String> {
-                pubs.iter().filter(|(_, p)| p.subscription_count(&ros.node) == 0).map(|(t, _)| t).collect()
-            };
-            while !unheard().is_empty() && tokio::time::Instant::now() < until {
-                tokio::time::sleep(Duration::from_millis(50)).await;
-            }
-            let unheard = unheard();
-            if unheard.is_empty() {
-                info!("every topic has a subscriber");
-            } else {
-                tracing::warn!(
-                    "no subscriber after {secs} s on {}; playing anyway",
-                    unheard.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
-                );
-            }
+            wait_for_subscribers(secs, &pubs, &ros.node).await;
         }
         tokio::time::sleep(Duration::from_secs_f64(args.delay)).await;
         if args.start_paused {
             info!("paused until ~/resume or ~/play_next");
         }
-        let requests = controls.requests();
-        futures::pin_mut!(requests);
-        let publish = |k: usize| match pubs.get(&messages[k].topic.name) {
-            Some(p) => p.publish(&messages[k].data),
-            None => Ok(()),
-        };
-        // The bag's time from the start offset (its first message's, or later)
-        // is played from now at `args.rate`, as ros2 bag play does; pausing
-        // stops it, and /clock then stands at the paused time.
-        let mut head = Playhead::new(Instant::now(), args.rate, args.start_paused);
-        let mut next_tick = Instant::now();
-        let mut k = 0;
-        loop {
-            if k == messages.len() {
-                // A bag (or a cut of it) with nothing to play ends, looping or not.
-                if !args.repeat || messages.is_empty() {
-                    break;
-                }
-                k = 0;
-                head = Playhead { start: Instant::now(), ..head };
-            }
-            let offset_ns = messages.get(k).map_or(0, |m| m.log_time_ns - from_ns);
-            let due = head.due(offset_ns);
-            let tick_first = due.is_none_or(|d| next_tick <= d);
-            tokio::select! {
-                biased;
-                Some((control, id)) = requests.next() => {
-                    let now = Instant::now();
-                    let answer = match control {
-                        Control::Pause => { head.pause(now); Answer::Done }
-                        Control::Resume => { head.resume(now); Answer::Done }
-                        Control::TogglePaused if head.paused() => { head.resume(now); Answer::Done }
-                        Control::TogglePaused => { head.pause(now); Answer::Done }
-                        Control::IsPaused => Answer::Paused(head.paused()),
-                        Control::PlayNext if head.paused() && k < messages.len() => {
-                            publish(k)?;
-                            head.move_to(offset_ns);
-                            k += 1;
-                            Answer::Success(true)
-                        }
-                        _ => Answer::Success(false),
-                    };
-                    controls.answer(control, id, answer).await;
-                }
-                _ = tokio::time::sleep_until(next_tick), if tick_first && clock.is_some() => {
-                    if let Some((clock, period)) = &clock {
-                        let bag_ns = from_ns as f64 + head.offset_ns(next_tick);
-                        let _ = clock.publish(Clock { clock: convoy_ros::msg::Time::from_nanos(bag_ns as i64) });
-                        next_tick += *period;
-                    }
-                }
-                _ = tokio::time::sleep_until(due.unwrap_or(next_tick)), if due.is_some() => {
-                    publish(k)?;
-                    k += 1;
-                }
-            }
-        }
+        let head = Playhead::new(Instant::now(), args.rate, args.start_paused);
+        let mut playback = Playback { selection: &selection, pubs: &pubs, clock, repeat: args.repeat, head, k: 0 };
+        playback.play(&controls).await?;
         // Let reliable writers deliver the last samples before the node goes.
         tokio::time::sleep(Duration::from_millis(500)).await;
         Ok::<_, anyhow::Error>(())

@@ -301,8 +301,10 @@ fn cache_duration_ns(args: &RecordArgs) -> u64 {
     (args.max_cache_duration * 1e9).round() as u64
 }
 
-pub async fn run(args: RecordArgs) -> Result<()> {
-    let filter = check(&args)?;
+/// The bag's layout, its distribution, and the launch file it records
+/// (checked now: a bag whose configuration cannot be analysed is worth an
+/// early error).
+fn writer_options(args: &RecordArgs) -> Result<WriterOptions> {
     let mut options = WriterOptions {
         max_bag_size_bytes: args.max_bag_size,
         max_bag_duration_ns: args.max_bag_duration.map(|s| (s * 1e9) as u64),
@@ -312,11 +314,73 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         ..WriterOptions::default()
     };
     if let Some(path) = &args.config {
-        // Validate it now: a bag whose configuration cannot be analysed is worth an early error.
         convoy_config::LaunchConfig::load(path)?;
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         options.extra_metadata.push(bag_topics::config_record(&text, path));
     }
+    Ok(options)
+}
+
+/// The topics the recorder subscribed, and those it cannot record.
+struct Topics<'a> {
+    filter: &'a TopicFilter,
+    tx: mpsc::UnboundedSender<Sample>,
+    subscribed: BTreeSet<String>,
+    skipped: BTreeSet<String>,
+}
+
+impl Topics<'_> {
+    /// Subscribes the named topics of a known type at once, so that nothing
+    /// their publishers send after start-up is missed.
+    fn subscribe_named(&mut self, ros: &mut RosNode, bag: &mut BagWriter) -> Result<()> {
+        for name in self.filter.named() {
+            if let Some(kind) = Recordable::by_convention(name).filter(|k| self.filter.takes(name, &k.type_name())) {
+                subscribe(ros, bag, name, kind, &self.tx)?;
+                self.subscribed.insert(name.clone());
+            }
+        }
+        Ok(())
+    }
+
+    /// Subscribes every topic discovered since that the filter takes.
+    fn discover(&mut self, ros: &mut RosNode, bag: &mut BagWriter) {
+        for t in ros.context().discovered_topics() {
+            // DDS names ROS topics "rt/robot0/odom"; services (rq/, rr/) are not recorded.
+            let name = match t.name.strip_prefix("rt/") {
+                Some(rest) => format!("/{rest}"),
+                None if t.name.starts_with('/') => t.name.clone(),
+                None => continue,
+            };
+            if self.subscribed.contains(&name) {
+                continue;
+            }
+            match Recordable::from_dds_name(&t.type_name) {
+                Some(kind) if !self.filter.takes(&name, &kind.type_name()) => {}
+                Some(kind) => match subscribe(ros, bag, &name, kind, &self.tx) {
+                    Ok(()) => {
+                        info!("recording {name} ({})", kind.type_name());
+                        self.subscribed.insert(name);
+                    }
+                    Err(e) => {
+                        if self.skipped.insert(name.clone()) {
+                            warn!("cannot record {name}: {e:#}");
+                        }
+                    }
+                },
+                // --all skips foreign types quietly; a named topic says why once.
+                None => {
+                    if self.skipped.insert(name.clone()) && self.filter.names(&name) {
+                        warn!("topic {name} has type {}, which convoy cannot record", t.type_name);
+                    }
+                }
+            }
+        }
+    }
+}
+
+pub async fn run(args: RecordArgs) -> Result<()> {
+    let filter = check(&args)?;
+    let options = writer_options(&args)?;
     let output = args.output.clone().unwrap_or_else(default_output);
     let bag = BagWriter::create(&output, options)?;
     let mut ros = start_node(convoy_ros::names::RECORDER_NODE, NodeOptions::new().start_parameter_services(false))?;
@@ -342,22 +406,13 @@ pub async fn run(args: RecordArgs) -> Result<()> {
         dropped_paused: 0,
         snapshots: 0,
     };
-    let bag = &mut rec.bag;
-    let mut subscribed: BTreeSet<String> = BTreeSet::new();
-    let mut skipped: BTreeSet<String> = BTreeSet::new();
-    // Named topics of a known type are subscribed at once, so that nothing
-    // their publishers send after start-up is missed.
-    for name in filter.named() {
-        if let Some(kind) = Recordable::by_convention(name).filter(|k| filter.takes(name, &k.type_name())) {
-            subscribe(&mut ros, bag, name, kind, &tx)?;
-            subscribed.insert(name.clone());
-        }
-    }
+    let mut topics = Topics { filter: &filter, tx, subscribed: BTreeSet::new(), skipped: BTreeSet::new() };
+    topics.subscribe_named(&mut ros, &mut rec.bag)?;
     info!(
         "{} to {} ({} topics so far){}",
         if args.snapshot_mode { "holding snapshots for" } else { "recording" },
         output.display(),
-        subscribed.len(),
+        topics.subscribed.len(),
         if args.start_paused { "; paused until ~/resume" } else { "" }
     );
 
@@ -379,35 +434,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
                 servers.answer(control, id, answer).await;
             }
             _ = poll.tick() => {
-                let bag = &mut rec.bag;
-                bag.tick(wall_ns())?;
-                for t in ros.context().discovered_topics() {
-                    // DDS names ROS topics "rt/robot0/odom"; services (rq/, rr/) are not recorded.
-                    let name = match t.name.strip_prefix("rt/") {
-                        Some(rest) => format!("/{rest}"),
-                        None if t.name.starts_with('/') => t.name.clone(),
-                        None => continue,
-                    };
-                    if subscribed.contains(&name) {
-                        continue;
-                    }
-                    match Recordable::from_dds_name(&t.type_name) {
-                        Some(kind) if !filter.takes(&name, &kind.type_name()) => {}
-                        Some(kind) => match subscribe(&mut ros, bag, &name, kind, &tx) {
-                            Ok(()) => {
-                                info!("recording {name} ({})", kind.type_name());
-                                subscribed.insert(name);
-                            }
-                            Err(e) => if skipped.insert(name.clone()) {
-                                warn!("cannot record {name}: {e:#}");
-                            },
-                        },
-                        // --all skips foreign types quietly; a named topic says why once.
-                        None => if skipped.insert(name.clone()) && filter.names(&name) {
-                            warn!("topic {name} has type {}, which convoy cannot record", t.type_name);
-                        },
-                    }
-                }
+                rec.bag.tick(wall_ns())?;
+                topics.discover(&mut ros, &mut rec.bag);
             },
         }
     };

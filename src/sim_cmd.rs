@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use convoy_config::LaunchConfig;
-use convoy_core::{Event, FollowerMetrics, MetricsAccumulator, MetricsFile, OffsetChange, Simulation, StringStability};
+use convoy_core::{Event, FollowerMetrics, OffsetChange};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -89,23 +89,6 @@ impl SimBag {
     }
 }
 
-/// Runs `cfg` offline from t = 0 to its duration, calling `each` after every
-/// step with the step's time; returns the run's metrics.json.
-pub fn simulate(cfg: &LaunchConfig, mut each: impl FnMut(f64, &Simulation) -> Result<()>) -> Result<MetricsFile> {
-    let spec = cfg.convoy_spec()?;
-    let mut sim = Simulation::with_options(spec, cfg.rate_hz, cfg.sim_options())
-        .with_context(|| format!("{}", cfg.file.display()))?;
-    let mut metrics = MetricsAccumulator::new(sim.spec().metrics_config(cfg.transient_secs));
-    let steps = (cfg.duration_secs * cfg.rate_hz).round() as u64;
-    for k in 0..=steps {
-        sim.advance()?;
-        let t = k as f64 / cfg.rate_hz;
-        metrics.push(t, sim.samples());
-        each(t, &sim)?;
-    }
-    Ok(metrics_file(cfg, "convoy sim", cfg.duration_secs, steps + 1, metrics.finish(), Vec::new()))
-}
-
 pub fn run(args: &SimArgs) -> Result<()> {
     let mut cfg = LaunchConfig::load(&args.config)?;
     if let Some(seed) = args.seed {
@@ -117,7 +100,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("trajectory.csv");
     let mut csv = BufWriter::new(File::create(&csv_path).with_context(|| format!("creating {}", csv_path.display()))?);
-    writeln!(csv, "t,robot,x,y,theta,v,omega")?;
+    convoy_report::trajectory_csv::write_header(&mut csv)?;
     let storage = args.storage.config()?;
     let mut bag = args.bag.as_deref().map(|dir| SimBag::create(dir, &cfg, storage)).transpose()?;
 
@@ -126,14 +109,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let long = steps.saturating_mul(cfg.robots() as u64) >= 2_000_000;
     let mut progress = crate::progress::Progress::new("simulating", steps, !args.quiet && long);
     let mut k = 0;
-    let file = simulate(&cfg, |t, sim| {
-        for (i, s) in sim.samples().iter().enumerate() {
-            writeln!(
-                csv,
-                "{t:.6},{i},{},{},{},{},{}",
-                s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
-            )?;
-        }
+    let file = crate::offline::simulate(&cfg, |t, sim| {
+        convoy_report::trajectory_csv::write_set(&mut csv, t, sim.samples())?;
         if let Some(bag) = &mut bag {
             bag.step(t, sim.samples(), sim.commands())?;
         }
@@ -157,7 +134,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         }
     }
     progress.done();
-    write_metrics_file(&args.out, &file)?;
+    convoy_report::write_metrics_file(&args.out, &file)?;
     if !args.quiet {
         print_summary(&cfg, &file.followers, &args.out);
     }
@@ -185,42 +162,6 @@ fn report_events(t_secs: f64, events: &[(usize, Event)]) {
     }
 }
 
-/// metrics.json of a run of `cfg`, in the one schema every command writes.
-pub fn metrics_file(
-    cfg: &LaunchConfig,
-    source: &str,
-    duration_secs: f64,
-    samples: u64,
-    followers: Vec<FollowerMetrics>,
-    gaps: Vec<convoy_core::Gap>,
-) -> MetricsFile {
-    MetricsFile {
-        name: cfg.name.clone(),
-        config: cfg.file.display().to_string(),
-        source: source.to_owned(),
-        robots: cfg.robots(),
-        rate_hz: cfg.rate_hz,
-        duration_secs,
-        transient_secs: cfg.transient_secs,
-        spacing_m: cfg.spacing_m,
-        seed: cfg.seed,
-        leader: cfg.leader.as_ref().map_or("external", |t| t.name()).to_owned(),
-        samples,
-        string_stability: StringStability::of(&followers),
-        followers,
-        gaps,
-        figures: Vec::new(),
-    }
-}
-
-/// Writes `file` as `dir/metrics.json`.
-pub fn write_metrics_file(dir: &Path, file: &MetricsFile) -> Result<()> {
-    let path = dir.join("metrics.json");
-    let mut json = serde_json::to_string_pretty(file)?;
-    json.push('\n');
-    std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))
-}
-
 fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) {
     println!(
         "convoy sim: {} | {} robots, d = {} m, {} s at {} Hz, seed {} | metrics after {} s",
@@ -232,39 +173,6 @@ fn print_summary(cfg: &LaunchConfig, followers: &[FollowerMetrics], out: &Path) 
         cfg.seed,
         cfg.transient_secs
     );
-    print_table(followers);
+    print!("{}", convoy_report::metrics_table(followers));
     println!("wrote {0}/trajectory.csv and {0}/metrics.json", out.display());
-}
-
-/// The per-follower metrics as a table on stdout.
-pub fn print_table(followers: &[FollowerMetrics]) {
-    println!(
-        "{:<5} {:<24} {:>12} {:>12} {:>12} {:>10} {:>10} {:>9} {:>11} {:>9}",
-        "robot",
-        "law",
-        "spacing rms",
-        "spacing max",
-        "heading rms",
-        "path rms",
-        "path max",
-        "radius",
-        "closed form",
-        "saturated"
-    );
-    let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |r| format!("{r:.4}"));
-    for m in followers {
-        println!(
-            "R{:<4} {:<24} {:>10.5} m {:>10.5} m {:>8.5} rad {:>8.5} m {:>8.5} m {:>9} {:>11} {:>9}",
-            m.robot,
-            m.law,
-            m.spacing_error_rms_m,
-            m.spacing_error_max_m,
-            m.heading_error_rms_rad,
-            m.path_error_rms_m,
-            m.path_error_max_m,
-            opt(m.steady_state_radius_m),
-            opt(m.closed_form_radius_m),
-            m.saturated_commands
-        );
-    }
 }

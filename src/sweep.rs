@@ -181,7 +181,7 @@ fn run_all(configs: &[LaunchConfig], jobs: usize, progress: bool) -> Result<Vec<
             scope.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some(cfg) = configs.get(k) else { break };
-                let r = crate::sim_cmd::simulate(cfg, |_, _| Ok(()));
+                let r = crate::offline::simulate(cfg, |_, _| Ok(()));
                 if let Ok(mut all) = results.lock() {
                     all[k] = Some(r);
                 }

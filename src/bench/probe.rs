@@ -19,7 +19,7 @@
 //! * **Quality**: the last follower's r − d on each `/tf`, and the distance
 //!   the leader and the last follower travelled, from the same frames.
 
-use super::epoch_secs;
+use super::measure::epoch_secs;
 use crate::nodes::{start_node_in, subscription_with, Endpoint};
 use anyhow::{Context as _, Result};
 use convoy_ros::msg::{TfMessage, TwistStamped};
@@ -187,6 +187,77 @@ impl Drop for Probe {
     }
 }
 
+/// What the probe's node keeps while it listens.
+struct Listener {
+    n: usize,
+    spacing_m: f64,
+    news: mpsc::Sender<News>,
+    report: ProbeReport,
+    told_answering: bool,
+    told_driving: bool,
+    leader: Odometer,
+    tail: Odometer,
+    /// Each robot's position in the last `/tf`.
+    poses: Vec<Option<(f64, f64)>>,
+}
+
+impl Listener {
+    /// One step's `/tf`: the plant's lateness, the last spacing, how far the leader and the tail went.
+    fn on_tf(&mut self, frames: &TfMessage, info: &ros2_client::MessageInfo) {
+        let (n, epoch) = (self.n, epoch_secs());
+        if let (Some(written), Some(t)) = (info.source_timestamp(), frames.transforms.first()) {
+            self.report.tf_written_late.push((epoch, micros(written.to_nanos() - t.header.stamp.to_nanos())));
+        }
+        self.poses.iter_mut().for_each(|p| *p = None);
+        for t in &frames.transforms {
+            if let Some(p) = names::base_frame_robot(&t.child_frame_id).and_then(|i| self.poses.get_mut(i)) {
+                *p = Some((t.transform.translation.x, t.transform.translation.y));
+            }
+        }
+        if let (Some(a), Some(b)) = (self.poses[n - 1], self.poses[n - 2]) {
+            self.report.last_spacing_error.push((epoch, distance(a, b) - self.spacing_m));
+        }
+        self.leader.at(self.poses[0]);
+        self.tail.at(self.poses[n - 1]);
+        if !self.told_driving && self.leader.metres > 0.01 {
+            self.told_driving = true;
+            let _ = self.news.send(News::LeaderDriving);
+        }
+        self.report.travelled_m.push((epoch, self.leader.metres, self.tail.metres));
+    }
+
+    /// Follower `i`'s echo of a command: its first answer, and the loop's latency.
+    fn on_echo(&mut self, i: usize, echo: &TwistStamped, info: &ros2_client::MessageInfo) {
+        let report = &mut self.report;
+        // When RustDDS received it, so that the probe's own queue does not count.
+        let received_nanos = info.received_timestamp().map_or_else(crate::nodes::wall_nanos, |t| t.to_nanos());
+        let epoch = received_nanos as f64 * 1e-9;
+        let first = &mut report.first_answer_epoch_secs[i];
+        if first.is_none() {
+            *first = Some(epoch);
+            if !self.told_answering && report.first_answer_epoch_secs[1..].iter().all(Option::is_some) {
+                self.told_answering = true;
+                let _ = self.news.send(News::Answering);
+            }
+        }
+        // The loop ends where the follower wrote the echo (its DDS's source
+        // timestamp, right after the command); without one, on reception.
+        let written_nanos = match info.source_timestamp() {
+            Some(w) => {
+                report.echo_delivery.push((epoch, micros(received_nanos - w.to_nanos())));
+                w.to_nanos()
+            }
+            None => {
+                report.without_source += 1;
+                received_nanos
+            }
+        };
+        let nanos = written_nanos - echo.header.stamp.to_nanos();
+        report.before_stamp += u64::from(nanos < 0);
+        report.latency_by_robot[i].push((epoch, micros(nanos)));
+    }
+}
+
 async fn listen(
     env: RosEnv,
     n: usize,
@@ -212,15 +283,21 @@ async fn listen(
     }
     let _ = news.send(News::Up);
     let mut plant_seen = false;
-    let mut report = ProbeReport {
-        first_answer_epoch_secs: vec![None; n],
-        latency_by_robot: vec![Vec::new(); n],
-        ..Default::default()
+    let mut listener = Listener {
+        n,
+        spacing_m,
+        news,
+        report: ProbeReport {
+            first_answer_epoch_secs: vec![None; n],
+            latency_by_robot: vec![Vec::new(); n],
+            ..Default::default()
+        },
+        told_answering: false,
+        told_driving: false,
+        leader: Odometer::default(),
+        tail: Odometer::default(),
+        poses: vec![None; n],
     };
-    let mut told = false;
-    let mut told_driving = false;
-    let (mut leader, mut tail) = (Odometer::default(), Odometer::default());
-    let mut poses: Vec<Option<(f64, f64)>> = vec![None; n];
     let tf_stream = tf.async_stream();
     let mut echo_stream = futures::stream::select_all(
         echoes.iter().enumerate().map(|(k, s)| Box::pin(s.async_stream().map(move |m| (k + 1, m)))),
@@ -230,54 +307,10 @@ async fn listen(
     loop {
         tokio::select! {
             Some(msg) = tf_stream.next() => if let Ok((frames, info)) = msg {
-                let epoch = epoch_secs();
-                if let (Some(written), Some(t)) = (info.source_timestamp(), frames.transforms.first()) {
-                    report.tf_written_late.push((epoch, micros(written.to_nanos() - t.header.stamp.to_nanos())));
-                }
-                poses.iter_mut().for_each(|p| *p = None);
-                for t in &frames.transforms {
-                    if let Some(p) = names::base_frame_robot(&t.child_frame_id).and_then(|i| poses.get_mut(i)) {
-                        *p = Some((t.transform.translation.x, t.transform.translation.y));
-                    }
-                }
-                if let (Some(a), Some(b)) = (poses[n - 1], poses[n - 2]) {
-                    report.last_spacing_error.push((epoch, distance(a, b) - spacing_m));
-                }
-                leader.at(poses[0]);
-                tail.at(poses[n - 1]);
-                if !told_driving && leader.metres > 0.01 {
-                    told_driving = true;
-                    let _ = news.send(News::LeaderDriving);
-                }
-                report.travelled_m.push((epoch, leader.metres, tail.metres));
+                listener.on_tf(&frames, &info);
             },
             Some((i, msg)) = echo_stream.next() => if let Ok((echo, info)) = msg {
-                // When RustDDS received it, so that the probe's own queue does not count.
-                let received_nanos = info.received_timestamp().map_or_else(crate::nodes::wall_nanos, |t| t.to_nanos());
-                let epoch = received_nanos as f64 * 1e-9;
-                let first = &mut report.first_answer_epoch_secs[i];
-                if first.is_none() {
-                    *first = Some(epoch);
-                    if !told && report.first_answer_epoch_secs[1..].iter().all(Option::is_some) {
-                        told = true;
-                        let _ = news.send(News::Answering);
-                    }
-                }
-                // The loop ends where the follower wrote the echo (its DDS's source
-                // timestamp, right after the command); without one, on reception.
-                let written_nanos = match info.source_timestamp() {
-                    Some(w) => {
-                        report.echo_delivery.push((epoch, micros(received_nanos - w.to_nanos())));
-                        w.to_nanos()
-                    }
-                    None => {
-                        report.without_source += 1;
-                        received_nanos
-                    }
-                };
-                let nanos = written_nanos - echo.header.stamp.to_nanos();
-                report.before_stamp += u64::from(nanos < 0);
-                report.latency_by_robot[i].push((epoch, micros(nanos)));
+                listener.on_echo(i, &echo, &info);
             },
             _ = check.tick() => {
                 if stop.load(Ordering::SeqCst) {
@@ -285,12 +318,12 @@ async fn listen(
                 }
                 if !plant_seen && ros.discovered(names::TF_TOPIC, Endpoint::Writer) {
                     plant_seen = true;
-                    let _ = news.send(News::Plant);
+                    let _ = listener.news.send(News::Plant);
                 }
             },
         }
     }
     drop(echo_stream);
     ros.stop().await;
-    Ok(report)
+    Ok(listener.report)
 }

@@ -122,6 +122,89 @@ enum Event {
     Exited { index: usize, generation: u32, status: std::io::Result<ExitStatus> },
 }
 
+/// How the launcher starts its nodes: the launch file they read and the
+/// clock and scheduling they run on.
+struct Starts<'a> {
+    config: &'a str,
+    sim_time: bool,
+    sched: crate::nodes::sched::Sched,
+    nice: i32,
+}
+
+impl Starts<'_> {
+    /// With the nice value each control node would set by default, made
+    /// what the launcher runs at: inherited already, so no node tries (and
+    /// warns) again.
+    fn niced(&self, mut args: Vec<String>) -> Vec<String> {
+        args.extend(["--nice".into(), self.nice.to_string()]);
+        args
+    }
+
+    /// With the launch's scheduling policy too (followers and the leader).
+    fn scheduled(&self, mut args: Vec<String>) -> Vec<String> {
+        args.extend(["--sched".into(), self.sched.arg().into()]);
+        self.niced(args)
+    }
+
+    /// On simulated time when the launch is.
+    fn timed(&self, mut args: Vec<String>) -> Vec<String> {
+        if self.sim_time {
+            args.push("--sim-time".into());
+        }
+        args
+    }
+
+    /// The recorder into `dir` of every live topic.
+    fn recorder(&self, cfg: &LaunchConfig, dir: &str) -> NodeSpec {
+        let mut args: Vec<String> =
+            vec!["record".into(), "-o".into(), dir.into(), "--config".into(), self.config.into()];
+        args.extend(crate::bag_topics::live_topics(cfg.robots()).into_iter().map(|(name, _)| name));
+        NodeSpec {
+            name: "record".into(),
+            args,
+            respawn: false,
+            hub: Some((names::odom_topic(0), Endpoint::Reader)),
+            after_followers: false,
+        }
+    }
+
+    /// The plant of every robot (`None`), or of robot `i` alone.
+    fn plant(&self, robot: Option<usize>) -> NodeSpec {
+        let args = match robot {
+            None => self.timed(vec!["plant".into(), "--config".into(), self.config.into()]),
+            Some(i) => vec!["plant".into(), "--config".into(), self.config.into(), "--robots".into(), i.to_string()],
+        };
+        NodeSpec {
+            name: names::plant_node(robot.as_ref().map(std::slice::from_ref)),
+            args: self.niced(args),
+            respawn: true,
+            hub: Some((names::odom_topic(robot.unwrap_or(0)), Endpoint::Writer)),
+            after_followers: false,
+        }
+    }
+
+    fn follower(&self, i: usize) -> NodeSpec {
+        let args = vec!["follower".into(), "--robot".into(), i.to_string(), "--config".into(), self.config.into()];
+        NodeSpec {
+            name: names::follower_node(i),
+            args: self.scheduled(self.timed(args)),
+            respawn: true,
+            hub: None,
+            after_followers: false,
+        }
+    }
+
+    fn leader(&self) -> NodeSpec {
+        NodeSpec {
+            name: names::LEADER_NODE.into(),
+            args: self.scheduled(vec!["leader".into(), "--config".into(), self.config.into()]),
+            respawn: true,
+            hub: None,
+            after_followers: true,
+        }
+    }
+}
+
 fn node_specs(
     cfg: &LaunchConfig,
     config: &str,
@@ -131,86 +214,23 @@ fn node_specs(
     sched: crate::nodes::sched::Sched,
     nice: i32,
 ) -> Vec<NodeSpec> {
-    // The nice value each control node would set by default, made what the
-    // launcher runs at: inherited already, so no node tries (and warns) again.
-    let with_nice = |mut v: Vec<String>| {
-        v.extend(["--nice".into(), nice.to_string()]);
-        v
-    };
-    let with_sched = |mut v: Vec<String>| {
-        v.extend(["--sched".into(), sched.arg().into()]);
-        with_nice(v)
-    };
-    let sim = |mut v: Vec<String>| {
-        if sim_time {
-            v.push("--sim-time".into());
-        }
-        v
-    };
+    let starts = Starts { config, sim_time, sched, nice };
     let mut specs = Vec::new();
     // The recorder starts first, so that it is subscribed before the plant's first sample.
     if let Some(dir) = record {
-        let mut args: Vec<String> = vec!["record".into(), "-o".into(), dir.into(), "--config".into(), config.into()];
-        args.extend(crate::bag_topics::live_topics(cfg.robots()).into_iter().map(|(name, _)| name));
-        specs.push(NodeSpec {
-            name: "record".into(),
-            args,
-            respawn: false,
-            hub: Some((names::odom_topic(0), Endpoint::Reader)),
-            after_followers: false,
-        });
+        specs.push(starts.recorder(cfg, dir));
     }
     if plant_per_robot {
-        for i in 0..cfg.robots() {
-            specs.push(NodeSpec {
-                name: names::plant_node(Some(&[i])),
-                args: with_nice(vec![
-                    "plant".into(),
-                    "--config".into(),
-                    config.into(),
-                    "--robots".into(),
-                    i.to_string(),
-                ]),
-                respawn: true,
-                hub: Some((names::odom_topic(i), Endpoint::Writer)),
-                after_followers: false,
-            });
-        }
+        specs.extend((0..cfg.robots()).map(|i| starts.plant(Some(i))));
     } else {
-        specs.push(NodeSpec {
-            name: names::PLANT_NODE.into(),
-            args: with_nice(sim(vec!["plant".into(), "--config".into(), config.into()])),
-            respawn: true,
-            hub: Some((names::odom_topic(0), Endpoint::Writer)),
-            after_followers: false,
-        });
+        specs.push(starts.plant(None));
     }
-    for i in 1..cfg.robots() {
-        specs.push(NodeSpec {
-            name: names::follower_node(i),
-            args: with_sched(sim(vec![
-                "follower".into(),
-                "--robot".into(),
-                i.to_string(),
-                "--config".into(),
-                config.into(),
-            ])),
-            respawn: true,
-            hub: None,
-            after_followers: false,
-        });
-    }
+    specs.extend((1..cfg.robots()).map(|i| starts.follower(i)));
     // Last, once the followers follow: a leader that drove off while they
     // started would leave the first of them a gap to catch up, which
     // velocity pursuit passes on, larger, down the chain (BENCHMARKS.md).
     if cfg.leader.is_some() {
-        specs.push(NodeSpec {
-            name: names::LEADER_NODE.into(),
-            args: with_sched(vec!["leader".into(), "--config".into(), config.into()]),
-            respawn: true,
-            hub: None,
-            after_followers: true,
-        });
+        specs.push(starts.leader());
     }
     specs
 }
@@ -433,69 +453,6 @@ pub fn check(configs: &[PathBuf], share: &HostShare) -> Result<()> {
     Ok(())
 }
 
-/// The subcommands `convoy-node` runs (the rest only `convoy` does).
-const NODE_SUBCOMMANDS: [&str; 3] = ["plant", "leader", "follower"];
-
-/// How much older than `convoy` a `convoy-node` beside it may be and still
-/// count as built with it: one `cargo build` links the two minutes apart.
-const NODE_PROGRAM_AGE_MAX: Duration = Duration::from_secs(10 * 60);
-
-/// The program that runs `args` (a subcommand and its arguments): for a
-/// plant, leader or follower [`node_program`], otherwise this binary.
-fn program_for(args: &[String]) -> Result<std::path::PathBuf> {
-    if args.first().is_some_and(|a| NODE_SUBCOMMANDS.contains(&a.as_str())) {
-        node_program()
-    } else {
-        std::env::current_exe().context("locating the convoy binary")
-    }
-}
-
-/// The program plants, leaders and followers run from: `convoy-node` next
-/// to this binary, built with it by `cargo build` (it holds the nodes
-/// alone, so a follower keeps less code resident; see BENCHMARKS.md). This
-/// binary itself where there is no `convoy-node` (`cargo run` builds only
-/// `convoy`) or where it is much older, so left from an earlier build (said
-/// once, as a warning).
-pub fn node_program() -> Result<std::path::PathBuf> {
-    let exe = std::env::current_exe().context("locating the convoy binary")?;
-    let node = exe.with_file_name("convoy-node");
-    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-    let Some(node_time) = modified(&node) else { return Ok(exe) };
-    let older = modified(&exe).and_then(|t| t.duration_since(node_time).ok()).unwrap_or_default();
-    if older > NODE_PROGRAM_AGE_MAX {
-        static SAID: std::sync::Once = std::sync::Once::new();
-        SAID.call_once(|| {
-            tracing::warn!(
-                "{} is {} min older than {}, so left from an earlier build: starting the nodes from convoy itself \
-                 (cargo build --release builds both)",
-                node.display(),
-                older.as_secs() / 60,
-                exe.display()
-            )
-        });
-        return Ok(exe);
-    }
-    Ok(node)
-}
-
-/// What a node process's environment gets besides the ROS variables, each
-/// unless the user set it (measured in BENCHMARKS.md):
-/// - one malloc arena. glibc gives each thread that allocates an arena of
-///   its own, and a follower's RustDDS threads would keep about 2.4 MB more
-///   resident; its three threads allocate little, so one arena costs no
-///   waiting.
-/// - a fixed mmap threshold, glibc's default of 128 KiB. RustDDS receives
-///   into 256 KiB buffers; once glibc has freed one mmapped buffer it raises
-///   its threshold above that size (its dynamic adjustment), and from then on
-///   the buffers come from the heap, where the few samples still pointing
-///   into old ones keep whole buffers resident. A fixed threshold turns the
-///   adjustment off: each buffer is mapped, and unmapped when its last sample
-///   goes (one pair of system calls per 200 KB or so received).
-pub fn node_env() -> Vec<(&'static str, &'static str)> {
-    const VARS: [(&str, &str); 2] = [("MALLOC_ARENA_MAX", "1"), ("MALLOC_MMAP_THRESHOLD_", "131072")];
-    VARS.into_iter().filter(|(k, _)| std::env::var_os(k).is_none()).collect()
-}
-
 /// Starts one node process with its output forwarded, and a task that
 /// reports its exit.
 fn spawn(
@@ -505,9 +462,9 @@ fn spawn(
     console: &Arc<Console>,
     events: &mpsc::UnboundedSender<Event>,
 ) -> Result<u32> {
-    let mut child = tokio::process::Command::new(program_for(&spec.args)?)
+    let mut child = tokio::process::Command::new(crate::node_process::program_for(&spec.args)?)
         .args(&spec.args)
-        .envs(node_env())
+        .envs(crate::node_process::node_env())
         .env(PARENT_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -549,7 +506,21 @@ fn signal(pid: u32, sig: Signal) {
     }
 }
 
-pub async fn run(args: LaunchArgs) -> Result<bool> {
+/// What `convoy launch` settles before anything starts: the launch file,
+/// the nodes of this host's share, and the monitor's name.
+struct Plan {
+    cfg: LaunchConfig,
+    /// The launch file's path, as the nodes are given it.
+    config: String,
+    console: Arc<Console>,
+    specs: Vec<NodeSpec>,
+    monitor_name: String,
+}
+
+/// Checks everything the launch names (the recording, the nodes, whether
+/// they fit and how they are secured) before anything is made: no
+/// directory, no participant (the monitor's included).
+fn plan(args: &LaunchArgs) -> Result<Plan> {
     let mut cfg = LaunchConfig::load(&args.config)?;
     if let Some(d) = args.duration {
         cfg.override_duration(d)?;
@@ -561,7 +532,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         console.line("launch", &format!("warning: --nice {}: {e}", args.nice), true);
     }
     let nice = crate::nodes::sched::current_nice().unwrap_or(args.nice);
-    let (tx, mut rx) = mpsc::unbounded_channel();
     let record = match &args.record {
         Some(dir) => {
             anyhow::ensure!(!dir.exists(), "--record {}: the bag directory exists already", dir.display());
@@ -581,8 +551,6 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     if let Some(recorder) = all.iter_mut().find(|s| s.name == "record") {
         recorder.args.extend(storage);
     }
-    // The nodes named, and whether they fit on this host, before anything is
-    // made: no directory, no participant (the monitor's included).
     let specs = share_specs(all, &cfg, &args.config, &args.nodes)?;
     // One launcher per robot computer (each with --nodes plant_I,follower_I)
     // gives each monitor its own name; the one that runs the leader keeps the usual one.
@@ -593,54 +561,140 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
         format!("{}_{}", names::MONITOR_NODE, args.nodes.join("_").replace('-', "_to_"))
     };
     // Which nodes would run unsecured, said once here rather than in each of
-    // a hundred nodes' logs, or refused; also before anything is made.
+    // a hundred nodes' logs, or refused.
     let security = convoy_ros::RosEnv::from_env()?.security;
     let node_names: Vec<&str> = specs.iter().map(dds_node_name).chain([monitor_name.as_str()]).collect();
     if let Some(warning) = security_of_share(&security, &node_names, args.require_security)? {
         console.line("launch", &warning, true);
     }
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    Ok(Plan { cfg, config, console, specs, monitor_name })
+}
+
+/// The nodes a launcher started, and what it does when one exits.
+struct Nodes {
+    running: Vec<Running>,
+    /// Each node's start count, so that an old process's exit is told from its successor's.
+    generations: Vec<u32>,
+    /// Nodes to start again, and when.
+    respawns: Vec<(usize, tokio::time::Instant)>,
+    /// The node whose death fails the run.
+    failed: Option<String>,
+    console: Arc<Console>,
+    tx: mpsc::UnboundedSender<Event>,
+}
+
+impl Nodes {
+    fn start(&mut self, spec: &NodeSpec) -> Result<()> {
+        let index = self.running.len();
+        let pid = spawn(spec, index, 0, &self.console, &self.tx)?;
+        self.running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
+        Ok(())
     }
-    let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
-    // The monitor first, then each hub once it is up, then the rest: on
-    // loopback every node must find the hubs and the monitor, which it does
-    // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
-    // Only a launcher that starts the leader waits for the followers to follow.
-    let waits_for_followers = specs.iter().any(|s| s.after_followers);
-    let mut monitor = monitor::Monitor::new(&cfg, csv.as_deref(), &monitor_name, waits_for_followers)?;
-    let shutdown = shutdown_signal();
-    futures::pin_mut!(shutdown);
-    let mut running = Vec::with_capacity(specs.len());
-    let mut generations = vec![0u32; specs.len()];
-    let mut interrupted = None;
+
+    /// Stops every node still running, saying why.
+    async fn stop_all(&mut self, rx: &mut mpsc::UnboundedReceiver<Event>, reason: &str) {
+        self.console.finish();
+        self.console.line("launch", &format!("shutting down: {reason}"), true);
+        shutdown_children(&mut self.running, rx, &self.generations, &self.console).await;
+    }
+
+    /// When the next respawn is due.
+    fn next_respawn(&self) -> Option<tokio::time::Instant> {
+        self.respawns.iter().map(|(_, at)| *at).min()
+    }
+
+    /// Starts again every node whose respawn is due.
+    fn respawn_due(&mut self) -> Result<()> {
+        let now = tokio::time::Instant::now();
+        let due: Vec<usize> = self.respawns.iter().filter(|(_, at)| *at <= now).map(|(i, _)| *i).collect();
+        self.respawns.retain(|(_, at)| *at > now);
+        for index in due {
+            self.generations[index] += 1;
+            let pid = spawn(&self.running[index].spec, index, self.generations[index], &self.console, &self.tx)?;
+            self.running[index].pid = Some(pid);
+            self.running[index].done = false;
+            self.console.line("launch", &format!("respawned {}", self.running[index].spec.name), true);
+        }
+        Ok(())
+    }
+
+    /// A node exited: it is respawned (`respawn: true`), or the launch
+    /// ends, why returned. An exit of a process already replaced is no news.
+    fn exited(
+        &mut self,
+        cfg: &LaunchConfig,
+        index: usize,
+        generation: u32,
+        status: std::io::Result<ExitStatus>,
+    ) -> Option<String> {
+        if generation != self.generations[index] {
+            return None;
+        }
+        let node = &mut self.running[index];
+        node.done = true;
+        node.pid = None;
+        let name = node.spec.name.clone();
+        let how = match &status {
+            Ok(s) => s.to_string(),
+            Err(e) => e.to_string(),
+        };
+        if cfg.respawn && node.spec.respawn {
+            let line = format!("{name} died ({how}); respawning in {} s", cfg.respawn_delay_secs);
+            self.console.line("launch", &line, true);
+            self.respawns.push((index, tokio::time::Instant::now() + Duration::from_secs_f64(cfg.respawn_delay_secs)));
+            None
+        } else {
+            self.failed = Some(format!("{name} died ({how})"));
+            Some(format!("{name} died"))
+        }
+    }
+}
+
+/// Starts the nodes in order: each hub once the previous is up, the leader
+/// once the followers follow. Returns why the launch was interrupted, if it was.
+async fn start_all(
+    plan: &Plan,
+    nodes: &mut Nodes,
+    monitor: &mut monitor::Monitor,
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    quiet: bool,
+) -> Result<Option<String>> {
     // The followers this launcher starts (with --nodes, maybe not all).
     let followers: Vec<usize> =
-        (1..cfg.robots()).filter(|&i| specs.iter().any(|s| s.name == names::follower_node(i))).collect();
-    for (index, spec) in specs.iter().enumerate() {
+        (1..plan.cfg.robots()).filter(|&i| plan.specs.iter().any(|s| s.name == names::follower_node(i))).collect();
+    for spec in &plan.specs {
         if spec.after_followers {
-            let wait = wait_for_followers(&mut monitor, &followers, &mut rx, &mut shutdown, &console, args.quiet).await;
-            if let Some(why) = after_wait(wait, &tx) {
-                interrupted = Some(why);
-                break;
+            let wait = wait_for_followers(monitor, &followers, rx, shutdown, &plan.console, quiet).await;
+            if let Some(why) = after_wait(wait, &nodes.tx) {
+                return Ok(Some(why));
             }
             // The run, its duration and its sample sets start with the
             // leader's script, as the offline simulator's do.
             monitor.start_now();
         }
-        let pid = spawn(spec, index, 0, &console, &tx)?;
-        running.push(Running { spec: spec.clone(), pid: Some(pid), done: false });
+        nodes.start(spec)?;
         if let Some((topic, side)) = &spec.hub {
-            let wait = wait_for_hub(&monitor.ros, &spec.name, topic, *side, &mut rx, &mut shutdown, &console).await;
-            if let Some(why) = after_wait(wait, &tx) {
-                interrupted = Some(why);
-                break;
+            let wait = wait_for_hub(&monitor.ros, &spec.name, topic, *side, rx, shutdown, &plan.console).await;
+            if let Some(why) = after_wait(wait, &nodes.tx) {
+                return Ok(Some(why));
             }
         }
     }
-    if !args.quiet {
-        console.status(format!("launched {} nodes from {} for {} s", running.len(), config, cfg.duration_secs));
-    }
+    Ok(None)
+}
+
+/// Watches the running convoy until its duration is up, a signal, or a
+/// node's death that ends it; then stops every node.
+async fn supervise(
+    cfg: &LaunchConfig,
+    nodes: &mut Nodes,
+    monitor: &mut monitor::Monitor,
+    rx: &mut mpsc::UnboundedReceiver<Event>,
+    shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    quiet: bool,
+) -> Result<()> {
+    let console = Arc::clone(&nodes.console);
     let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
     let mut cmds = futures::stream::select_all(
         cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
@@ -652,16 +706,10 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     let deadline = tokio::time::sleep(Duration::from_secs_f64(cfg.duration_secs));
     futures::pin_mut!(deadline);
     let mut status_tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
-    let mut failed: Option<String> = None;
-    let mut respawns: Vec<(usize, tokio::time::Instant)> = Vec::new();
-
     let reason = loop {
-        if let Some(why) = interrupted.take() {
-            break why;
-        }
-        let next_respawn = respawns.iter().map(|(_, at)| *at).min();
+        let next_respawn = nodes.next_respawn();
         tokio::select! {
-            why = &mut shutdown => break why?.to_string(),
+            why = &mut *shutdown => break why?.to_string(),
             () = &mut deadline => break format!("{} s elapsed", cfg.duration_secs),
             Some(msg) = frames.next() => if let Ok((tf, info)) = msg {
                 monitor.take_tf(&tf, &info)?;
@@ -672,56 +720,74 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
             Some((i, msg)) = cmds.next() => if let Ok((twist, info)) = msg {
                 monitor.command(i, &twist, &info);
             },
-            _ = status_tick.tick() => if !args.quiet {
+            _ = status_tick.tick() => if !quiet {
                 console.status(monitor::status_line(monitor.latest.as_ref()));
             },
             () = async { match next_respawn { Some(at) => tokio::time::sleep_until(at).await, None => std::future::pending().await } } => {
-                let now = tokio::time::Instant::now();
-                let due: Vec<usize> = respawns.iter().filter(|(_, at)| *at <= now).map(|(i, _)| *i).collect();
-                respawns.retain(|(_, at)| *at > now);
-                for index in due {
-                    generations[index] += 1;
-                    let pid = spawn(&running[index].spec, index, generations[index], &console, &tx)?;
-                    running[index].pid = Some(pid);
-                    running[index].done = false;
-                    console.line("launch", &format!("respawned {}", running[index].spec.name), true);
-                }
+                nodes.respawn_due()?;
             },
             Some(Event::Exited { index, generation, status }) = rx.recv() => {
-                if generation != generations[index] {
-                    continue;
-                }
-                let name = running[index].spec.name.clone();
-                running[index].done = true;
-                running[index].pid = None;
-                let how = match &status { Ok(s) => s.to_string(), Err(e) => e.to_string() };
-                if cfg.respawn && running[index].spec.respawn {
-                    console.line("launch", &format!("{name} died ({how}); respawning in {} s", cfg.respawn_delay_secs), true);
-                    respawns.push((index, tokio::time::Instant::now() + Duration::from_secs_f64(cfg.respawn_delay_secs)));
-                } else {
-                    failed = Some(format!("{name} died ({how})"));
-                    break format!("{name} died");
+                if let Some(why) = nodes.exited(cfg, index, generation, status) {
+                    break why;
                 }
             },
         }
     };
-    console.finish();
-    console.line("launch", &format!("shutting down: {reason}"), true);
-    shutdown_children(&mut running, &mut rx, &generations, &console).await;
-    drop(cmds);
-    drop(cmd_subs);
+    nodes.stop_all(rx, &reason).await;
+    Ok(())
+}
+
+pub async fn run(args: LaunchArgs) -> Result<bool> {
+    let plan = plan(&args)?;
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let csv = args.out.as_ref().map(|o| o.join("trajectory.csv"));
+    // The monitor first, then each hub once it is up, then the rest: on
+    // loopback every node must find the hubs and the monitor, which it does
+    // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
+    // Only a launcher that starts the leader waits for the followers to follow.
+    let waits_for_followers = plan.specs.iter().any(|s| s.after_followers);
+    let mut monitor = monitor::Monitor::new(&plan.cfg, csv.as_deref(), &plan.monitor_name, waits_for_followers)?;
+    let shutdown = shutdown_signal();
+    futures::pin_mut!(shutdown);
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    let mut nodes = Nodes {
+        running: Vec::with_capacity(plan.specs.len()),
+        generations: vec![0u32; plan.specs.len()],
+        respawns: Vec::new(),
+        failed: None,
+        console: Arc::clone(&plan.console),
+        tx,
+    };
+    let interrupted = start_all(&plan, &mut nodes, &mut monitor, &mut rx, &mut shutdown, args.quiet).await?;
+    let (cfg, console) = (&plan.cfg, &plan.console);
+    if !args.quiet {
+        console.status(format!(
+            "launched {} nodes from {} for {} s",
+            nodes.running.len(),
+            plan.config,
+            cfg.duration_secs
+        ));
+    }
+    match interrupted {
+        Some(why) => nodes.stop_all(&mut rx, &why).await,
+        None => {
+            supervise(cfg, &mut nodes, &mut monitor, &mut rx, &mut shutdown, args.quiet).await?;
+        }
+    }
     let result = monitor.finish()?;
     monitor.ros.stop().await;
     let samples = result.sets;
     let file =
-        crate::sim_cmd::metrics_file(&cfg, "convoy launch", result.span_secs, samples, result.followers, result.gaps);
+        convoy_report::metrics_file(cfg, "convoy launch", result.span_secs, samples, result.followers, result.gaps);
     if let Some(out) = &args.out {
-        crate::sim_cmd::write_metrics_file(out, &file)?;
+        convoy_report::write_metrics_file(out, &file)?;
     }
     if !args.quiet {
-        print_summary(&cfg, &file.followers, samples);
+        print_summary(cfg, &file.followers, samples);
     }
-    match failed {
+    match nodes.failed {
         Some(why) => {
             eprintln!("error: {why}");
             Ok(false)
@@ -841,8 +907,11 @@ async fn wait_for_followers(
     }
     let statuses: std::collections::HashMap<String, usize> =
         followers.iter().enumerate().map(|(k, &i)| (control_loop_status_name(i), k)).collect();
-    let mut ready = vec![FollowerReady::default(); followers.len()];
-    let started = tokio::time::Instant::now();
+    let mut wait = FollowersWait {
+        followers,
+        ready: vec![FollowerReady::default(); followers.len()],
+        started: tokio::time::Instant::now(),
+    };
     let reports = futures::stream::iter(diagnostics.iter()).flat_map(|s| s.async_stream());
     futures::pin_mut!(reports);
     let cmd_subs = &monitor.cmd_subs;
@@ -858,62 +927,71 @@ async fn wait_for_followers(
             Some(report) = reports.next() => if let Ok((array, _)) = report {
                 for status in &array.status {
                     if let Some(&k) = statuses.get(&status.name) {
-                        ready[k].following = Some(status.level == DiagnosticStatus::OK);
+                        wait.ready[k].following = Some(status.level == DiagnosticStatus::OK);
                     }
                 }
             },
             Some((k, true)) = commands.next() => {
-                ready[k].commanding_since.get_or_insert_with(tokio::time::Instant::now);
+                wait.ready[k].commanding_since.get_or_insert_with(tokio::time::Instant::now);
             },
-            _ = check.tick() => {
-                let now = tokio::time::Instant::now();
-                if ready.iter().all(|r| r.ready(now)) {
-                    if !quiet {
-                        let unheard = ready.iter().filter(|r| r.following.is_none()).count();
-                        let by_commands = if unheard > 0 {
-                            format!(", {unheard} of them by their commands: their /diagnostics not heard")
-                        } else {
-                            String::new()
-                        };
-                        console.line(
-                            "launch",
-                            &format!(
-                                "every follower follows ({} in {:.1} s{by_commands}); starting the leader",
-                                followers.len(),
-                                started.elapsed().as_secs_f64()
-                            ),
-                            false,
-                        );
-                    }
-                    return HubWait::Up;
-                }
-                if started.elapsed() >= FOLLOWERS_WAIT {
-                    let behind: Vec<String> = followers
-                        .iter()
-                        .zip(&ready)
-                        .filter(|(_, r)| !r.ready(now))
-                        .map(|(&i, _)| names::follower_node(i))
-                        .collect();
-                    console.line(
-                        "launch",
-                        &format!(
-                            "{} of {} followers do not follow their leaders within {} s ({}); starting the leader anyway",
-                            behind.len(),
-                            followers.len(),
-                            FOLLOWERS_WAIT.as_secs(),
-                            behind.join(", ")
-                        ),
-                        true,
-                    );
-                    return HubWait::Up;
-                }
+            _ = check.tick() => if wait.over(console, quiet) {
+                return HubWait::Up;
             },
             _ = tick.tick() => if !quiet {
-                let now = tokio::time::Instant::now();
-                let count = ready.iter().filter(|r| r.ready(now)).count();
+                let count = wait.ready_count(tokio::time::Instant::now());
                 console.status(format!("waiting for the followers to follow: {count} of {}", followers.len()));
             },
         }
+    }
+}
+
+/// Where the wait for the followers stands.
+struct FollowersWait<'a> {
+    /// Their robot indices.
+    followers: &'a [usize],
+    ready: Vec<FollowerReady>,
+    started: tokio::time::Instant,
+}
+
+impl FollowersWait<'_> {
+    fn ready_count(&self, now: tokio::time::Instant) -> usize {
+        self.ready.iter().filter(|r| r.ready(now)).count()
+    }
+
+    /// Whether the wait is over: every follower follows, or [`FOLLOWERS_WAIT`]
+    /// is up (then says which do not); said on the console.
+    fn over(&self, console: &Console, quiet: bool) -> bool {
+        let now = tokio::time::Instant::now();
+        let n = self.followers.len();
+        if self.ready_count(now) == n {
+            if !quiet {
+                let unheard = self.ready.iter().filter(|r| r.following.is_none()).count();
+                let by_commands = if unheard > 0 {
+                    format!(", {unheard} of them by their commands: their /diagnostics not heard")
+                } else {
+                    String::new()
+                };
+                let secs = self.started.elapsed().as_secs_f64();
+                let line = format!("every follower follows ({n} in {secs:.1} s{by_commands}); starting the leader");
+                console.line("launch", &line, false);
+            }
+            return true;
+        }
+        if self.started.elapsed() < FOLLOWERS_WAIT {
+            return false;
+        }
+        let behind: Vec<String> = (self.followers.iter().zip(&self.ready))
+            .filter(|(_, r)| !r.ready(now))
+            .map(|(&i, _)| names::follower_node(i))
+            .collect();
+        let line = format!(
+            "{} of {n} followers do not follow their leaders within {} s ({}); starting the leader anyway",
+            behind.len(),
+            FOLLOWERS_WAIT.as_secs(),
+            behind.join(", ")
+        );
+        console.line("launch", &line, true);
+        true
     }
 }
 
@@ -960,7 +1038,7 @@ fn print_summary(cfg: &LaunchConfig, metrics: &[FollowerMetrics], samples: u64) 
         samples,
         cfg.transient_secs
     );
-    crate::sim_cmd::print_table(metrics);
+    print!("{}", convoy_report::metrics_table(metrics));
 }
 
 #[cfg(test)]

@@ -111,12 +111,12 @@ impl Monitor {
             None => None,
             Some(p) => {
                 let mut w = std::io::BufWriter::new(std::fs::File::create(p)?);
-                writeln!(w, "t,robot,x,y,theta,v,omega")?;
+                convoy_report::trajectory_csv::write_header(&mut w)?;
                 Some(w)
             }
         };
         let mc = cfg.metrics_config();
-        let limits = std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
+        let limits = cfg.limits();
         Ok(Self {
             ros,
             tf: Some(tf),
@@ -200,16 +200,8 @@ impl Monitor {
         let (csv, latest, spacing_m, headways) = (&mut self.csv, &mut self.latest, self.spacing_m, &self.headways_secs);
         let mut written = Ok(());
         self.pipeline.odometry_received(i, stamp_nanos, at, sample, |t, set| {
-            if let Some(w) = csv {
-                for (i, s) in set.iter().enumerate() {
-                    if written.is_ok() {
-                        written = writeln!(
-                            w,
-                            "{t:.6},{i},{},{},{},{},{}",
-                            s.pose.x_m, s.pose.y_m, s.pose.theta_rad, s.command.v_mps, s.command.omega_radps
-                        );
-                    }
-                }
+            if let Some(w) = csv.as_mut().filter(|_| written.is_ok()) {
+                written = convoy_report::trajectory_csv::write_set(w, t, set);
             }
             let error = |(w, h): (&[RobotSample], &f64)| {
                 spacing_error_m(w[1].pose.distance_to(&w[0].pose), spacing_m, *h, w[1].command.v_mps)
@@ -224,7 +216,7 @@ impl Monitor {
     pub fn news(&mut self) -> Option<String> {
         let moved = self.pipeline.moved_onto_receivers_clock().filter(|_| !self.said_moved)?;
         self.said_moved = true;
-        Some(moved_line(&moved, "the monitor's"))
+        Some(moved.describe("the monitor's"))
     }
 
     /// Takes a command sent to robot `i` (for the saturation count).
@@ -249,16 +241,6 @@ impl Monitor {
         }
         Ok(self.pipeline.finish())
     }
-}
-
-/// What a pipeline's move onto `whose` clock means, in one line.
-pub fn moved_line(moved: &convoy_core::Moved, whose: &str) -> String {
-    format!(
-        "the robots' clocks disagree by {:.2} ms at t = {:.1} s: sample sets are grouped on {whose} clock from here \
-         (each robot's offset estimated), no longer by stamp",
-        moved.spread_secs * 1e3,
-        moved.at_secs
-    )
 }
 
 /// The status line: time and each follower's spacing error.

@@ -6,6 +6,7 @@
 //! Every second it reports its state, its leader's age, each source's clock
 //! offset estimate and the samples it rejected on `/diagnostics`.
 
+use super::RosNode;
 use super::{diagnostic_array, diagnostics_publisher, kv, DIAGNOSTICS_PERIOD};
 use super::{publisher, shutdown_signal, start_node_placed, subscription, Endpoint, IdPlacement, NetWatch, Reannounce};
 use anyhow::{Context as _, Result};
@@ -13,14 +14,15 @@ use convoy_config::LaunchConfig;
 use convoy_core::noise::robot_seed;
 use convoy_core::{
     Command, Event, FollowerLoop, FollowerParams, Gains, Inbound, Law, LawParams, LinkKind, LoopSettings, LoopState,
-    OdomSample, OffsetChange, Rejection, Source, SpacingPolicy,
+    NetworkParams, OdomSample, OffsetChange, Rejection, SimOptions, Source, SpacingPolicy,
 };
 use convoy_ros::args::RosArgs;
-use convoy_ros::msg::{DiagnosticStatus, Odometry, Twist, TwistStamped};
+use convoy_ros::msg::{Clock, DiagnosticArray, DiagnosticStatus, Odometry, Twist, TwistStamped};
 use convoy_ros::names;
 use convoy_ros::params::FollowerSettings;
 use futures::{FutureExt, StreamExt};
 use ros2_client::NodeOptions;
+use ros2_client::{Publisher, Subscription};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -117,10 +119,16 @@ struct Emulation {
 }
 
 impl Emulation {
-    /// This follower's emulated clock at `now_nanos` of its real one (wall or /clock).
+    /// This follower's emulated clock at `now_nanos` of its real one (wall
+    /// or /clock); the first call sets the drift's origin.
     fn local_nanos(&mut self, now_nanos: i64) -> i64 {
-        let start = *self.start_nanos.get_or_insert(now_nanos);
-        start + self.inbound.clock.local_nanos(now_nanos - start)
+        self.start_nanos.get_or_insert(now_nanos);
+        self.local_nanos_at(now_nanos).unwrap_or(now_nanos)
+    }
+
+    /// The same once the origin is set (a sample was delivered); `None` before.
+    fn local_nanos_at(&self, now_nanos: i64) -> Option<i64> {
+        self.start_nanos.map(|start| start + self.inbound.clock.local_nanos(now_nanos - start))
     }
 
     /// How long until the next held sample is due, from `now_nanos`.
@@ -345,40 +353,37 @@ fn node_options(shared: &Arc<Shared>) -> NodeOptions {
         }))
 }
 
-pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.robot >= 1,
-        "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",
-        args.robot
-    );
-    let cfg = args.config.as_deref().map(LaunchConfig::load).transpose()?;
-    let (params, seed) = match &cfg {
+/// One follower's part of the launch file (or, without one, velocity
+/// pursuit at d = 0.5 m with default gains), with `--ros-args -p` applied:
+/// its parameters, its settings as ROS parameters, and the noise seed.
+fn launch_settings(
+    robot: usize,
+    cfg: Option<&LaunchConfig>,
+    ros_args: &RosArgs,
+) -> Result<(FollowerParams, FollowerSettings, u64)> {
+    let (params, seed) = match cfg {
         Some(cfg) => {
-            let p = cfg.followers.get(args.robot - 1).copied().with_context(|| {
-                format!(
-                    "--robot {}: {} has robots 1 to {} as followers",
-                    args.robot,
-                    cfg.file.display(),
-                    cfg.followers.len()
-                )
+            let p = cfg.followers.get(robot - 1).copied().with_context(|| {
+                format!("--robot {robot}: {} has robots 1 to {} as followers", cfg.file.display(), cfg.followers.len())
             })?;
             (p, cfg.seed)
         }
         None => (FollowerParams::new(LawParams::new(Law::VelocityPursuit, 0.5, Gains::DEFAULT)?), 0),
     };
     let mut settings = FollowerSettings::from_params(&params);
-    if let Some(cfg) = &cfg {
+    if let Some(cfg) = cfg {
         settings.stale_timeout_secs = cfg.stale_timeout_secs;
     }
     for (name, value) in &ros_args.params {
         settings.set(name, value).map_err(|reason| anyhow::anyhow!("--ros-args -p {name}: {reason}"))?;
     }
     let params = settings.to_params().map_err(|e| anyhow::anyhow!(e))?;
-    let shared = Arc::new(Shared { settings: Mutex::new(settings.clone()), version: AtomicU64::new(0) });
+    Ok((params, settings, seed))
+}
 
-    let i = args.robot;
-    let hears_convoy_leader = params.law.topology.hears_leader();
-    if hears_convoy_leader {
+/// Says whom robot `i` follows, and how.
+fn log_plan(i: usize, params: &FollowerParams) {
+    if params.law.topology.hears_leader() {
         info!(
             "robot {i} feeds forward the convoy leader's speed from {}, C1 = {}",
             names::odom_topic(0),
@@ -396,284 +401,459 @@ pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
             params.law.spacing_m
         ),
     }
-    let loop_settings = |s: &FollowerSettings| LoopSettings {
-        stale_timeout_secs: s.stale_timeout_secs,
-        predict: cfg.as_ref().is_none_or(|c| c.predict),
-        min_delay_secs: cfg.as_ref().map_or(0.0, |c| c.min_delay_secs),
-        // Set once the wall clock's offset from the loop's is read (below).
-        known_offset_nanos: None,
-        nominal_period_secs: 1.0 / cfg.as_ref().map_or(100.0, |c| c.rate_hz),
-        own_from_commands: cfg.as_ref().is_some_and(|c| c.own_from_commands),
-    };
-    let mut control = FollowerLoop::new(params, loop_settings(&settings), robot_seed(seed, i));
-    if !control.settings().predict {
-        info!("prediction to now is off (followers.predict: false)");
-    }
-    let mut emulation = cfg.as_ref().and_then(|c| c.network.as_ref()).map(|net| {
-        let (link, clock) = net.followers[i - 1];
-        info!(
-            "emulating the launch file's network at this receive side: latency {} s, jitter {} s ({:?}), loss {}, \
-             bursts {}, odometry at {}, clock offset {} s, drift {} ppm",
-            link.latency_secs,
-            link.jitter_secs,
-            link.jitter,
-            link.loss,
-            link.burst.map_or("off".to_string(), |b| format!("{b:?}")),
-            link.odom_rate_hz.map_or("every sample".to_string(), |r| format!("{r} Hz")),
-            clock.offset_secs,
-            clock.drift_ppm
-        );
-        Emulation { inbound: Inbound::new(link, clock, seed, i), start_nanos: None }
-    });
-    let mut seen_version = 0;
-    let mut sim_now: Option<i64> = None;
-    let mut events = Vec::new();
-    let mut pending = Vec::new();
-    let shutdown = shutdown_signal().fuse();
-    futures::pin_mut!(shutdown);
-    // The loop runs on the monotonic clock from `epoch` (or on /clock).
-    let epoch = std::time::Instant::now();
-    let mut wall_minus_now = None;
-    let mut env = convoy_ros::RosEnv::from_env()?;
-    // Once its arguments are known good, and before its DDS participant
-    // starts the threads that inherit it.
-    args.scheduling.apply();
-    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    let mut rebuilds = 0u32;
-    let mut rebuilt_for_network = false;
-    let clocks_synchronized = cfg.as_ref().is_some_and(|c| c.clocks_synchronized);
-    // The predecessor's, the own and (beyond R₁, under leader_predecessor)
-    // the convoy leader's odometry; the order is `reannounce_index`'s.
-    let mut topics = vec![names::odom_topic(i - 1), names::odom_topic(i)];
-    let own_convoy_leader_sub = hears_convoy_leader && i > 1;
-    if own_convoy_leader_sub {
-        topics.push(names::odom_topic(0));
-    }
-    let sources: Vec<(&str, Endpoint)> = topics.iter().map(|t| (t.as_str(), Endpoint::Writer)).collect();
-    let mut reannounce = Reannounce::new(sources.len());
+}
 
-    // The node and its DDS participant, built again (with the loop's state
-    // kept) when the network changed under it (see NetWatch), or to announce
-    // it again to a plant that missed it (see Reannounce).
-    let (reason, cmd_pub, mut ros) = 'rebuild: loop {
+/// The launch file's network model at follower `i`'s receive side, said in its log.
+fn emulation(net: &NetworkParams, seed: u64, i: usize) -> Emulation {
+    let (link, clock) = net.followers[i - 1];
+    info!(
+        "emulating the launch file's network at this receive side: latency {} s, jitter {} s ({:?}), loss {}, \
+         bursts {}, odometry at {}, clock offset {} s, drift {} ppm",
+        link.latency_secs,
+        link.jitter_secs,
+        link.jitter,
+        link.loss,
+        link.burst.map_or("off".to_string(), |b| format!("{b:?}")),
+        link.odom_rate_hz.map_or("every sample".to_string(), |r| format!("{r} Hz")),
+        clock.offset_secs,
+        clock.drift_ppm
+    );
+    Emulation { inbound: Inbound::new(link, clock, seed, i), start_nanos: None }
+}
+
+/// A leader reader's samples, as the node's streams yield them.
+type OdomRead = ros2_client::ReadResult<(Odometry, ros2_client::MessageInfo)>;
+
+/// One build of the node: its DDS participant, readers and writers.
+struct Built {
+    ros: RosNode,
+    leader: Subscription<Odometry>,
+    own: Subscription<Odometry>,
+    /// The convoy leader's odometry, beyond R₁ under leader_predecessor.
+    convoy_leader: Option<Subscription<Odometry>>,
+    /// /clock, on simulated time.
+    clock: Option<Subscription<Clock>>,
+    cmd: Publisher<Twist>,
+    /// Each command the law computed, stamped (`--stamped-cmd`).
+    stamped: Option<Publisher<TwistStamped>>,
+    diagnostics: Publisher<DiagnosticArray>,
+}
+
+impl Built {
+    /// The node and its command writer alone, for the last command: its
+    /// readers and other writers go first.
+    fn into_stopping(self) -> (RosNode, Publisher<Twist>) {
+        let Built { ros, cmd, leader, own, convoy_leader, clock, stamped, diagnostics } = self;
+        drop((leader, own, convoy_leader, clock, stamped, diagnostics));
+        (ros, cmd)
+    }
+}
+
+/// Why a build of the node ended.
+enum Outcome {
+    /// A signal: the node stops.
+    Shutdown(&'static str),
+    /// The node is built again, on `env` (the network changed under it
+    /// when `network_changed`; otherwise a plant missed its announcement).
+    Rebuild { env: convoy_ros::RosEnv, network_changed: bool },
+}
+
+/// A follower's state across the builds of its node: its loop, the
+/// emulated network, its parameters, its clock, and the samples waiting
+/// for the loop.
+struct Follower {
+    i: usize,
+    /// On simulated time (/clock).
+    sim: bool,
+    stamped_cmd: bool,
+    hears_convoy_leader: bool,
+    /// The launch file's clocks are one (`followers.clocks: synchronized`).
+    clocks_synchronized: bool,
+    /// The launch file's loop options and plant rate, which a parameter change keeps.
+    options: SimOptions,
+    rate_hz: f64,
+    shared: Arc<Shared>,
+    seen_version: u64,
+    control: FollowerLoop,
+    emulation: Option<Emulation>,
+    /// The last /clock, on simulated time.
+    sim_now: Option<i64>,
+    /// The loop runs on the monotonic clock from here (or on /clock).
+    epoch: std::time::Instant,
+    /// This host's wall clock minus the loop's, read once at the first build.
+    wall_minus_now: Option<i64>,
+    events: Vec<Event>,
+    /// Samples taken from the readers, for the loop (or the emulated network).
+    pending: Vec<(LinkKind, OdomSample, i64)>,
+    /// The predecessor's, the own and (beyond R₁, under leader_predecessor)
+    /// the convoy leader's odometry; the order is `reannounce_index`'s.
+    topics: Vec<String>,
+}
+
+impl Follower {
+    fn new(args: &FollowerArgs, ros_args: &RosArgs) -> Result<Self> {
+        anyhow::ensure!(
+            args.robot >= 1,
+            "--robot: {} is out of range; allowed 1 or more (robot 0 is the leader)",
+            args.robot
+        );
+        let i = args.robot;
+        let cfg = args.config.as_deref().map(LaunchConfig::load).transpose()?;
+        let (params, settings, seed) = launch_settings(i, cfg.as_ref(), ros_args)?;
+        log_plan(i, &params);
+        let options = cfg.as_ref().map_or_else(SimOptions::default, LaunchConfig::sim_options);
+        let rate_hz = cfg.as_ref().map_or(100.0, |c| c.rate_hz);
+        let control = FollowerLoop::new(params, loop_settings(&options, rate_hz, &settings), robot_seed(seed, i));
+        if !control.settings().predict {
+            info!("prediction to now is off (followers.predict: false)");
+        }
+        let hears_convoy_leader = params.law.topology.hears_leader();
+        let mut topics = vec![names::odom_topic(i - 1), names::odom_topic(i)];
+        if hears_convoy_leader && i > 1 {
+            topics.push(names::odom_topic(0));
+        }
+        Ok(Self {
+            i,
+            sim: args.sim_time,
+            stamped_cmd: args.stamped_cmd,
+            hears_convoy_leader,
+            clocks_synchronized: options.clocks_synchronized,
+            emulation: options.network.as_ref().map(|net| emulation(net, seed, i)),
+            options,
+            rate_hz,
+            shared: Arc::new(Shared { settings: Mutex::new(settings), version: AtomicU64::new(0) }),
+            seen_version: 0,
+            control,
+            sim_now: None,
+            epoch: std::time::Instant::now(),
+            wall_minus_now: None,
+            events: Vec::new(),
+            pending: Vec::new(),
+            topics,
+        })
+    }
+
+    /// The loop's clock now; on simulated time before the first /clock, `before_first_clock`.
+    fn now(&self, before_first_clock: i64) -> i64 {
+        clock_nanos(self.sim, self.sim_now, before_first_clock, self.epoch)
+    }
+
+    fn wall_minus_now(&self) -> i64 {
+        self.wall_minus_now.unwrap_or(0)
+    }
+
+    /// Starts the node, its readers and writers; at the first build, reads
+    /// this host's wall clock against the loop's.
+    fn build(&mut self, env: &convoy_ros::RosEnv) -> Result<Built> {
+        let i = self.i;
         let mut ros =
-            start_node_placed(&env, &names::follower_node(i), node_options(&shared), IdPlacement::AfterAnnounced)?;
-        reannounce.built();
-        if rebuilt_for_network {
-            info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
+            start_node_placed(env, &names::follower_node(i), node_options(&self.shared), IdPlacement::AfterAnnounced)?;
+        if self.wall_minus_now.is_none() {
+            let wall_minus_now =
+                if self.sim { 0 } else { super::now_nanos(&ros.node) - self.epoch.elapsed().as_nanos() as i64 };
+            self.wall_minus_now = Some(wall_minus_now);
+            self.know_clocks(wall_minus_now);
         }
-        // This host's wall clock minus the loop's clock, read at one instant.
-        let wall_minus_now = *wall_minus_now.get_or_insert_with(|| {
-            if args.sim_time {
-                0
+        let node = &mut ros.node;
+        let odometry = odometry_reader;
+        Ok(Built {
+            leader: odometry(node, i - 1)?,
+            own: odometry(node, i)?,
+            convoy_leader: if self.hears_convoy_leader && i > 1 { Some(odometry(node, 0)?) } else { None },
+            cmd: publisher::<Twist>(node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?,
+            stamped: if self.stamped_cmd {
+                Some(super::publisher_with::<TwistStamped>(
+                    node,
+                    &names::cmd_vel_stamped_topic(i),
+                    "geometry_msgs",
+                    "TwistStamped",
+                    convoy_ros::qos::echo(),
+                )?)
             } else {
-                super::now_nanos(&ros.node) - epoch.elapsed().as_nanos() as i64
-            }
-        });
-        if (clocks_synchronized || args.sim_time) && control.settings().known_offset_nanos.is_none() {
-            // The plants stamp on wall clocks that agree with this one, or on
-            // the /clock this loop runs on (then `wall_minus_now` is 0).
-            let s = LoopSettings { known_offset_nanos: Some(-wall_minus_now), ..*control.settings() };
-            control.set_params(*control.params(), s);
-            if args.sim_time {
-                info!("simulated time (/clock): one clock for every node; prediction covers each sample's whole delay");
-            } else {
-                info!("clocks synchronized (followers.clocks): prediction covers each sample's whole delay");
-            }
+                None
+            },
+            clock: if self.sim { Some(super::clock_subscription(node)?) } else { None },
+            diagnostics: diagnostics_publisher(node)?,
+            ros,
+        })
+    }
+
+    /// Where the plants' clocks are known to be the loop's (synchronized
+    /// clocks, or /clock), tells the loop their offset.
+    fn know_clocks(&mut self, wall_minus_now: i64) {
+        if !(self.clocks_synchronized || self.sim) || self.control.settings().known_offset_nanos.is_some() {
+            return;
         }
-        let leader_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i - 1), "nav_msgs", "Odometry")?;
-        let own_sub = subscription::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?;
-        let convoy_leader_sub = if own_convoy_leader_sub {
-            Some(subscription::<Odometry>(&mut ros.node, &names::odom_topic(0), "nav_msgs", "Odometry")?)
+        // The plants stamp on wall clocks that agree with this one, or on
+        // the /clock this loop runs on (then `wall_minus_now` is 0).
+        let s = LoopSettings { known_offset_nanos: Some(-wall_minus_now), ..*self.control.settings() };
+        self.control.set_params(*self.control.params(), s);
+        if self.sim {
+            info!("simulated time (/clock): one clock for every node; prediction covers each sample's whole delay");
         } else {
-            None
-        };
-        let cmd_pub = publisher::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?;
-        let stamped_pub = if args.stamped_cmd {
-            Some(super::publisher_with::<TwistStamped>(
-                &mut ros.node,
-                &names::cmd_vel_stamped_topic(i),
-                "geometry_msgs",
-                "TwistStamped",
-                convoy_ros::qos::echo(),
-            )?)
-        } else {
-            None
-        };
-        let clock_sub = if args.sim_time { Some(super::clock_subscription(&mut ros.node)?) } else { None };
-        let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-        let mut watch = NetWatch::new(&env);
+            info!("clocks synchronized (followers.clocks): prediction covers each sample's whole delay");
+        }
+    }
+
+    /// Runs one build of the node until a signal, or until it must be built again.
+    async fn serve(
+        &mut self,
+        built: &Built,
+        env: &convoy_ros::RosEnv,
+        reannounce: &mut Reannounce,
+        diagnostics_ticker: &mut tokio::time::Interval,
+        shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    ) -> Result<Outcome> {
+        let topics = self.topics.clone();
+        let sources: Vec<(&str, Endpoint)> = topics.iter().map(|t| (t.as_str(), Endpoint::Writer)).collect();
+        let mut watch = NetWatch::new(env);
         let mut reannounce_ticker = tokio::time::interval(Reannounce::CHECK_PERIOD);
         // Only the own odometry wakes this thread. The command answers own
         // odometry, so a leader sample is used at the next own sample in any
         // case; it waits in its reader's queue (keep-last 10) until then and
         // is taken, with its reception time, just before it (see take_leader).
-        let own_odometry = own_sub.async_stream();
-        let leader_odometry = leader_sub.async_stream();
+        let own_odometry = built.own.async_stream();
+        let leader_odometry = built.leader.async_stream();
         // Taken as the leader's is, just before each own sample.
-        let convoy_leader_odometry = futures::stream::iter(convoy_leader_sub.iter()).flat_map(|s| s.async_stream());
-        let clock_stream = futures::stream::iter(clock_sub.iter()).flat_map(|s| s.async_stream());
+        let convoy_leader_odometry = futures::stream::iter(built.convoy_leader.iter()).flat_map(|s| s.async_stream());
+        let clock_stream = futures::stream::iter(built.clock.iter()).flat_map(|s| s.async_stream());
         futures::pin_mut!(own_odometry, leader_odometry, convoy_leader_odometry, clock_stream);
-        // When the leader's queue was last drained (see take_leader).
-        let mut drained: Option<std::time::Instant> = None;
-        let mut convoy_leader_drained: Option<std::time::Instant> = None;
-
-        // Feeds one delivered sample to the loop and publishes the command due.
-        let mut deliver = |control: &mut FollowerLoop, kind: LinkKind, sample: OdomSample, now: i64| {
-            match kind {
-                LinkKind::Leader => {
-                    control.on_leader(sample, now, &mut events);
-                    // R₁'s leader is the convoy leader.
-                    if i == 1 && hears_convoy_leader {
-                        control.on_convoy_leader(sample, now, &mut events);
-                    }
-                    events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-                    return;
-                }
-                LinkKind::ConvoyLeader => {
-                    control.on_convoy_leader(sample, now, &mut events);
-                    events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-                    return;
-                }
-                LinkKind::Own => {}
-            }
-            let version = shared.version.load(Ordering::SeqCst);
-            if version != seen_version {
-                seen_version = version;
-                let s = lock(&shared).clone();
-                // Valid by construction: every change passed the validator.
-                if let Ok(p) = s.to_params() {
-                    let known_offset_nanos = control.settings().known_offset_nanos;
-                    control.set_params(p, LoopSettings { known_offset_nanos, ..loop_settings(&s) });
-                }
-            }
-            let cycle = control.on_own(sample, now, &mut events);
-            events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
-            if let Some(cycle) = cycle {
-                let twist = Twist::from_command(cycle.command);
-                let _ = cmd_pub.publish(twist);
-                // Echoed only when the law ran: a zero command while waiting
-                // or stale answers no leader sample.
-                if let Some(p) = stamped_pub.as_ref().filter(|_| cycle.output.is_some()) {
-                    let stamp = convoy_ros::msg::Time::from_nanos(sample.stamp_nanos);
-                    let header = convoy_ros::msg::Header { stamp, frame_id: convoy_ros::names::ODOM_FRAME.into() };
-                    let _ = p.publish(TwistStamped { header, twist });
-                }
-            }
-        };
-
-        let sim = args.sim_time;
-        // Moves the predecessor's and the convoy leader's queued samples into `pending`.
-        macro_rules! take_leaders {
-            () => {
-                let now = |stamp| clock_nanos(sim, sim_now, stamp, epoch);
-                take_leader(&mut leader_odometry, LinkKind::Leader, now, sim, &mut drained, &mut pending);
-                take_leader(
-                    &mut convoy_leader_odometry,
-                    LinkKind::ConvoyLeader,
-                    now,
-                    sim,
-                    &mut convoy_leader_drained,
-                    &mut pending,
-                );
-            };
-        }
-        // Hands every pending sample, in order, to the loop (or to the emulated network).
-        macro_rules! feed_pending {
-            () => {
-                for (kind, sample, at) in pending.drain(..) {
-                    watch.heard();
-                    reannounce.heard(reannounce_index(kind));
-                    match &mut emulation {
-                        None => deliver(&mut control, kind, sample, at),
-                        Some(em) => {
-                            em.inbound.send(kind, sample, at);
-                        }
-                    }
-                }
-            };
-        }
-        let outcome = loop {
-            // Held samples are due from their arrival (at once, on simulated time before the first /clock).
-            let due = emulation.as_ref().and_then(|em| {
-                let next = em.inbound.next_arrival_nanos()?;
-                em.next_due(clock_nanos(sim, sim_now, next, epoch))
-            });
+        // When the leaders' queues were last drained (see take_leader).
+        let mut drained = [None; 2];
+        let rebuild = |network_changed| Ok(Outcome::Rebuild { env: env.clone(), network_changed });
+        loop {
+            let due = self.next_due();
             tokio::select! {
-                why = &mut shutdown => break Err(why),
+                why = &mut *shutdown => return Ok(Outcome::Shutdown(why?)),
                 _ = diagnostics_ticker.tick() => {
                     // So that the leader's age and rejections are current even while no own odometry comes.
-                    take_leaders!();
-                    feed_pending!();
-                    let now = clock_nanos(sim, sim_now, 0, epoch);
-                    let now = emulation
-                        .as_ref()
-                        .and_then(|em| em.start_nanos.map(|s| s + em.inbound.clock.local_nanos(now - s)))
-                        .unwrap_or(now);
-                    let lost = emulation.as_ref().map(|em| em.inbound.counts());
-                    let stamp = if sim { now } else { now + wall_minus_now };
-                    let mut statuses = vec![status(i, &control, now, wall_minus_now, lost)];
-                    statuses.extend(ros.security_status());
-                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, statuses));
-                    if let Some(next) = watch.check(&env) {
-                        break Ok((next, true));
+                    self.take_leaders(&mut leader_odometry, &mut convoy_leader_odometry, &mut drained);
+                    self.feed_pending(built, &mut watch, reannounce);
+                    self.publish_diagnostics(built);
+                    if let Some(next) = watch.check(env) {
+                        return Ok(Outcome::Rebuild { env: next, network_changed: true });
                     }
                     if super::dds_participant_dead() {
-                        break Ok((env.clone(), false));
+                        return rebuild(false);
                     }
                 }
-                _ = reannounce_ticker.tick() => if reannounce.due(&ros, &sources) {
-                    break Ok((env.clone(), false));
+                _ = reannounce_ticker.tick() => if reannounce.due(&built.ros, &sources) {
+                    return rebuild(false);
                 },
-                Some(Ok((clock, _))) = clock_stream.next() => sim_now = Some(clock.clock.to_nanos()),
+                Some(Ok((clock, _))) = clock_stream.next() => self.sim_now = Some(clock.clock.to_nanos()),
                 Some(msg) = own_odometry.next() => if let Ok((odom, _)) = msg {
                     let sample = odom.to_sample();
-                    if sim {
-                        sim_now = sim_clock_after(sim_now, sample.stamp_nanos);
+                    if self.sim {
+                        self.sim_now = sim_clock_after(self.sim_now, sample.stamp_nanos);
                     }
-                    take_leaders!();
-                    pending.push((LinkKind::Own, sample, clock_nanos(sim, sim_now, sample.stamp_nanos, epoch)));
-                    feed_pending!();
+                    self.take_leaders(&mut leader_odometry, &mut convoy_leader_odometry, &mut drained);
+                    let at = self.now(sample.stamp_nanos);
+                    self.pending.push((LinkKind::Own, sample, at));
+                    self.feed_pending(built, &mut watch, reannounce);
                 },
                 () = async { match due { Some(d) => tokio::time::sleep(d).await, None => std::future::pending().await } } => {
-                    if let Some(em) = &mut emulation {
-                        let now = clock_nanos(sim, sim_now, i64::MAX, epoch);
-                        while let Some((kind, sample, _)) = em.inbound.pop_arrived(now) {
-                            let local = em.local_nanos(clock_nanos(sim, sim_now, sample.stamp_nanos, epoch));
-                            deliver(&mut control, kind, sample, local);
-                        }
-                    }
+                    self.deliver_arrived(built);
                 },
             }
+        }
+    }
+
+    /// How long until the emulated network's next held sample is due (at
+    /// once, on simulated time before the first /clock).
+    fn next_due(&self) -> Option<std::time::Duration> {
+        let em = self.emulation.as_ref()?;
+        let next = em.inbound.next_arrival_nanos()?;
+        em.next_due(self.now(next))
+    }
+
+    /// Moves the predecessor's and the convoy leader's queued samples into `pending`.
+    fn take_leaders(
+        &mut self,
+        leader: &mut (impl futures::Stream<Item = OdomRead> + Unpin),
+        convoy_leader: &mut (impl futures::Stream<Item = OdomRead> + Unpin),
+        drained: &mut [Option<std::time::Instant>; 2],
+    ) {
+        let (sim, sim_now, epoch) = (self.sim, self.sim_now, self.epoch);
+        let now = |stamp| clock_nanos(sim, sim_now, stamp, epoch);
+        take_leader(leader, LinkKind::Leader, now, sim, &mut drained[0], &mut self.pending);
+        take_leader(convoy_leader, LinkKind::ConvoyLeader, now, sim, &mut drained[1], &mut self.pending);
+    }
+
+    /// Hands every pending sample, in order, to the loop (or to the emulated network).
+    fn feed_pending(&mut self, built: &Built, watch: &mut NetWatch, reannounce: &mut Reannounce) {
+        // Taken and put back, so that its room is kept from cycle to cycle.
+        let mut pending = std::mem::take(&mut self.pending);
+        for (kind, sample, at) in pending.drain(..) {
+            watch.heard();
+            reannounce.heard(reannounce_index(kind));
+            match &mut self.emulation {
+                None => self.deliver(built, kind, sample, at),
+                Some(em) => {
+                    em.inbound.send(kind, sample, at);
+                }
+            }
+        }
+        self.pending = pending;
+    }
+
+    /// Delivers every sample the emulated network holds that is due now.
+    fn deliver_arrived(&mut self, built: &Built) {
+        let now = self.now(i64::MAX);
+        while let Some((kind, sample, _)) = self.emulation.as_mut().and_then(|em| em.inbound.pop_arrived(now)) {
+            let at = self.now(sample.stamp_nanos);
+            let local = self.emulation.as_mut().map_or(at, |em| em.local_nanos(at));
+            self.deliver(built, kind, sample, local);
+        }
+    }
+
+    /// Feeds one delivered sample to the loop and publishes the command due.
+    fn deliver(&mut self, built: &Built, kind: LinkKind, sample: OdomSample, now: i64) {
+        match kind {
+            LinkKind::Leader => {
+                self.control.on_leader(sample, now, &mut self.events);
+                // R₁'s leader is the convoy leader.
+                if self.i == 1 && self.hears_convoy_leader {
+                    self.control.on_convoy_leader(sample, now, &mut self.events);
+                }
+                self.log_events();
+            }
+            LinkKind::ConvoyLeader => {
+                self.control.on_convoy_leader(sample, now, &mut self.events);
+                self.log_events();
+            }
+            LinkKind::Own => {
+                self.apply_changed_parameters();
+                let cycle = self.control.on_own(sample, now, &mut self.events);
+                self.log_events();
+                if let Some(cycle) = cycle {
+                    publish_command(built, &cycle, sample.stamp_nanos);
+                }
+            }
+        }
+    }
+
+    fn log_events(&mut self) {
+        let wall_minus_now = self.wall_minus_now();
+        self.events.drain(..).for_each(|e| log_event(&e, wall_minus_now));
+    }
+
+    /// Gives the loop the parameters a user changed since the last cycle.
+    fn apply_changed_parameters(&mut self) {
+        let version = self.shared.version.load(Ordering::SeqCst);
+        if version == self.seen_version {
+            return;
+        }
+        self.seen_version = version;
+        let s = lock(&self.shared).clone();
+        // Valid by construction: every change passed the validator.
+        if let Ok(p) = s.to_params() {
+            let known_offset_nanos = self.control.settings().known_offset_nanos;
+            let settings = LoopSettings { known_offset_nanos, ..loop_settings(&self.options, self.rate_hz, &s) };
+            self.control.set_params(p, settings);
+        }
+    }
+
+    /// Publishes the follower's status, on its (emulated) clock.
+    fn publish_diagnostics(&self, built: &Built) {
+        let now = self.now(0);
+        let now = self.emulation.as_ref().and_then(|em| em.local_nanos_at(now)).unwrap_or(now);
+        let lost = self.emulation.as_ref().map(|em| em.inbound.counts());
+        let wall_minus_now = self.wall_minus_now();
+        let stamp = if self.sim { now } else { now + wall_minus_now };
+        let mut statuses = vec![status(self.i, &self.control, now, wall_minus_now, lost)];
+        statuses.extend(built.ros.security_status());
+        let _ = built.diagnostics.publish(diagnostic_array(stamp, statuses));
+    }
+
+    /// Says why the follower stops, and what it ignored.
+    fn log_stop(&self, reason: &str) {
+        let r = self.control.rejections();
+        let lost = self.emulation.as_ref().map_or(String::new(), |em| {
+            let (lost, thinned) = em.inbound.counts();
+            format!("; emulated network lost {lost} and thinned {thinned} samples")
+        });
+        let convoy_leader = if self.hears_convoy_leader {
+            format!(
+                "; convoy leader {} non-finite, {} backwards",
+                r.convoy_leader_non_finite, r.convoy_leader_backwards
+            )
+        } else {
+            String::new()
         };
-        match outcome {
-            Err(why) => break 'rebuild (why?, cmd_pub, ros),
-            Ok((next, network_changed)) => {
-                // The old node's readers and writers go with this scope.
+        info!(
+            "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{convoy_leader}{lost}",
+            r.leader_non_finite, r.leader_backwards, r.own_non_finite, r.own_backwards
+        );
+    }
+}
+
+/// The loop's settings from the launch file's options and a follower's
+/// settings (its staleness timeout is a parameter); the clocks' offset is
+/// left unknown, for the node to read once it runs.
+fn loop_settings(options: &SimOptions, rate_hz: f64, s: &FollowerSettings) -> LoopSettings {
+    LoopSettings {
+        stale_timeout_secs: s.stale_timeout_secs,
+        known_offset_nanos: None,
+        ..options.loop_settings(rate_hz)
+    }
+}
+
+/// A reader of robot `robot`'s odometry.
+fn odometry_reader(node: &mut ros2_client::Node, robot: usize) -> Result<Subscription<Odometry>> {
+    subscription::<Odometry>(node, &names::odom_topic(robot), "nav_msgs", "Odometry")
+}
+
+/// Publishes a cycle's command, and (`--stamped-cmd`) its stamped echo.
+fn publish_command(built: &Built, cycle: &convoy_core::Cycle, stamp_nanos: i64) {
+    let twist = Twist::from_command(cycle.command);
+    let _ = built.cmd.publish(twist);
+    // Echoed only when the law ran: a zero command while waiting
+    // or stale answers no leader sample.
+    if let Some(p) = built.stamped.as_ref().filter(|_| cycle.output.is_some()) {
+        let stamp = convoy_ros::msg::Time::from_nanos(stamp_nanos);
+        let header = convoy_ros::msg::Header { stamp, frame_id: convoy_ros::names::ODOM_FRAME.into() };
+        let _ = p.publish(TwistStamped { header, twist });
+    }
+}
+
+pub async fn run(args: FollowerArgs, ros_args: RosArgs) -> Result<()> {
+    let mut follower = Follower::new(&args, &ros_args)?;
+    let shutdown = shutdown_signal().fuse();
+    futures::pin_mut!(shutdown);
+    let mut env = convoy_ros::RosEnv::from_env()?;
+    // Once its arguments are known good, and before its DDS participant
+    // starts the threads that inherit it.
+    args.scheduling.apply();
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
+    let mut reannounce = Reannounce::new(follower.topics.len());
+    let mut rebuilds = 0u32;
+    let mut rebuilt_for_network = false;
+    // The node and its DDS participant, built again (with the loop's state
+    // kept) when the network changed under it (see NetWatch), or to announce
+    // it again to a plant that missed it (see Reannounce).
+    loop {
+        let mut built = follower.build(&env)?;
+        reannounce.built();
+        if rebuilt_for_network {
+            info!("rebuilt its DDS participant ({rebuilds} so far); its state kept, it listens again");
+        }
+        match follower.serve(&built, &env, &mut reannounce, &mut diagnostics_ticker, &mut shutdown).await? {
+            Outcome::Shutdown(reason) => {
+                let (mut ros, cmd) = built.into_stopping();
+                let _ = cmd.publish(Twist::from_command(Command::STOP));
+                follower.log_stop(reason);
                 ros.stop().await;
+                return Ok(());
+            }
+            Outcome::Rebuild { env: next, network_changed } => {
+                // The old node's readers and writers go with it.
+                built.ros.stop().await;
                 env = next;
                 rebuilds += u32::from(network_changed);
                 rebuilt_for_network = network_changed;
             }
         }
-    };
-    let _ = cmd_pub.publish(Twist::from_command(Command::STOP));
-    let r = control.rejections();
-    let lost = emulation.as_ref().map_or(String::new(), |em| {
-        let (lost, thinned) = em.inbound.counts();
-        format!("; emulated network lost {lost} and thinned {thinned} samples")
-    });
-    let convoy_leader = if hears_convoy_leader {
-        format!("; convoy leader {} non-finite, {} backwards", r.convoy_leader_non_finite, r.convoy_leader_backwards)
-    } else {
-        String::new()
-    };
-    info!(
-        "stopping ({reason}); ignored odometry: leader {} non-finite, {} backwards; own {} non-finite, {} backwards{convoy_leader}{lost}",
-        r.leader_non_finite, r.leader_backwards, r.own_non_finite, r.own_backwards
-    );
-    ros.stop().await;
-    Ok(())
+    }
 }
 
 #[cfg(test)]

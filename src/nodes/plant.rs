@@ -9,17 +9,20 @@
 use super::ticker::{Missed, StepTicker};
 use super::{
     diagnostic_array, diagnostics_publisher, kv, publisher, publisher_with, shutdown_signal, start_node_in,
-    subscription, wall_nanos, NetWatch, DIAGNOSTICS_PERIOD,
+    subscription, wall_nanos, NetWatch, RosNode, DIAGNOSTICS_PERIOD,
 };
 use anyhow::Result;
 use convoy_config::LaunchConfig;
 use convoy_core::{initial_line, Limits, Plant, PlantEvent, PlantRobot, Rejected};
 use convoy_ros::msg::{
-    Clock, DiagnosticStatus, EmptyRequest, EmptyResponse, Odometry, TfMessage, Time, TransformStamped, Twist,
+    Clock, DiagnosticArray, DiagnosticStatus, EmptyRequest, EmptyResponse, Odometry, TfMessage, Time, TransformStamped,
+    Twist,
 };
 use convoy_ros::{names, qos};
 use futures::{FutureExt, StreamExt};
-use ros2_client::{Name, NodeOptions, ParameterValue, ServiceMapping, ServiceTypeName};
+use ros2_client::{
+    Name, NodeOptions, ParameterValue, Publisher, Server, ServiceMapping, ServiceTypeName, Subscription,
+};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tracing::{info, warn};
@@ -141,81 +144,135 @@ fn hosted_robots(named: &[usize], cfg: &LaunchConfig) -> Result<Option<Vec<usize
     Ok(Some(robots))
 }
 
-pub async fn run(args: PlantArgs) -> Result<()> {
-    let cfg = LaunchConfig::load(&args.config)?;
-    let cmd_timeout = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
-    anyhow::ensure!(
-        cmd_timeout.is_finite() && cmd_timeout > 0.0,
-        "--cmd-timeout: {cmd_timeout} is out of range; allowed a positive number of seconds"
-    );
-    let hosted = hosted_robots(&args.robots, &cfg)?;
-    anyhow::ensure!(
-        !(args.sim_time && hosted.is_some()),
-        "--sim-time: simulated time needs one plant that hosts every robot (it steps them all together); \
-         --robots names only {:?}",
-        args.robots
-    );
-    // Index k of the core's plant is robot `robots[k]` of the convoy.
-    let robots: Vec<usize> = hosted.clone().unwrap_or_else(|| (0..cfg.robots()).collect());
-    let n = robots.len();
-    let dt = 1.0 / cfg.rate_hz;
-    let line = initial_line(&cfg.initial, cfg.spacing_m, cfg.robots());
-    let all_limits: Vec<Limits> =
-        std::iter::once(cfg.leader_limits).chain(cfg.followers.iter().map(|f| f.limits)).collect();
-    let initial = robots.iter().map(|&i| line[i]).collect();
-    let limits: Vec<Limits> = robots.iter().map(|&i| all_limits[i]).collect();
-    let mut plant = Plant::new(initial, &limits, cfg.rate_hz, cmd_timeout)?;
-    // The command timeout runs on this process's monotonic clock.
-    let epoch = Instant::now();
-    let mono_nanos = || epoch.elapsed().as_nanos() as i64;
+/// A command reader's samples, with the index of the hosted robot.
+type CmdRead = (usize, ros2_client::ReadResult<(Twist, ros2_client::MessageInfo)>);
 
-    let which = match &hosted {
-        None => format!("{n} robots"),
-        Some(r) => format!(
-            "robot{} {}",
-            if n == 1 { "" } else { "s" },
-            r.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
-        ),
-    };
-    info!(
-        "{which} at {} Hz, cmd_vel timeout {} s, {} time",
-        cfg.rate_hz,
-        cmd_timeout,
-        if args.sim_time { "simulated" } else { "wall-clock" }
-    );
-    let node_name = names::plant_node(hosted.as_deref());
-    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    // The start of the steps and their ticker, once the first node is up.
-    let mut timing: Option<(i64, StepTicker)> = None;
-    let shutdown = shutdown_signal().fuse();
-    futures::pin_mut!(shutdown);
-    let mut step: u64 = 0;
-    let mut env = convoy_ros::RosEnv::from_env()?;
-    // Once its arguments are known good, and before its DDS participant
-    // starts the threads that inherit it.
-    args.scheduling.apply();
-    let mut rebuilds = 0u32;
+/// One build of the node: its DDS participant, readers, writers and service.
+struct Built {
+    ros: RosNode,
+    odom: Vec<Publisher<Odometry>>,
+    cmd: Vec<Subscription<Twist>>,
+    /// /clock, on simulated time.
+    clock: Option<Publisher<Clock>>,
+    tf: Publisher<TfMessage>,
+    diagnostics: Publisher<DiagnosticArray>,
+    reset: Server<EmptyRequest, EmptyResponse>,
+}
 
-    // The node and its DDS participant, built again (the robots' state
-    // kept, and their steps going on) when the network changed under it
-    // (see NetWatch).
-    let (reason, mut ros) = 'rebuild: loop {
+impl Built {
+    /// The node alone, to stop: its readers, writers and service go first.
+    fn into_ros(self) -> RosNode {
+        self.ros
+    }
+}
+
+/// Why a build of the node ended.
+enum Outcome {
+    /// A signal: the plant stops.
+    Shutdown(&'static str),
+    /// The network changed under it (or its participant died): built again on this.
+    Rebuild(convoy_ros::RosEnv),
+}
+
+/// The plant's state across the builds of its node: the robots, their
+/// steps, and what it says of them.
+struct PlantNode {
+    plant: Plant,
+    /// Index k of the core's plant is robot `robots[k]` of the convoy.
+    robots: Vec<usize>,
+    /// It hosts only some robots (`--robots`).
+    some_robots: bool,
+    /// The hosted robots, in words.
+    which: String,
+    node_name: String,
+    sim_time: bool,
+    cmd_timeout_secs: f64,
+    dt_secs: f64,
+    /// The command timeout runs on this process's monotonic clock from here.
+    epoch: Instant,
+    /// The stamp of step 0, once the first node is up.
+    start_nanos: i64,
+    step: u64,
+}
+
+impl PlantNode {
+    fn new(args: &PlantArgs) -> Result<Self> {
+        let cfg = LaunchConfig::load(&args.config)?;
+        let cmd_timeout_secs = args.cmd_timeout.unwrap_or(cfg.stale_timeout_secs);
+        anyhow::ensure!(
+            cmd_timeout_secs.is_finite() && cmd_timeout_secs > 0.0,
+            "--cmd-timeout: {cmd_timeout_secs} is out of range; allowed a positive number of seconds"
+        );
+        let hosted = hosted_robots(&args.robots, &cfg)?;
+        anyhow::ensure!(
+            !(args.sim_time && hosted.is_some()),
+            "--sim-time: simulated time needs one plant that hosts every robot (it steps them all together); \
+             --robots names only {:?}",
+            args.robots
+        );
+        let robots: Vec<usize> = hosted.clone().unwrap_or_else(|| (0..cfg.robots()).collect());
+        let n = robots.len();
+        let line = initial_line(&cfg.initial, cfg.spacing_m, cfg.robots());
+        let all_limits = cfg.limits();
+        let initial = robots.iter().map(|&i| line[i]).collect();
+        let limits: Vec<Limits> = robots.iter().map(|&i| all_limits[i]).collect();
+        let plant = Plant::new(initial, &limits, cfg.rate_hz, cmd_timeout_secs)?;
+        let which = match &hosted {
+            None => format!("{n} robots"),
+            Some(r) => format!(
+                "robot{} {}",
+                if n == 1 { "" } else { "s" },
+                r.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")
+            ),
+        };
+        info!(
+            "{which} at {} Hz, cmd_vel timeout {} s, {} time",
+            cfg.rate_hz,
+            cmd_timeout_secs,
+            if args.sim_time { "simulated" } else { "wall-clock" }
+        );
+        Ok(Self {
+            plant,
+            robots,
+            some_robots: hosted.is_some(),
+            which,
+            node_name: names::plant_node(hosted.as_deref()),
+            sim_time: args.sim_time,
+            cmd_timeout_secs,
+            dt_secs: 1.0 / cfg.rate_hz,
+            epoch: Instant::now(),
+            start_nanos: 0,
+            step: 0,
+        })
+    }
+
+    fn mono_nanos(&self) -> i64 {
+        self.epoch.elapsed().as_nanos() as i64
+    }
+
+    /// The current step's stamp: start + k·dt.
+    fn stamp_nanos(&self) -> i64 {
+        self.start_nanos + (self.step as f64 * self.dt_secs * 1e9).round() as i64
+    }
+
+    /// Starts the node, its writers, readers and `/reset`.
+    fn build(&self, env: &convoy_ros::RosEnv, rebuilds: u32) -> Result<Built> {
         let options = NodeOptions::new().declare_parameter("use_sim_time", ParameterValue::Boolean(false));
-        let mut ros = start_node_in(&env, &node_name, options)?;
+        let mut ros = start_node_in(env, &self.node_name, options)?;
         ros.warn_unless_announced("followers and tools");
         if rebuilds > 0 {
             info!("rebuilt its DDS participant ({rebuilds} so far); its robots kept, it listens again");
         }
-        let mut odom_pubs = Vec::with_capacity(n);
-        let mut cmd_subs = Vec::with_capacity(n);
-        for &i in &robots {
-            odom_pubs.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
-            cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
+        let mut odom = Vec::with_capacity(self.robots.len());
+        let mut cmd = Vec::with_capacity(self.robots.len());
+        for &i in &self.robots {
+            odom.push(publisher::<Odometry>(&mut ros.node, &names::odom_topic(i), "nav_msgs", "Odometry")?);
+            cmd.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
         }
-        let clock_pub = if args.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
-        let tf_pub = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
-        let diagnostics_pub = diagnostics_publisher(&mut ros.node)?;
-        let reset_server = ros
+        let clock = if self.sim_time { Some(super::clock_publisher(&mut ros.node)?) } else { None };
+        let tf = publisher_with::<TfMessage>(&mut ros.node, names::TF_TOPIC, "tf2_msgs", "TFMessage", qos::tf())?;
+        let diagnostics = diagnostics_publisher(&mut ros.node)?;
+        let reset = ros
             .node
             .create_server::<EmptyRequest, EmptyResponse>(
                 ServiceMapping::Enhanced,
@@ -225,104 +282,165 @@ pub async fn run(args: PlantArgs) -> Result<()> {
                 qos::service(),
             )
             .map_err(|e| anyhow::anyhow!("/reset service: {e:?}"))?;
-        let (start_nanos, ticker) = timing.get_or_insert_with(|| first_steps(args.sim_time, hosted.is_some(), dt));
-        let start_nanos = *start_nanos;
-        let mut watch = NetWatch::new(&env);
-        let mut second_writers = super::writers::SecondWriters::new(ros.context(), &robots);
-        let mut cmds = futures::stream::select_all(
-            cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
-        );
-        let resets = reset_server.receive_request_stream();
-        futures::pin_mut!(resets);
+        Ok(Built { ros, odom, cmd, clock, tf, diagnostics, reset })
+    }
 
-        let outcome = loop {
+    /// Runs one build of the node until a signal, or until it must be built again.
+    async fn serve(
+        &mut self,
+        built: &Built,
+        env: &convoy_ros::RosEnv,
+        ticker: &mut StepTicker,
+        diagnostics_ticker: &mut tokio::time::Interval,
+        shutdown: &mut (impl std::future::Future<Output = Result<&'static str>> + Unpin),
+    ) -> Result<Outcome> {
+        let mut watch = NetWatch::new(env);
+        let mut second_writers = super::writers::SecondWriters::new(built.ros.context(), &self.robots);
+        let mut cmds = futures::stream::select_all(
+            built.cmd.iter().enumerate().map(|(k, s)| Box::pin(s.async_stream().map(move |m| (k, m)))),
+        );
+        let resets = built.reset.receive_request_stream();
+        futures::pin_mut!(resets);
+        loop {
             tokio::select! {
-                why = &mut shutdown => break Err(why),
-                _ = ticker.tick() => {
-                    // Every command already received first, so that this step
-                    // judges staleness on what has arrived: a plant whose task
-                    // was held up (a busy host) wakes to a due step and queued
-                    // commands at once, and with the step chosen first it
-                    // stopped a robot whose commands were waiting (seen under
-                    // load in tests/clocks.rs: "no cmd_vel for 0.3 s; stopping
-                    // it", "cmd_vel received" 0.2 ms later, 17 mm of spacing
-                    // error). At most a few a robot: a flood of commands does
-                    // not hold the steps up.
-                    for _ in 0..CMD_DRAIN_PER_ROBOT * n {
-                        let Some(Some((k, msg))) = cmds.next().now_or_never() else { break };
-                        take_command(&mut plant, &mut watch, (robots[k], k), msg, mono_nanos());
-                    }
-                    let stamp = start_nanos + (step as f64 * dt * 1e9).round() as i64;
-                    let mut frames = Vec::with_capacity(n);
-                    plant.tick(mono_nanos(), |k, r, event| {
-                        let i = robots[k];
-                        match event {
-                            Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
-                            Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
-                            None => {}
-                        }
-                        let odom = Odometry::from_state(i, &r.pose, r.applied, Time::from_nanos(stamp));
-                        frames.push(TransformStamped::robot(i, &r.pose, Time::from_nanos(stamp)));
-                        if let Err(e) = odom_pubs[k].publish(odom) {
-                            warn!("robot {i}: odometry not published: {e:?}");
-                        }
-                    });
-                    if let Err(e) = tf_pub.publish(TfMessage { transforms: frames }) {
-                        warn!("/tf not published: {e:?}");
-                    }
-                    if let Some(p) = &clock_pub {
-                        let _ = p.publish(Clock { clock: Time::from_nanos(stamp) });
-                    }
-                    step += 1;
-                }
-                Some((k, msg)) = cmds.next() => take_command(&mut plant, &mut watch, (robots[k], k), msg, mono_nanos()),
+                why = &mut *shutdown => return Ok(Outcome::Shutdown(why?)),
+                _ = ticker.tick() => self.step(built, &mut cmds, &mut watch),
+                Some((k, msg)) = cmds.next() => self.take_command(&mut watch, k, msg),
                 _ = diagnostics_ticker.tick() => {
-                    let now = mono_nanos();
-                    let mut status: Vec<_> = plant.robots().iter().zip(&robots).map(|(r, &i)| robot_status(&node_name, i, r, now, step)).collect();
-                    status.extend(ros.security_status());
-                    let stamp = if args.sim_time { start_nanos + (step as f64 * dt * 1e9).round() as i64 } else { wall_nanos() };
-                    let _ = diagnostics_pub.publish(diagnostic_array(stamp, status));
-                    second_writers.check(ros.context());
-                    if let Some(next) = watch.check(&env) {
-                        break Ok(next);
+                    self.publish_diagnostics(built);
+                    second_writers.check(built.ros.context());
+                    if let Some(next) = watch.check(env) {
+                        return Ok(Outcome::Rebuild(next));
                     }
                     if super::dds_participant_dead() {
-                        break Ok(env.clone());
+                        return Ok(Outcome::Rebuild(env.clone()));
                     }
                 }
                 Some(req) = resets.next() => match req {
                     Ok((id, _)) => {
-                        plant.reset();
-                        info!("reset: {which} back in the initial convoy");
-                        if let Err(e) = reset_server.async_send_response(id, EmptyResponse::default()).await {
+                        self.plant.reset();
+                        info!("reset: {} back in the initial convoy", self.which);
+                        if let Err(e) = built.reset.async_send_response(id, EmptyResponse::default()).await {
                             warn!("reset response not sent: {e:?}");
                         }
                     }
                     Err(e) => warn!("reset request error: {e:?}"),
                 },
             }
-        };
-        match outcome {
-            Err(why) => break 'rebuild (why?, ros),
-            Ok(next) => {
-                // The old node's readers and writers go with this scope.
+        }
+    }
+
+    /// Hands the `k`-th hosted robot's received command to the plant.
+    fn take_command(
+        &mut self,
+        watch: &mut NetWatch,
+        k: usize,
+        msg: ros2_client::ReadResult<(Twist, ros2_client::MessageInfo)>,
+    ) {
+        let now = self.mono_nanos();
+        take_command(&mut self.plant, watch, (self.robots[k], k), msg, now);
+    }
+
+    /// One step: the commands received first, then every robot's odometry, /tf and /clock.
+    fn step(&mut self, built: &Built, cmds: &mut (impl futures::Stream<Item = CmdRead> + Unpin), watch: &mut NetWatch) {
+        // Every command already received first, so that this step judges
+        // staleness on what has arrived: a plant whose task was held up (a
+        // busy host) wakes to a due step and queued commands at once, and
+        // with the step chosen first it stopped a robot whose commands were
+        // waiting (seen under load in tests/clocks.rs: "no cmd_vel for 0.3
+        // s; stopping it", "cmd_vel received" 0.2 ms later, 17 mm of spacing
+        // error). At most a few a robot: a flood of commands does not hold
+        // the steps up.
+        for _ in 0..CMD_DRAIN_PER_ROBOT * self.robots.len() {
+            let Some(Some((k, msg))) = cmds.next().now_or_never() else { break };
+            self.take_command(watch, k, msg);
+        }
+        let stamp = Time::from_nanos(self.stamp_nanos());
+        let mut frames = Vec::with_capacity(self.robots.len());
+        let (robots, cmd_timeout) = (&self.robots, self.cmd_timeout_secs);
+        let now = self.epoch.elapsed().as_nanos() as i64;
+        self.plant.tick(now, |k, r, event| {
+            let i = robots[k];
+            match event {
+                Some(PlantEvent::TimedOut { .. }) => warn!("robot {i}: no cmd_vel for {cmd_timeout} s; stopping it"),
+                Some(PlantEvent::Moving { .. }) => info!("robot {i}: cmd_vel received; moving"),
+                None => {}
+            }
+            let odom = Odometry::from_state(i, &r.pose, r.applied, stamp);
+            frames.push(TransformStamped::robot(i, &r.pose, stamp));
+            if let Err(e) = built.odom[k].publish(odom) {
+                warn!("robot {i}: odometry not published: {e:?}");
+            }
+        });
+        if let Err(e) = built.tf.publish(TfMessage { transforms: frames }) {
+            warn!("/tf not published: {e:?}");
+        }
+        if let Some(p) = &built.clock {
+            let _ = p.publish(Clock { clock: stamp });
+        }
+        self.step += 1;
+    }
+
+    /// Publishes every hosted robot's status.
+    fn publish_diagnostics(&self, built: &Built) {
+        let now = self.mono_nanos();
+        let mut status: Vec<_> = (self.plant.robots().iter().zip(&self.robots))
+            .map(|(r, &i)| robot_status(&self.node_name, i, r, now, self.step))
+            .collect();
+        status.extend(built.ros.security_status());
+        let stamp = if self.sim_time { self.stamp_nanos() } else { wall_nanos() };
+        let _ = built.diagnostics.publish(diagnostic_array(stamp, status));
+    }
+
+    /// Says why the plant stops, and the commands it rejected.
+    fn log_stop(&self, reason: &str) {
+        let rejected: Vec<String> = (self.plant.robots().iter().enumerate())
+            .filter(|(_, r)| r.rejected > 0)
+            .map(|(k, r)| format!("robot {}: {}", self.robots[k], r.rejected))
+            .collect();
+        info!(
+            "stopping ({reason}) after {} steps; non-finite commands rejected: {}",
+            self.step,
+            if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
+        );
+    }
+}
+
+pub async fn run(args: PlantArgs) -> Result<()> {
+    let mut plant = PlantNode::new(&args)?;
+    let mut diagnostics_ticker = tokio::time::interval(DIAGNOSTICS_PERIOD);
+    // The ticker of the steps, once the first node is up.
+    let mut ticker: Option<StepTicker> = None;
+    let shutdown = shutdown_signal().fuse();
+    futures::pin_mut!(shutdown);
+    let mut env = convoy_ros::RosEnv::from_env()?;
+    // Once its arguments are known good, and before its DDS participant
+    // starts the threads that inherit it.
+    args.scheduling.apply();
+    let mut rebuilds = 0u32;
+    // The node and its DDS participant, built again (the robots' state
+    // kept, and their steps going on) when the network changed under it
+    // (see NetWatch).
+    loop {
+        let mut built = plant.build(&env, rebuilds)?;
+        let ticker = ticker.get_or_insert_with(|| {
+            let (start_nanos, ticker) = first_steps(plant.sim_time, plant.some_robots, plant.dt_secs);
+            plant.start_nanos = start_nanos;
+            ticker
+        });
+        match plant.serve(&built, &env, ticker, &mut diagnostics_ticker, &mut shutdown).await? {
+            Outcome::Shutdown(reason) => {
+                let mut ros = built.into_ros();
+                plant.log_stop(reason);
                 ros.stop().await;
+                return Ok(());
+            }
+            Outcome::Rebuild(next) => {
+                // The old node's readers and writers go with it.
+                built.ros.stop().await;
                 env = next;
                 rebuilds += 1;
             }
         }
-    };
-    let rejected: Vec<String> = plant
-        .robots()
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.rejected > 0)
-        .map(|(k, r)| format!("robot {}: {}", robots[k], r.rejected))
-        .collect();
-    info!(
-        "stopping ({reason}) after {step} steps; non-finite commands rejected: {}",
-        if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") }
-    );
-    ros.stop().await;
-    Ok(())
+    }
 }

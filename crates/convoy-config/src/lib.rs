@@ -154,6 +154,11 @@ impl LaunchConfig {
         )
     }
 
+    /// Every robot's limits, leader first.
+    pub fn limits(&self) -> Vec<Limits> {
+        convoy_core::robot_limits(self.leader_limits, &self.followers)
+    }
+
     /// Robots in the convoy, leader included.
     pub fn robots(&self) -> usize {
         self.followers.len() + 1

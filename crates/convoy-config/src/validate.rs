@@ -2,8 +2,8 @@
 //! Every check names the key it refuses and the allowed range.
 
 use crate::raw::{
-    RawConfig, RawFilter, RawFollowers, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise, RawNetwork,
-    RawNoise, RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTopology, RawTrajectory,
+    RawBurst, RawConfig, RawFilter, RawFollowers, RawGains, RawJitter, RawLaw, RawLeader, RawLimits, RawLosNoise,
+    RawNetwork, RawNoise, RawProfileKind, RawSpacingPolicy, RawSpeedProfile, RawTopology, RawTrajectory,
 };
 use crate::{ConfigError, LaunchConfig, Result};
 use convoy_core::{
@@ -271,6 +271,100 @@ fn clocks_synchronized(c: &Checker, f: &RawFollowers, network: Option<&NetworkPa
     }
 }
 
+/// One follower's link and clock as the file gives them, shared or
+/// overridden, before they are checked; `prefix` is where they stand.
+struct RawLink {
+    prefix: String,
+    latency_secs: Option<f64>,
+    jitter_secs: Option<f64>,
+    jitter: Option<RawJitter>,
+    loss: Option<f64>,
+    burst: Option<RawBurst>,
+    odom_rate_hz: Option<f64>,
+    clock_offset_secs: Option<f64>,
+    clock_drift_ppm: Option<f64>,
+}
+
+/// Robot `robot`'s link: its override's values where it has them, the shared ones elsewhere.
+fn raw_link(n: &RawNetwork, robot: usize) -> RawLink {
+    match n.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot) {
+        None => RawLink {
+            prefix: "network.".to_string(),
+            latency_secs: n.latency_secs,
+            jitter_secs: n.jitter_secs,
+            jitter: n.jitter,
+            loss: n.loss,
+            burst: n.burst,
+            odom_rate_hz: n.odom_rate_hz,
+            clock_offset_secs: None,
+            clock_drift_ppm: None,
+        },
+        Some((k, o)) => RawLink {
+            prefix: format!("network.overrides[{k}]."),
+            latency_secs: o.latency_secs.or(n.latency_secs),
+            jitter_secs: o.jitter_secs.or(n.jitter_secs),
+            jitter: o.jitter.or(n.jitter),
+            loss: o.loss.or(n.loss),
+            burst: o.burst.or(n.burst),
+            odom_rate_hz: o.odom_rate_hz.or(n.odom_rate_hz),
+            clock_offset_secs: o.clock_offset_secs,
+            clock_drift_ppm: o.clock_drift_ppm,
+        },
+    }
+}
+
+/// A follower's link, checked against its ranges (the odometry rate's
+/// bound is the plant's `rate_hz`).
+fn link(c: &Checker, raw: &RawLink, rate_hz: f64) -> Result<LinkParams> {
+    let key = |k: &str| format!("{}{k}", raw.prefix);
+    Ok(LinkParams {
+        latency_secs: c.range(&key("latency_secs"), raw.latency_secs.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
+        jitter_secs: c.range(&key("jitter_secs"), raw.jitter_secs.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
+        jitter: match raw.jitter.unwrap_or(RawJitter::Normal) {
+            RawJitter::Normal => Jitter::Normal,
+            RawJitter::Uniform => Jitter::Uniform,
+        },
+        loss: c.range(&key("loss"), raw.loss.unwrap_or(0.0), 0.0, 1.0, false, "[0, 1]")?,
+        burst: match raw.burst {
+            None => None,
+            Some(b) => Some(Burst {
+                enter: c.range(&key("burst.enter"), b.enter, 0.0, 1.0, false, "[0, 1]")?,
+                leave: c.range(&key("burst.leave"), b.leave, 0.0, 1.0, true, "(0, 1]")?,
+                loss: c.range(&key("burst.loss"), b.loss, 0.0, 1.0, false, "[0, 1]")?,
+            }),
+        },
+        odom_rate_hz: match raw.odom_rate_hz {
+            None => None,
+            Some(r) => {
+                Some(c.range(&key("odom_rate_hz"), r, 0.0, rate_hz, true, &format!("(0, {rate_hz}] Hz (rate_hz)"))?)
+            }
+        },
+    })
+}
+
+/// A follower's clock, checked against its ranges.
+fn clock(c: &Checker, raw: &RawLink) -> Result<ClockParams> {
+    let key = |k: &str| format!("{}{k}", raw.prefix);
+    Ok(ClockParams {
+        offset_secs: c.range(
+            &key("clock_offset_secs"),
+            raw.clock_offset_secs.unwrap_or(0.0),
+            -1.0e6,
+            1.0e6,
+            false,
+            "[-1e6, 1e6] s",
+        )?,
+        drift_ppm: c.range(
+            &key("clock_drift_ppm"),
+            raw.clock_drift_ppm.unwrap_or(0.0),
+            -1.0e5,
+            1.0e5,
+            false,
+            "[-100000, 100000] ppm",
+        )?,
+    })
+}
+
 /// The network model, resolved to one link and clock per follower.
 fn network(c: &Checker, n: &RawNetwork, followers: usize, rate_hz: f64) -> Result<NetworkParams> {
     let mut seen = vec![false; followers + 1];
@@ -285,80 +379,8 @@ fn network(c: &Checker, n: &RawNetwork, followers: usize, rate_hz: f64) -> Resul
     }
     let mut out = Vec::with_capacity(followers);
     for robot in 1..=followers {
-        let found = n.overrides.iter().enumerate().find(|(_, o)| o.robot as usize == robot);
-        let pick = |shared: Option<f64>, over: Option<f64>| over.or(shared);
-        let (prefix, latency, jitter_secs, jitter, loss, burst, rate, offset, drift) = match found {
-            None => (
-                "network.".to_string(),
-                n.latency_secs,
-                n.jitter_secs,
-                n.jitter,
-                n.loss,
-                n.burst,
-                n.odom_rate_hz,
-                None,
-                None,
-            ),
-            Some((k, o)) => (
-                format!("network.overrides[{k}]."),
-                pick(n.latency_secs, o.latency_secs),
-                pick(n.jitter_secs, o.jitter_secs),
-                o.jitter.or(n.jitter),
-                pick(n.loss, o.loss),
-                o.burst.or(n.burst),
-                pick(n.odom_rate_hz, o.odom_rate_hz),
-                o.clock_offset_secs,
-                o.clock_drift_ppm,
-            ),
-        };
-        let key = |k: &str| format!("{prefix}{k}");
-        let link = LinkParams {
-            latency_secs: c.range(&key("latency_secs"), latency.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
-            jitter_secs: c.range(&key("jitter_secs"), jitter_secs.unwrap_or(0.0), 0.0, 10.0, false, "[0, 10] s")?,
-            jitter: match jitter.unwrap_or(RawJitter::Normal) {
-                RawJitter::Normal => Jitter::Normal,
-                RawJitter::Uniform => Jitter::Uniform,
-            },
-            loss: c.range(&key("loss"), loss.unwrap_or(0.0), 0.0, 1.0, false, "[0, 1]")?,
-            burst: match burst {
-                None => None,
-                Some(b) => Some(Burst {
-                    enter: c.range(&key("burst.enter"), b.enter, 0.0, 1.0, false, "[0, 1]")?,
-                    leave: c.range(&key("burst.leave"), b.leave, 0.0, 1.0, true, "(0, 1]")?,
-                    loss: c.range(&key("burst.loss"), b.loss, 0.0, 1.0, false, "[0, 1]")?,
-                }),
-            },
-            odom_rate_hz: match rate {
-                None => None,
-                Some(r) => Some(c.range(
-                    &key("odom_rate_hz"),
-                    r,
-                    0.0,
-                    rate_hz,
-                    true,
-                    &format!("(0, {rate_hz}] Hz (rate_hz)"),
-                )?),
-            },
-        };
-        let clock = ClockParams {
-            offset_secs: c.range(
-                &key("clock_offset_secs"),
-                offset.unwrap_or(0.0),
-                -1.0e6,
-                1.0e6,
-                false,
-                "[-1e6, 1e6] s",
-            )?,
-            drift_ppm: c.range(
-                &key("clock_drift_ppm"),
-                drift.unwrap_or(0.0),
-                -1.0e5,
-                1.0e5,
-                false,
-                "[-100000, 100000] ppm",
-            )?,
-        };
-        out.push((link, clock));
+        let raw = raw_link(n, robot);
+        out.push((link(c, &raw, rate_hz)?, clock(c, &raw)?));
     }
     Ok(NetworkParams { followers: out })
 }

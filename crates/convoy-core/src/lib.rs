@@ -75,7 +75,7 @@ pub use network::{Burst, ClockParams, Inbound, Jitter, Link, LinkKind, LinkParam
 pub use noise::{LosNoise, NoiseParams, NoiseSource, Rng};
 pub use pipeline::{Moved, Pipeline, PipelineResult};
 pub use plant::{Plant, PlantEvent, PlantRobot, Rejected};
-pub use sim::{initial_line, metrics_config, ConvoySpec, SimOptions, Simulation};
+pub use sim::{initial_line, metrics_config, robot_limits, ConvoySpec, SimOptions, Simulation};
 pub use speed::{SpeedProfile, SpeedStep};
 pub use trajectory::{Segment, Trajectory};
 pub use unicycle::{command_between, exact_step, Command, Limits, Pose};

@@ -115,6 +115,19 @@ pub struct Moved {
     pub spread_secs: f64,
 }
 
+impl Moved {
+    /// What the move means, in one line, for a reader whose clock the sets
+    /// are now grouped on (`whose`: "the monitor's", "the bag's log").
+    pub fn describe(&self, whose: &str) -> String {
+        format!(
+            "the robots' clocks disagree by {:.2} ms at t = {:.1} s: sample sets are grouped on {whose} clock from \
+             here (each robot's offset estimated), no longer by stamp",
+            self.spread_secs * 1e3,
+            self.at_secs
+        )
+    }
+}
+
 impl Pipeline {
     /// A pipeline for the convoy `config` describes, whose robots have
     /// `limits` (leader first) at a plant of `rate_hz`. Sets wait for their

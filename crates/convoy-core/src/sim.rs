@@ -60,6 +60,11 @@ impl ConvoySpec {
         initial_line(&self.initial, self.spacing_m, self.robots())
     }
 
+    /// Every robot's limits, leader first.
+    pub fn limits(&self) -> Vec<Limits> {
+        robot_limits(self.leader_limits, &self.followers)
+    }
+
     /// What the metrics need of this convoy.
     pub fn metrics_config(&self, transient_secs: f64) -> MetricsConfig {
         metrics_config(
@@ -71,6 +76,11 @@ impl ConvoySpec {
             transient_secs,
         )
     }
+}
+
+/// Every robot's limits, leader first, from the leader's and the followers'.
+pub fn robot_limits(leader: Limits, followers: &[FollowerParams]) -> Vec<Limits> {
+    std::iter::once(leader).chain(followers.iter().map(|f| f.limits)).collect()
 }
 
 /// What the metrics need of a convoy whose leader follows `leader` (`None`
@@ -152,6 +162,22 @@ pub struct SimOptions {
     pub cmd_timeout_secs: f64,
 }
 
+impl SimOptions {
+    /// The followers' loop settings under these options, behind a plant at
+    /// `rate_hz`: what the simulator gives every loop, and what a live
+    /// follower starts from (which then learns its clocks' offset live).
+    pub fn loop_settings(&self, rate_hz: f64) -> LoopSettings {
+        LoopSettings {
+            stale_timeout_secs: self.stale_timeout_secs,
+            predict: self.predict,
+            min_delay_secs: self.min_delay_secs,
+            known_offset_nanos: self.clocks_synchronized.then_some(0),
+            nominal_period_secs: 1.0 / rate_hz,
+            own_from_commands: self.own_from_commands,
+        }
+    }
+}
+
 impl Default for SimOptions {
     fn default() -> Self {
         Self {
@@ -198,17 +224,9 @@ impl Simulation {
         }
         let poses = spec.initial_poses();
         let n = poses.len();
-        let limits: Vec<Limits> =
-            std::iter::once(spec.leader_limits).chain(spec.followers.iter().map(|f| f.limits)).collect();
+        let limits = spec.limits();
         let plant = Plant::new(poses, &limits, rate_hz, options.cmd_timeout_secs)?;
-        let settings = LoopSettings {
-            stale_timeout_secs: options.stale_timeout_secs,
-            predict: options.predict,
-            min_delay_secs: options.min_delay_secs,
-            known_offset_nanos: options.clocks_synchronized.then_some(0),
-            nominal_period_secs: 1.0 / rate_hz,
-            own_from_commands: options.own_from_commands,
-        };
+        let settings = options.loop_settings(rate_hz);
         let loops = spec
             .followers
             .iter()

@@ -17,6 +17,34 @@ fn opt(v: Option<f64>) -> String {
     v.map_or_else(|| "–".to_owned(), |r| format!("{r:.4}"))
 }
 
+/// The metrics table, a row a follower.
+fn metrics_table(h: &mut String, metrics: &[convoy_core::FollowerMetrics]) {
+    h.push_str(
+        "<h2>Metrics</h2>\n<table id=\"metrics\">\n<tr><th>robot</th><th>law</th><th>spacing RMS (m)</th>\
+         <th>spacing median |e| (m)</th><th>spacing max (m)</th><th>heading RMS (rad)</th><th>path RMS (m)</th><th>path max (m)</th>\
+         <th>radius (m)</th><th>closed form (m)</th><th>saturated</th></tr>\n",
+    );
+    for m in metrics {
+        let _ = writeln!(
+            *h,
+            "<tr><td>R{}</td><td>{}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td>\
+             <td>{}</td><td>{}</td><td>{}</td></tr>",
+            m.robot,
+            escape(m.law),
+            m.spacing_error_rms_m,
+            m.spacing_error_median_m,
+            m.spacing_error_max_m,
+            m.heading_error_rms_rad,
+            m.path_error_rms_m,
+            m.path_error_max_m,
+            opt(m.steady_state_radius_m),
+            opt(m.closed_form_radius_m),
+            m.saturated_commands
+        );
+    }
+    h.push_str("</table>\n");
+}
+
 pub(crate) fn page(run: &Run, file: &MetricsFile, figures: &[Figure]) -> String {
     let metrics = &file.followers;
     let mut h = String::new();
@@ -40,30 +68,7 @@ pub(crate) fn page(run: &Run, file: &MetricsFile, figures: &[Figure]) -> String 
         run.t_secs.len(),
         run.gaps.len()
     );
-    h.push_str(
-        "<h2>Metrics</h2>\n<table id=\"metrics\">\n<tr><th>robot</th><th>law</th><th>spacing RMS (m)</th>\
-         <th>spacing median |e| (m)</th><th>spacing max (m)</th><th>heading RMS (rad)</th><th>path RMS (m)</th><th>path max (m)</th>\
-         <th>radius (m)</th><th>closed form (m)</th><th>saturated</th></tr>\n",
-    );
-    for m in metrics {
-        let _ = writeln!(
-            h,
-            "<tr><td>R{}</td><td>{}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td><td>{:.5}</td>\
-             <td>{}</td><td>{}</td><td>{}</td></tr>",
-            m.robot,
-            escape(m.law),
-            m.spacing_error_rms_m,
-            m.spacing_error_median_m,
-            m.spacing_error_max_m,
-            m.heading_error_rms_rad,
-            m.path_error_rms_m,
-            m.path_error_max_m,
-            opt(m.steady_state_radius_m),
-            opt(m.closed_form_radius_m),
-            m.saturated_commands
-        );
-    }
-    h.push_str("</table>\n");
+    metrics_table(&mut h, metrics);
     let ss = &file.string_stability;
     let ratios = |r: &[Option<f64>]| r.iter().map(|v| opt(*v)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(

@@ -28,7 +28,11 @@
 
 mod figures;
 mod html;
+mod metrics_file;
 pub mod sweep;
+pub mod trajectory_csv;
+
+pub use metrics_file::{metrics_file, metrics_table, write_metrics_file};
 
 use std::path::{Path, PathBuf};
 
@@ -159,12 +163,7 @@ pub fn write_report(run: &Run, mut file: MetricsFile, out: &Path) -> Result<Vec<
         written.push(out.join(format!("{}.png", f.stem)));
         written.push(out.join(format!("{}.svg", f.stem)));
     }
-    let path = out.join("metrics.json");
-    let mut json = serde_json::to_string_pretty(&file)
-        .map_err(|e| ReportError::Io { path: path.clone(), source: std::io::Error::other(e) })?;
-    json.push('\n');
-    std::fs::write(&path, json).map_err(|source| ReportError::Io { path: path.clone(), source })?;
-    written.push(path);
+    written.push(write_metrics_file(out, &file)?);
     let page = out.join("index.html");
     std::fs::write(&page, html::page(run, &file, &figures))
         .map_err(|source| ReportError::Io { path: page.clone(), source })?;
