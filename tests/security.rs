@@ -19,6 +19,11 @@ fn f(v: &Value, key: &str) -> f64 {
 }
 
 /// The variables of a secured process using `keystore`.
+/// The nodes' default log filter with RustDDS's authentication steps.
+fn handshake_log_filter() -> String {
+    format!("{},rustdds::discovery::secure_discovery=info,rustdds::security=info", convoy::nodes::DEFAULT_LOG_FILTER)
+}
+
 fn secured(keystore: &Path, strategy: &str) -> Vec<(String, String)> {
     vec![
         ("ROS_SECURITY_ENABLE".into(), "true".into()),
@@ -109,6 +114,12 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
 
     let live = ros.path("live");
     let bag = ros.path("secured-bag");
+    // Once in a whole run (2026-12-24) the plant authenticated with no one
+    // (the monitor never discovered it; no follower followed), cause not
+    // found: the convoy's nodes log RustDDS's handshakes, so that the next
+    // failure says where they stopped.
+    let mut launch_env = enforce.clone();
+    launch_env.push(("RUST_LOG".into(), handshake_log_filter()));
     let mut launch = ros.convoy_with_env(
         "launch",
         &[
@@ -121,7 +132,7 @@ fn a_secured_convoy_settles_and_neither_strangers_nor_the_wrong_enclave_can_driv
             "--record",
             bag.to_str().expect("utf8"),
         ],
-        &enforce,
+        &launch_env,
     );
     // The secured convoy takes its participant ids first. On loopback a
     // secured participant authenticates only at ids 0-11 (docs/security.md),
