@@ -120,14 +120,7 @@ fn output_options(bags: &[Bag], args: &ConvertArgs) -> Result<WriterOptions> {
 
 /// Merges, filters and rewrites `args.inputs` into `args.output`.
 fn convert(args: &ConvertArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.start_offset.is_finite() && args.start_offset >= 0.0,
-        "--start-offset = {} is out of range: allowed ≥ 0 s",
-        args.start_offset
-    );
-    if let Some(d) = args.duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration = {d} is out of range: allowed > 0 s");
-    }
+    crate::topic_filter::check_cut(args.start_offset, "--duration", args.duration)?;
     // Every topic, unless the topics are named or chosen by regex or type.
     let all = args.topics.is_empty() && !args.filter.choose();
     let filter = args.filter.filter(all, &args.topics)?;

@@ -150,14 +150,7 @@ fn remapping(rules: &[String], played: &[&str]) -> Result<BTreeMap<String, Strin
 
 /// Checks the time options: a start offset ≥ 0, a duration > 0, a clock rate in (0, 1000] Hz.
 fn check_times(args: &PlayArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.start_offset.is_finite() && args.start_offset >= 0.0,
-        "--start-offset = {} is out of range: allowed ≥ 0 s",
-        args.start_offset
-    );
-    if let Some(d) = args.playback_duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--playback-duration = {d} is out of range: allowed > 0 s");
-    }
+    crate::topic_filter::check_cut(args.start_offset, "--playback-duration", args.playback_duration)?;
     if let Some(hz) = args.clock {
         anyhow::ensure!(
             hz.is_finite() && hz > 0.0 && hz <= 1000.0,

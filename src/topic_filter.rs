@@ -4,6 +4,8 @@
 //! then left out if it is one of `--exclude-topics`, its type one of
 //! `--exclude-topic-types`, or its whole name matches `--exclude-regex`.
 //! The exclusions win over every way of taking a topic, a named one too.
+//! Also [`check_cut`]: the cut of a bag's time that `convoy play` and
+//! `convoy bag convert` take.
 
 use anyhow::{Context, Result};
 use regex::Regex;
@@ -152,6 +154,20 @@ impl TopicFilter {
     pub fn names(&self, name: &str) -> bool {
         self.topics.contains(name)
     }
+}
+
+/// Checks a cut of a bag's time, as `convoy play` and `convoy bag convert`
+/// take it: `--start-offset` ≥ 0 s, and the cut's length (given as
+/// `duration_flag`) > 0 s.
+pub fn check_cut(start_offset_secs: f64, duration_flag: &str, duration_secs: Option<f64>) -> Result<()> {
+    anyhow::ensure!(
+        start_offset_secs.is_finite() && start_offset_secs >= 0.0,
+        "--start-offset = {start_offset_secs} is out of range: allowed ≥ 0 s"
+    );
+    if let Some(d) = duration_secs {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "{duration_flag} = {d} is out of range: allowed > 0 s");
+    }
+    Ok(())
 }
 
 #[cfg(test)]
