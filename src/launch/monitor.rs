@@ -58,6 +58,8 @@ pub struct Monitor {
     /// Each robot's last pose on `/tf` and its stamp (ns): where its next step starts.
     last_pose: Vec<Option<(i64, Pose)>>,
     period_nanos: i64,
+    /// The plant's step, seconds: `1 / rate_hz`, as its integration takes it.
+    dt_secs: f64,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     /// The last complete sample: time since the first, and each follower's
     /// spacing error r − (d + h·v).
@@ -130,6 +132,7 @@ impl Monitor {
             cmd_topics: (0..n).map(names::cmd_vel_topic).collect(),
             last_pose: vec![None; n],
             period_nanos: (1e9 / cfg.rate_hz).round() as i64,
+            dt_secs: 1.0 / cfg.rate_hz,
             csv,
             latest: None,
             said_moved: false,
@@ -183,10 +186,9 @@ impl Monitor {
             self.pipeline.source(i, source);
             let one_step =
                 |&(s, _): &(i64, Pose)| (stamp - s - self.period_nanos).abs() <= ONE_STEP_STAMP_TOLERANCE_NANOS;
-            let dt_secs = self.period_nanos as f64 * 1e-9;
             let Some(command) = before
                 .filter(one_step)
-                .and_then(|(_, from)| command_between(&from, &pose, dt_secs, ONE_STEP_TOLERANCE_M))
+                .and_then(|(_, from)| command_between(&from, &pose, self.dt_secs, ONE_STEP_TOLERANCE_M))
             else {
                 continue;
             };
