@@ -695,10 +695,9 @@ async fn supervise(
     quiet: bool,
 ) -> Result<()> {
     let console = Arc::clone(&nodes.console);
-    let cmd_subs = std::mem::take(&mut monitor.cmd_subs);
-    let mut cmds = futures::stream::select_all(
-        cmd_subs.iter().enumerate().map(|(i, s)| Box::pin(s.async_stream().map(move |m| (i, m)))),
-    );
+    let diagnostics = monitor.diagnostics.take();
+    let reports = futures::stream::iter(diagnostics.iter()).flat_map(|s| s.async_stream());
+    futures::pin_mut!(reports);
     let tf_sub = monitor.tf.take().context("the monitor's /tf subscription, taken once")?;
     let frames = tf_sub.async_stream();
     futures::pin_mut!(frames);
@@ -717,8 +716,8 @@ async fn supervise(
                     console.line("monitor", &news, false);
                 }
             },
-            Some((i, msg)) = cmds.next() => if let Ok((twist, info)) = msg {
-                monitor.command(i, &twist, &info);
+            Some(report) = reports.next() => if let Ok((array, info)) = report {
+                monitor.take_diagnostics(&array, &info);
             },
             _ = status_tick.tick() => if !quiet {
                 console.status(monitor::status_line(monitor.latest.as_ref()));
@@ -746,9 +745,7 @@ pub async fn run(args: LaunchArgs) -> Result<bool> {
     // The monitor first, then each hub once it is up, then the rest: on
     // loopback every node must find the hubs and the monitor, which it does
     // only if they hold the first participant ids (see LOOPBACK_ANNOUNCED_IDS).
-    // Only a launcher that starts the leader waits for the followers to follow.
-    let waits_for_followers = plan.specs.iter().any(|s| s.after_followers);
-    let mut monitor = monitor::Monitor::new(&plan.cfg, csv.as_deref(), &plan.monitor_name, waits_for_followers)?;
+    let mut monitor = monitor::Monitor::new(&plan.cfg, csv.as_deref(), &plan.monitor_name)?;
     let shutdown = shutdown_signal();
     futures::pin_mut!(shutdown);
     let (tx, mut rx) = mpsc::unbounded_channel();
@@ -860,7 +857,8 @@ async fn wait_for_hub(
 const FOLLOWERS_WAIT: Duration = Duration::from_secs(60);
 
 /// How long a follower whose `/diagnostics` the monitor has not heard must
-/// have commanded its robot to count as following.
+/// have commanded its robot (its plant reports the robot moving on its
+/// commands) to count as following.
 const COMMANDING_FOR: Duration = Duration::from_secs(3);
 
 /// Where the wait for one follower stands.
@@ -868,7 +866,7 @@ const COMMANDING_FOR: Duration = Duration::from_secs(3);
 struct FollowerReady {
     /// What its last control-loop status said (None: none heard).
     following: Option<bool>,
-    /// When the monitor first heard it command its robot.
+    /// When its plant first reported its robot moving on its commands.
     commanding_since: Option<tokio::time::Instant>,
 }
 
@@ -900,60 +898,72 @@ async fn wait_for_followers(
     console: &Console,
     quiet: bool,
 ) -> HubWait {
-    // Not needed after this: dropped on return.
-    let diagnostics = monitor.diagnostics.take();
     if followers.is_empty() {
         return HubWait::Up;
     }
-    let statuses: std::collections::HashMap<String, usize> =
-        followers.iter().enumerate().map(|(k, &i)| (control_loop_status_name(i), k)).collect();
+    // Out of the monitor while the wait reads it, which hands it each report too.
+    let diagnostics = monitor.diagnostics.take();
     let mut wait = FollowersWait {
         followers,
+        statuses: followers.iter().enumerate().map(|(k, &i)| (control_loop_status_name(i), k)).collect(),
         ready: vec![FollowerReady::default(); followers.len()],
         started: tokio::time::Instant::now(),
     };
-    let reports = futures::stream::iter(diagnostics.iter()).flat_map(|s| s.async_stream());
-    futures::pin_mut!(reports);
-    let cmd_subs = &monitor.cmd_subs;
-    let mut commands = futures::stream::select_all(
-        followers.iter().enumerate().map(|(k, &i)| Box::pin(cmd_subs[i].async_stream().map(move |m| (k, m.is_ok())))),
-    );
-    let mut tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
-    let mut check = tokio::time::interval(Duration::from_millis(500));
-    loop {
-        tokio::select! {
-            why = &mut *shutdown => return HubWait::Interrupted(why.map_or_else(|e| e.to_string(), str::to_string)),
-            Some(event) = rx.recv() => return HubWait::Exited(event),
-            Some(report) = reports.next() => if let Ok((array, _)) = report {
-                for status in &array.status {
-                    if let Some(&k) = statuses.get(&status.name) {
-                        wait.ready[k].following = Some(status.level == DiagnosticStatus::OK);
-                    }
-                }
-            },
-            Some((k, true)) = commands.next() => {
-                wait.ready[k].commanding_since.get_or_insert_with(tokio::time::Instant::now);
-            },
-            _ = check.tick() => if wait.over(console, quiet) {
-                return HubWait::Up;
-            },
-            _ = tick.tick() => if !quiet {
-                let count = wait.ready_count(tokio::time::Instant::now());
-                console.status(format!("waiting for the followers to follow: {count} of {}", followers.len()));
-            },
+    // The stream goes before the subscription is handed back.
+    let outcome = {
+        let reports = futures::stream::iter(diagnostics.iter()).flat_map(|s| s.async_stream());
+        futures::pin_mut!(reports);
+        let mut tick = tokio::time::interval(Duration::from_secs(if console.is_tty() { 1 } else { 5 }));
+        let mut check = tokio::time::interval(Duration::from_millis(500));
+        loop {
+            tokio::select! {
+                why = &mut *shutdown => break HubWait::Interrupted(why.map_or_else(|e| e.to_string(), str::to_string)),
+                Some(event) = rx.recv() => break HubWait::Exited(event),
+                Some(report) = reports.next() => if let Ok((array, info)) = report {
+                    wait.take(&array);
+                    monitor.take_diagnostics(&array, &info);
+                },
+                _ = check.tick() => if wait.over(console, quiet) {
+                    break HubWait::Up;
+                },
+                _ = tick.tick() => if !quiet {
+                    let count = wait.ready_count(tokio::time::Instant::now());
+                    console.status(format!("waiting for the followers to follow: {count} of {}", followers.len()));
+                },
+            }
         }
-    }
+    };
+    monitor.diagnostics = diagnostics;
+    outcome
 }
 
 /// Where the wait for the followers stands.
 struct FollowersWait<'a> {
     /// Their robot indices.
     followers: &'a [usize],
+    /// Each one's control-loop status name, and its index in `followers`.
+    statuses: std::collections::HashMap<String, usize>,
     ready: Vec<FollowerReady>,
     started: tokio::time::Instant,
 }
 
 impl FollowersWait<'_> {
+    /// A `/diagnostics` message: a follower's control-loop status says
+    /// whether it follows; a plant's status of a follower's robot, level OK,
+    /// says the robot moves on its commands.
+    fn take(&mut self, array: &convoy_ros::msg::DiagnosticArray) {
+        for status in &array.status {
+            if let Some(&k) = self.statuses.get(&status.name) {
+                self.ready[k].following = Some(status.level == DiagnosticStatus::OK);
+            } else if let Some(i) = names::plant_robot_status_robot(&status.name) {
+                let k = self.followers.iter().position(|&f| f == i);
+                if let Some(k) = k.filter(|_| status.level == DiagnosticStatus::OK) {
+                    self.ready[k].commanding_since.get_or_insert_with(tokio::time::Instant::now);
+                }
+            }
+        }
+    }
+
     fn ready_count(&self, now: tokio::time::Instant) -> usize {
         self.ready.iter().filter(|r| r.ready(now)).count()
     }
@@ -967,7 +977,7 @@ impl FollowersWait<'_> {
             if !quiet {
                 let unheard = self.ready.iter().filter(|r| r.following.is_none()).count();
                 let by_commands = if unheard > 0 {
-                    format!(", {unheard} of them by their commands: their /diagnostics not heard")
+                    format!(", {unheard} of them by their robots moving on their commands: their own /diagnostics not heard")
                 } else {
                     String::new()
                 };

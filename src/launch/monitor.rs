@@ -1,9 +1,15 @@
 //! The launcher's monitor: a ROS node that takes every robot's pose from
-//! the plant's `/tf` and every robot's cmd_vel, and feeds them to the core's
-//! [`Pipeline`] (the one `convoy analyze` runs): sample sets by stamp (or,
-//! for plants on clocks that disagree, on the monitor's own clock), metrics
-//! with saturated commands and gaps, the live status line and, with `--out`,
-//! a trajectory.csv in the offline simulator's format.
+//! the plant's `/tf` and the plants' reports on `/diagnostics`, and feeds
+//! them to the core's [`Pipeline`] (the one `convoy analyze` runs): sample
+//! sets by stamp (or, for plants on clocks that disagree, on the monitor's
+//! own clock), metrics with saturated commands and gaps, the live status
+//! line and, with `--out`, a trajectory.csv in the offline simulator's format.
+//!
+//! **Why no `cmd_vel` readers.** It read every robot's commands for one
+//! count, the saturated ones: at 100 robots and 100 Hz, 10,000 samples a
+//! second, most of its cost. Each plant counts what its limits clamped, step
+//! by step as the offline simulator counts, and says so once a second on
+//! `/diagnostics` (`saturated_commands`); the monitor takes that.
 //!
 //! **Why `/tf` and not odometry.** The plant writes, each step, every robot's
 //! odometry (one sample per robot) and `/tf` (one message with every robot's
@@ -18,11 +24,11 @@
 //! explains (a reset), gives no sample: its set is incomplete, as for a lost
 //! odometry sample.
 
-use crate::nodes::{start_node, subscription, subscription_with, RosNode};
+use crate::nodes::{start_node, subscription_with, RosNode};
 use anyhow::Result;
 use convoy_config::LaunchConfig;
 use convoy_core::{command_between, spacing_error_m, Pipeline, PipelineResult, Pose, RobotSample};
-use convoy_ros::msg::{DiagnosticArray, TfMessage, TransformStamped, Twist};
+use convoy_ros::msg::{DiagnosticArray, TfMessage, TransformStamped};
 use convoy_ros::names;
 use ros2_client::{MessageInfo, NodeOptions, Subscription};
 use std::io::Write;
@@ -42,19 +48,21 @@ pub struct Monitor {
     /// `/tf`, where the plant writes every robot's frame each step (taken
     /// by the launcher's loop, which hands each message to [`Monitor::take_tf`]).
     pub tf: Option<Subscription<TfMessage>>,
-    pub cmd_subs: Vec<Subscription<Twist>>,
-    /// `/diagnostics`, until the launcher has heard every follower follow
-    /// (made with the others, before any node starts, so that every node
-    /// discovers it as it discovers them); `None` where the launcher starts
-    /// no leader, or where the monitor may not read it.
+    /// `/diagnostics`: the followers' reports (the launcher waits for every
+    /// one to follow) and the plants' (each robot's saturated commands),
+    /// made with the others, before any node starts, so that every node
+    /// discovers it as it discovers them; `None` where the monitor may not
+    /// read it (taken by the launcher's loop, which hands each message to
+    /// [`Monitor::take_diagnostics`]).
     pub diagnostics: Option<Subscription<DiagnosticArray>>,
+    /// Each robot's saturated commands as its plant counts them, since the run started.
+    saturated: Vec<SaturatedCount>,
     spacing_m: f64,
     /// Each follower's h, seconds (0 at constant distance).
     headways_secs: Vec<f64>,
     pipeline: Pipeline,
     /// What a robot's silence on `/tf` is called among the gaps: `/tf robotI/base_link`.
     frame_topics: Vec<String>,
-    cmd_topics: Vec<String>,
     /// Each robot's last pose on `/tf` and its stamp (ns): where its next step starts.
     last_pose: Vec<Option<(i64, Pose)>>,
     period_nanos: i64,
@@ -71,10 +79,8 @@ pub struct Monitor {
 }
 
 impl Monitor {
-    /// A monitor node named `name` (launchers on several computers each need
-    /// their own); with `diagnostics`, it reads `/diagnostics` too, for the
-    /// launcher's wait for the followers.
-    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str, diagnostics: bool) -> Result<Self> {
+    /// A monitor node named `name` (launchers on several computers each need their own).
+    pub fn new(cfg: &LaunchConfig, csv_path: Option<&std::path::Path>, name: &str) -> Result<Self> {
         let n = cfg.robots();
         let mut ros = start_node(name, NodeOptions::new().start_parameter_services(false))?;
         ros.warn_unless_announced("the nodes it monitors");
@@ -88,24 +94,20 @@ impl Monitor {
             "TFMessage",
             convoy_ros::qos::control_subscription(),
         )?;
-        let mut cmd_subs = Vec::with_capacity(n);
-        for i in 0..n {
-            cmd_subs.push(subscription::<Twist>(&mut ros.node, &names::cmd_vel_topic(i), "geometry_msgs", "Twist")?);
-        }
-        let diagnostics = match diagnostics.then(|| {
-            subscription_with::<DiagnosticArray>(
-                &mut ros.node,
-                names::DIAGNOSTICS_TOPIC,
-                "diagnostic_msgs",
-                "DiagnosticArray",
-                convoy_ros::qos::diagnostics(),
-            )
-        }) {
-            None => None,
-            Some(Ok(s)) => Some(s),
-            Some(Err(e)) => {
+        let diagnostics = match subscription_with::<DiagnosticArray>(
+            &mut ros.node,
+            names::DIAGNOSTICS_TOPIC,
+            "diagnostic_msgs",
+            "DiagnosticArray",
+            convoy_ros::qos::diagnostics(),
+        ) {
+            Ok(s) => Some(s),
+            Err(e) => {
                 // A keystore made before the monitor read /diagnostics grants it none.
-                tracing::warn!("{e:#}: the launcher takes the followers' commands as the sign that they follow");
+                tracing::warn!(
+                    "{e:#}: the launcher starts the leader after {} s, and the metrics count no saturated commands",
+                    super::FOLLOWERS_WAIT.as_secs()
+                );
                 None
             }
         };
@@ -122,14 +124,13 @@ impl Monitor {
         Ok(Self {
             ros,
             tf: Some(tf),
-            cmd_subs,
             diagnostics,
+            saturated: vec![SaturatedCount::default(); n],
             spacing_m: cfg.spacing_m,
             headways_secs: mc.headways_secs.clone(),
             // A set whose last sample is 50 stamps late was lost.
             pipeline: Pipeline::new(mc, limits, cfg.rate_hz, 50),
             frame_topics: (0..n).map(|i| format!("{} {}", names::TF_TOPIC, names::base_frame(i))).collect(),
-            cmd_topics: (0..n).map(names::cmd_vel_topic).collect(),
             last_pose: vec![None; n],
             period_nanos: (1e9 / cfg.rate_hz).round() as i64,
             dt_secs: 1.0 / cfg.rate_hz,
@@ -221,15 +222,18 @@ impl Monitor {
         Some(moved.describe("the monitor's"))
     }
 
-    /// Takes a command sent to robot `i` (for the saturation count).
-    pub fn command(&mut self, i: usize, twist: &Twist, info: &MessageInfo) {
-        let at = Self::received_nanos(info);
-        if at < self.from_nanos {
-            return;
-        }
-        self.pipeline.heard(&self.cmd_topics[i], at);
-        if let Ok(c) = twist.to_command() {
-            self.pipeline.command(i, c);
+    /// Takes a `/diagnostics` message: each plant's count of a robot's
+    /// saturated commands.
+    pub fn take_diagnostics(&mut self, array: &DiagnosticArray, info: &MessageInfo) {
+        let started = Self::received_nanos(info) >= self.from_nanos;
+        for status in &array.status {
+            let Some(i) = names::plant_robot_status_robot(&status.name).filter(|&i| i < self.saturated.len()) else {
+                continue;
+            };
+            let count = status.values.iter().find(|kv| kv.key == "saturated_commands");
+            if let Some(count) = count.and_then(|kv| kv.value.parse::<u64>().ok()) {
+                self.saturated[i].reported(count, started);
+            }
         }
     }
 
@@ -238,10 +242,40 @@ impl Monitor {
         // Samples still held while the pipeline decides how to group them
         // (a run too short to decide) are grouped but not written.
         self.pipeline.flush(|_, _| {});
+        for (i, count) in self.saturated.iter().enumerate() {
+            self.pipeline.saturated_commands(i, count.total);
+        }
         if let Some(w) = &mut self.csv {
             w.flush()?;
         }
         Ok(self.pipeline.finish())
+    }
+}
+
+/// A robot's saturated commands since the run started, from its plant's
+/// running count (which starts again at 0 when the plant does).
+#[derive(Debug, Clone, Copy, Default)]
+struct SaturatedCount {
+    /// The plant's last count.
+    last: Option<u64>,
+    total: u64,
+}
+
+impl SaturatedCount {
+    /// The plant reported `count`; what it counted since its last report is
+    /// the run's once it has `started`.
+    fn reported(&mut self, count: u64, started: bool) {
+        let new = match self.last {
+            Some(last) if count >= last => count - last,
+            // A plant started again counts from 0.
+            Some(_) => count,
+            // The first report: a plant heard for the first time within the run counted it all in the run.
+            None => count,
+        };
+        if started {
+            self.total += new;
+        }
+        self.last = Some(count);
     }
 }
 
@@ -253,5 +287,28 @@ pub fn status_line(latest: Option<&(f64, Vec<f64>)>) -> String {
             let parts: Vec<String> = errors.iter().enumerate().map(|(i, e)| format!("R{} {:+.3}", i + 1, e)).collect();
             format!("t = {t:6.1} s | spacing error (m): {}", parts.join("  "))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plants_running_count_gives_the_runs_saturated_commands_across_a_restart() {
+        let mut c = SaturatedCount::default();
+        c.reported(5, false);
+        c.reported(7, false);
+        assert_eq!(c.total, 0, "before the run starts nothing counts");
+        c.reported(10, true);
+        assert_eq!(c.total, 3);
+        // The plant started again: it counts from 0.
+        c.reported(2, true);
+        c.reported(4, true);
+        assert_eq!(c.total, 7);
+        // A plant first heard within the run counted it all in the run.
+        let mut late = SaturatedCount::default();
+        late.reported(6, true);
+        assert_eq!(late.total, 6);
     }
 }

@@ -108,7 +108,7 @@ fn robot_status(node: &str, i: usize, r: &PlantRobot, now_nanos: i64, steps: u64
     };
     DiagnosticStatus {
         level,
-        name: format!("{node}: robot {i}"),
+        name: names::plant_robot_status(node, i),
         message,
         hardware_id: format!("robot{i}"),
         values: vec![

@@ -375,6 +375,16 @@ impl Pipeline {
         self.saturated[robot] += u64::from(self.limits[robot].saturate(command, self.applied[robot], self.dt_secs).1);
     }
 
+    /// Takes `robot`'s count of saturated commands from elsewhere (its
+    /// plant's own count, step by step): it stands for what
+    /// [`Pipeline::command`] would count.
+    pub fn saturated_commands(&mut self, robot: usize, count: u64) {
+        if let Some(s) = self.saturated.get_mut(robot) {
+            *s = count;
+            self.commands_seen = true;
+        }
+    }
+
     /// Notes that `topic` delivered something at `time_nanos` (a receive or
     /// log time); a silence longer than five plant periods is a gap.
     pub fn heard(&mut self, topic: &str, time_nanos: i64) {

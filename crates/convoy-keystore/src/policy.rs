@@ -8,7 +8,7 @@
 //! | `/convoy/plant_I` (robot I alone) | as the plant, for robot I only | as the plant, for robot I only |
 //! | `/convoy/leader` | `/robot0/cmd_vel` | `/robot0/odom` (it starts from the robot's pose) |
 //! | `/convoy/follower_I` | `/robotI/cmd_vel`, `/robotI/cmd_vel_stamped` (its echo for `convoy bench`), `/diagnostics` | `/robot{I−1}/odom`, `/robotI/odom`, and `/robot0/odom` under the leader–predecessor topology |
-//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | `/tf`, every `/robotI/cmd_vel`, `/diagnostics` |
+//! | `/convoy/convoy_launch` (the launcher's monitor) | nothing of the convoy's | `/tf`, `/diagnostics` |
 //! | `/convoy/convoy_record` | nothing of the convoy's | what it records: every convoy topic, `/tf`, `/diagnostics`, `/clock` (or those it was created for) |
 //! | `/convoy/convoy_play` | what it replays: the recorder's topics but the robots' `cmd_vel` (or those it was created for) | nothing of the convoy's |
 //! | `/convoy/convoy_bag_control` | the recorder's and the player's services' requests | their replies |
@@ -199,13 +199,10 @@ pub fn grants(robots: usize, hear_convoy_leader: &[usize], bags: &BagAccess) -> 
             reads,
         ));
     }
-    // The monitor takes every robot's pose from /tf, and reads /diagnostics
-    // too: the launcher starts the leader once every follower follows.
-    let monitored = all
-        .iter()
-        .map(|&i| dds_topic(&names::cmd_vel_topic(i)))
-        .chain([dds_topic(names::TF_TOPIC), dds_topic(names::DIAGNOSTICS_TOPIC)])
-        .collect();
+    // The monitor takes every robot's pose from /tf, and reads /diagnostics:
+    // the launcher starts the leader once every follower follows, and the
+    // plants count each robot's saturated commands there.
+    let monitored = vec![dds_topic(names::TF_TOPIC), dds_topic(names::DIAGNOSTICS_TOPIC)];
     out.push(node(names::MONITOR_NODE, false, Vec::new(), monitored));
     let dds = |topics: &[String]| topics.iter().map(|t| dds_topic(t)).collect::<Vec<_>>();
     let record = bags.record.as_deref().map_or_else(|| recorded(robots), dds);
@@ -280,8 +277,11 @@ mod tests {
         for reader in ["/convoy/convoy_launch", "/convoy/convoy_record", "/convoy/convoy_bench_probe"] {
             assert!(!grant(&all, reader).publish.iter().any(|t| t.starts_with("rt/robot")), "{reader}");
         }
-        // The launcher hears the followers follow before it starts the leader.
-        assert!(grant(&all, "/convoy/convoy_launch").subscribe.contains(&"rt/diagnostics".to_string()));
+        // The launcher hears the followers follow before it starts the leader,
+        // and the plants' counts of saturated commands: /tf and /diagnostics, no command.
+        let monitor = &grant(&all, "/convoy/convoy_launch").subscribe;
+        assert!(monitor.contains(&"rt/tf".to_string()) && monitor.contains(&"rt/diagnostics".to_string()));
+        assert!(!monitor.iter().any(|t| t.starts_with("rt/robot")), "{monitor:?}");
         assert!(!grant(&all, "/convoy/convoy_play").subscribe.iter().any(|t| t.starts_with("rt/robot")));
     }
 

@@ -70,6 +70,20 @@ pub fn base_frame_robot(frame: &str) -> Option<usize> {
     frame.strip_prefix("robot")?.strip_suffix("/base_link")?.parse().ok()
 }
 
+/// The name of plant node `node`'s status of robot `robot` on
+/// `/diagnostics` (`plant: robot 3`; `node: part`, as diagnostic_updater names it).
+pub fn plant_robot_status(node: &str, robot: usize) -> String {
+    format!("{node}: robot {robot}")
+}
+
+/// The robot a plant's status on `/diagnostics` is of ([`plant_robot_status`]
+/// read back); `None` for any other status (a follower's, say).
+pub fn plant_robot_status_robot(name: &str) -> Option<usize> {
+    let (node, robot) = name.rsplit_once(": robot ")?;
+    node.starts_with(PLANT_NODE).then_some(())?;
+    robot.parse().ok()
+}
+
 /// The DDS topic of the ROS topic `ros_topic` (`/robot1/odom` is
 /// `rt/robot1/odom`), as DDS Security permissions and discovery name it.
 pub fn dds_topic(ros_topic: &str) -> String {
@@ -101,6 +115,14 @@ pub fn split(topic: &str) -> (&str, &str) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_plants_status_names_its_robot_and_a_followers_does_not() {
+        assert_eq!(plant_robot_status_robot(&plant_robot_status(PLANT_NODE, 3)), Some(3));
+        assert_eq!(plant_robot_status_robot(&plant_robot_status(&plant_node(Some(&[7])), 7)), Some(7));
+        assert_eq!(plant_robot_status_robot("follower_3: control loop"), None);
+        assert_eq!(plant_robot_status_robot("follower_3: robot 3"), None);
+    }
 
     #[test]
     fn a_body_frame_names_its_robot() {
