@@ -261,8 +261,8 @@ fn without_security_the_plant_names_a_second_writer_on_a_robots_cmd_vel() {
     std::thread::sleep(std::time::Duration::from_secs(6));
     let intruded = ros.peer("kilted", &["intrude", "--robot", "2", "--secs", "5"], 60.0);
     assert!(intruded["odom_received"].as_u64().expect("count") > 100, "{intruded}");
-    // The plant and the launcher's monitor.
-    assert_eq!(intruded["cmd_vel_subscribers"], 2, "{intruded}");
+    // The plant alone: the launcher's monitor reads no command.
+    assert_eq!(intruded["cmd_vel_subscribers"], 1, "{intruded}");
     let status = launch.wait_for(60.0).expect("the launcher ends");
     assert!(status.success(), "{}", launch.log_text());
     let log = launch.log_text();
