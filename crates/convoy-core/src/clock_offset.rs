@@ -28,15 +28,21 @@
 //! line means the offset jumped (a clock was stepped): no delay is negative.
 //! A window whose minimum lies that far above it may be a step too, or a
 //! second in which every sample came late (on a busy host, one follower's
-//! leader samples all came 50-100 ms late for a window, then on time again):
-//! it counts as a jump only once the next window confirms the new level.
-//! Until then it is left out of the line, and prediction goes on from the
-//! line, which predicts nothing for a sample that late. A slope beyond
-//! [`OffsetSettings::max_drift_ppm`], by more than what the minima's own
-//! spread over their span leaves uncertain, means a clock runs too fast or
-//! too slow to trust. Either way the estimate is unreliable: the follower
-//! says so once and stops predicting that source until two windows agree
-//! again.
+//! leader samples all came 50-100 ms late for a window, then on time again;
+//! on a saturated one, for two or three windows in a row): it counts as a
+//! jump only once [`CONFIRM_WINDOWS`] windows in a row lie off the line at
+//! one new level, their minima within [`OffsetSettings::jump_secs`]` / 5` of
+//! each other. A stepped clock moves every later minimum by the same amount;
+//! late samples come late by amounts that differ from window to window.
+//! Until then those windows are left out of the line, and prediction goes on
+//! from the line, which predicts nothing for a sample that late. A slope
+//! beyond [`OffsetSettings::max_drift_ppm`], by more than what the minima's
+//! own spread over their span leaves uncertain, in [`CONFIRM_WINDOWS`]
+//! windows in a row, means a clock runs too fast or too slow to trust (a
+//! rise of the delay level over a few windows tilts the line for a moment;
+//! a clock that runs fast keeps it tilted). Either way the estimate is
+//! unreliable: the follower says so once and stops predicting that source
+//! until two windows agree again.
 
 use std::collections::VecDeque;
 
@@ -45,6 +51,10 @@ pub const WINDOWS: usize = 8;
 
 /// The shortest span of minima a drift is measured over, seconds.
 pub const MIN_DRIFT_SPAN_SECS: f64 = 2.0;
+
+/// How many windows in a row confirm a jump above the line, or a drift
+/// beyond the bound (see the module's notes).
+pub const CONFIRM_WINDOWS: usize = 3;
 
 /// The estimator's bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -147,9 +157,12 @@ pub struct ClockOffset {
     minima: VecDeque<Minimum>,
     /// The line through them (see the module's notes); `None` before a window is complete.
     line: Option<Line>,
-    /// A window's minimum above the line by more than a jump, and by how
-    /// much: a step if the next window confirms it, late samples if not.
-    suspect: Option<(Minimum, i64)>,
+    /// The last windows' minima above the line by more than a jump, at one
+    /// level, oldest first, each with how far above it lay: a step once
+    /// [`CONFIRM_WINDOWS`] of them are in a row, late samples if not.
+    suspects: Vec<(Minimum, i64)>,
+    /// How many windows in a row measured a drift beyond the bound.
+    drifting_windows: usize,
     last_received: i64,
     status: OffsetStatus,
 }
@@ -222,7 +235,8 @@ impl ClockOffset {
             current: None,
             minima: VecDeque::with_capacity(WINDOWS + 1),
             line: None,
-            suspect: None,
+            suspects: Vec::with_capacity(CONFIRM_WINDOWS),
+            drifting_windows: 0,
             last_received: 0,
             status: OffsetStatus::Unknown,
         }
@@ -295,7 +309,8 @@ impl ClockOffset {
     fn restart(&mut self, d: i64, received_nanos: i64) {
         self.minima.clear();
         self.line = None;
-        self.suspect = None;
+        self.suspects.clear();
+        self.drifting_windows = 0;
         self.current = Some(Minimum { d_nanos: d, at_nanos: received_nanos });
         self.window_start = Some(received_nanos);
     }
@@ -339,21 +354,11 @@ impl ClockOffset {
         let predicted = self.line.map(|l| l.at(current.at_nanos));
         if let Some(change) = predicted.map(|p| current.d_nanos - p) {
             if change.abs() > self.jump_nanos {
-                let Some((first, by)) = self.suspect.take() else {
-                    // One window off the line: a step, or a second of late samples; the next says which.
-                    self.suspect = Some((current, change));
-                    return None;
-                };
-                // Two windows in a row at the new level: the offset jumped.
-                // Only they count now: the old level no longer holds.
-                self.minima.clear();
-                self.minima.extend([first, current]);
-                self.line = Line::under(&self.minima, self.min_span_nanos());
-                return self.unreliable(OffsetChange::Jumped { by_secs: by as f64 * 1e-9 });
+                return self.off_the_line(current, change);
             }
         }
-        // Back on the line: a window before that was off it only came late.
-        self.suspect = None;
+        // Back on the line: the windows before that were off it only came late.
+        self.suspects.clear();
         self.minima.push_back(current);
         if self.minima.len() > WINDOWS {
             self.minima.pop_front();
@@ -361,7 +366,12 @@ impl ClockOffset {
         self.line = Line::under(&self.minima, self.min_span_nanos());
         predicted?;
         if let Some(line) = self.line.filter(|l| l.ppm.abs() - l.uncertainty_ppm > self.settings.max_drift_ppm) {
-            return self.unreliable(OffsetChange::Drifting { ppm: line.ppm });
+            self.drifting_windows += 1;
+            if self.drifting_windows >= CONFIRM_WINDOWS {
+                return self.unreliable(OffsetChange::Drifting { ppm: line.ppm });
+            }
+        } else {
+            self.drifting_windows = 0;
         }
         match self.status {
             OffsetStatus::Reliable => None,
@@ -371,6 +381,34 @@ impl ClockOffset {
                 Some(OffsetChange::Settled { offset_secs: offset as f64 * 1e-9 })
             }
         }
+    }
+
+    /// A window whose minimum lies `change` off the line, by more than a
+    /// jump: kept aside while it may be late samples; the offset jumped once
+    /// [`CONFIRM_WINDOWS`] such windows in a row agree on the new level.
+    fn off_the_line(&mut self, current: Minimum, change: i64) -> Option<OffsetChange> {
+        let agree_nanos = self.jump_nanos / 5;
+        let (low, high) = self
+            .suspects
+            .iter()
+            .map(|(m, _)| m.d_nanos)
+            .fold((current.d_nanos, current.d_nanos), |(lo, hi), d| (lo.min(d), hi.max(d)));
+        if high - low > agree_nanos {
+            // Late by another amount than the windows before: not one level.
+            self.suspects.clear();
+        }
+        self.suspects.push((current, change));
+        if self.suspects.len() < CONFIRM_WINDOWS {
+            return None;
+        }
+        // Windows in a row at one new level: the offset jumped. Only they
+        // count now: the old level no longer holds.
+        let by = self.suspects[0].1;
+        self.minima.clear();
+        self.minima.extend(self.suspects.drain(..).map(|(m, _)| m));
+        self.drifting_windows = 0;
+        self.line = Line::under(&self.minima, self.min_span_nanos());
+        self.unreliable(OffsetChange::Jumped { by_secs: by as f64 * 1e-9 })
     }
 
     fn unreliable(&mut self, change: OffsetChange) -> Option<OffsetChange> {
@@ -439,10 +477,10 @@ mod tests {
         let mut c = ClockOffset::new(OffsetSettings::default());
         feed(&mut c, 0, 3000, 0, 0.0);
         // Our clock steps 1 s ahead: every sample now looks 1 s late, noticed
-        // at the end of the second window at the new level (the first could
-        // have been a second of late samples). (A step of more than two
+        // at the end of the third window at the new level (the first two could
+        // have been seconds of late samples). (A step of more than two
         // windows looks like a silence, after which the estimate starts again.)
-        let changes = feed_stepped(&mut c, 3000..7000, 0, 0.0, 1000 * MS);
+        let changes = feed_stepped(&mut c, 3000..8000, 0, 0.0, 1000 * MS);
         assert!(matches!(changes[0], OffsetChange::Jumped { by_secs } if (by_secs - 1.0).abs() < 0.01), "{changes:?}");
         assert!(matches!(changes[1], OffsetChange::Settled { .. }), "{changes:?}");
         assert_eq!(c.usable_nanos(), Some(1000 * MS + MS));
@@ -450,7 +488,7 @@ mod tests {
         assert_eq!(c.excess_delay_nanos(0, 1003 * MS), Some(2 * MS));
         assert_eq!(c.excess_delay_nanos(0, 2003 * MS), None);
         // The source's clock steps 1 s ahead: a sample below any delay, noticed at once.
-        let ours = 7000 * MS;
+        let ours = 8000 * MS;
         let change = c.observe(ours + 1000 * MS, ours + 1000 * MS + MS);
         assert!(matches!(change, Some(OffsetChange::Jumped { by_secs }) if (by_secs + 1.0).abs() < 0.01), "{change:?}");
         assert_eq!(c.usable_nanos(), None);
@@ -552,14 +590,78 @@ mod tests {
         assert_eq!(c.usable_nanos(), Some(MS));
     }
 
+    /// A saturated host (100 robots on 2 cores): the delay level rises and
+    /// falls by tens of milliseconds over several windows, under the jump
+    /// bound, or lies over it for two or three windows at levels that differ.
+    /// The estimator before this rule read the first as drifts of 9 000 to
+    /// 12 000 ppm and `[97, 62, 130]` as a jump of 62 ms; nothing is said now
+    /// but that it settled, and the estimate stays at the minimum delay.
+    #[test]
+    fn a_delay_level_that_rises_and_falls_over_seconds_is_no_drift_and_no_jump() {
+        for levels_ms in
+            [&[20, 40, 45, 30, 10][..], &[10, 20, 30, 40, 45, 45, 30], &[45, 45, 45, 45, 20], &[97, 62, 130], &[80, 80]]
+        {
+            let mut c = ClockOffset::new(OffsetSettings::default());
+            let mut changes = feed(&mut c, 0, 8000, 0, 0.0);
+            let mut k = 800;
+            for level in levels_ms {
+                for _ in 0..100 {
+                    // 1 ms of least delay, the window's level and up to 6 ms of jitter.
+                    changes.extend(c.observe(k * 10 * MS, k * 10 * MS + MS + level * MS + (k % 7) * MS));
+                    k += 1;
+                }
+            }
+            changes.extend(feed(&mut c, k * 10, k * 10 + 10_000, 0, 0.0));
+            assert!(matches!(changes[..], [OffsetChange::Settled { .. }]), "{levels_ms:?}: {changes:?}");
+            assert_eq!(c.usable_nanos(), Some(MS), "{levels_ms:?}");
+        }
+    }
+
     #[test]
     fn a_clock_that_runs_far_too_fast_is_unreliable() {
         let mut c = ClockOffset::new(OffsetSettings::default());
-        let changes = feed(&mut c, 0, 5000, 0, 20_000.0);
+        let changes = feed(&mut c, 0, 7000, 0, 20_000.0);
         assert!(
             matches!(changes.last(), Some(OffsetChange::Drifting { ppm }) if (ppm - 20_000.0).abs() < 1000.0),
             "{changes:?}"
         );
         assert_eq!(c.usable_nanos(), None);
+    }
+}
+
+#[cfg(test)]
+mod probe {
+    use super::*;
+    const MS: i64 = 1_000_000;
+    #[test]
+    fn probe_levels() {
+        // settle 8 s at 1 ms, then window levels (ms above) per second, then back.
+        for levels in [
+            vec![20, 40, 45, 30, 10],
+            vec![10, 20, 30, 40, 45, 45, 30],
+            vec![45, 45, 45, 45, 20],
+            vec![30, 45, 49, 49, 49, 49, 49],
+            vec![80, 80],
+            vec![97, 62, 130],
+        ] {
+            let mut c = ClockOffset::new(OffsetSettings::default());
+            let mut changes = Vec::new();
+            let mut k = 0i64;
+            for _ in 0..800 {
+                changes.extend(c.observe(k * 10 * MS, k * 10 * MS + MS));
+                k += 1;
+            }
+            for l in &levels {
+                for _ in 0..100 {
+                    changes.extend(c.observe(k * 10 * MS, k * 10 * MS + MS + l * MS + (k % 7) * MS));
+                    k += 1;
+                }
+            }
+            for _ in 0..1000 {
+                changes.extend(c.observe(k * 10 * MS, k * 10 * MS + MS));
+                k += 1;
+            }
+            eprintln!("{levels:?}: {changes:?}");
+        }
     }
 }
