@@ -46,8 +46,9 @@ def read(log: Path) -> dict:
     resends = 0
     followed = drives = None
     for line in lines:
-        # The launcher's own count, from its start: "every follower follows (5 in 7.0 s)".
-        m = re.search(r"every follower follows \(\d+ in ([0-9.]+) s\)", line)
+        # The launcher's own count, from its start: "every follower follows (5 in 7.0 s)",
+        # or "(5 in 6.0 s, 1 of them by their robots moving on their commands: …)".
+        m = re.search(r"every follower follows \(\d+ in ([0-9.]+) s[,)]", line)
         if m and followed is None:
             followed = float(m.group(1))
         t = stamp(line)
