@@ -31,11 +31,14 @@
 //! leader samples all came 50-100 ms late for a window, then on time again;
 //! on a saturated one, for two or three windows in a row): it counts as a
 //! jump only once [`CONFIRM_WINDOWS`] windows in a row lie off the line at
-//! one new level, their minima within [`OffsetSettings::jump_secs`]` / 5` of
-//! each other. A stepped clock moves every later minimum by the same amount;
-//! late samples come late by amounts that differ from window to window.
-//! Until then those windows are left out of the line, and prediction goes on
-//! from the line, which predicts nothing for a sample that late. A slope
+//! one new level, their distances above it within
+//! [`OffsetSettings::jump_secs`]` / 5` of each other. A stepped clock moves
+//! every later minimum by the same amount; late samples often come late by
+//! amounts that differ from window to window (not always: a starved receiver
+//! can hold one backlog for seconds, which no estimate from stamps alone can
+//! tell from a step; see docs/clocks.md). Until then those windows are left
+//! out of the line, and prediction goes on from the line, which predicts
+//! nothing for a sample that late. A slope
 //! beyond [`OffsetSettings::max_drift_ppm`], by more than what the minima's
 //! own spread over their span leaves uncertain, in [`CONFIRM_WINDOWS`]
 //! windows in a row, means a clock runs too fast or too slow to trust (a
@@ -387,12 +390,11 @@ impl ClockOffset {
     /// jump: kept aside while it may be late samples; the offset jumped once
     /// [`CONFIRM_WINDOWS`] such windows in a row agree on the new level.
     fn off_the_line(&mut self, current: Minimum, change: i64) -> Option<OffsetChange> {
+        // Compared by their distances from the line, so that a drift within
+        // the bound does not part the windows of one step.
         let agree_nanos = self.jump_nanos / 5;
-        let (low, high) = self
-            .suspects
-            .iter()
-            .map(|(m, _)| m.d_nanos)
-            .fold((current.d_nanos, current.d_nanos), |(lo, hi), d| (lo.min(d), hi.max(d)));
+        let (low, high) =
+            self.suspects.iter().map(|&(_, by)| by).fold((change, change), |(lo, hi), by| (lo.min(by), hi.max(by)));
         if high - low > agree_nanos {
             // Late by another amount than the windows before: not one level.
             self.suspects.clear();
