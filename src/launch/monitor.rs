@@ -267,10 +267,9 @@ impl SaturatedCount {
     fn reported(&mut self, count: u64, started: bool) {
         let new = match self.last {
             Some(last) if count >= last => count - last,
-            // A plant started again counts from 0.
-            Some(_) => count,
-            // The first report: a plant heard for the first time within the run counted it all in the run.
-            None => count,
+            // A plant started again counts from 0; and a plant heard for the
+            // first time within the run counted it all in the run.
+            _ => count,
         };
         if started {
             self.total += new;
